@@ -1,0 +1,41 @@
+"""uuvctl: quaternion PD control of 6-DOF underwater vehicles.
+
+setup.py (rather than only pyproject metadata) keeps the package buildable by
+colcon's ament_python under a sourced ROS 2 install as well as by pip.
+"""
+
+from glob import glob
+
+from setuptools import find_packages, setup
+
+PACKAGE = "uuvctl"
+
+setup(
+    name=PACKAGE,
+    version="0.1.0",
+    description="Quaternion-based nonlinear PD control of 6-DOF underwater vehicles, with a Fossen-model simulator",
+    long_description=open("README.md", encoding="utf-8").read(),
+    long_description_content_type="text/markdown",
+    license="BSD-3-Clause",
+    python_requires=">=3.10",
+    packages=find_packages(include=[PACKAGE, f"{PACKAGE}.*"]),
+    package_data={f"{PACKAGE}.model": ["profiles/*.yaml"]},
+    data_files=[
+        ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
+        (f"share/{PACKAGE}", ["package.xml"]),
+        (f"share/{PACKAGE}/config", glob("config/*.yaml")),
+        (f"share/{PACKAGE}/launch", glob("launch/*.launch.py")),
+    ],
+    install_requires=[
+        "numpy>=1.24",
+        "scipy>=1.10",
+        "numba>=0.58",
+        "PyYAML>=6.0",
+        "matplotlib>=3.7",
+    ],
+    extras_require={
+        "test": ["pytest>=7", "hypothesis>=6"],
+    },
+    zip_safe=False,
+    entry_points={"console_scripts": [f"{PACKAGE} = {PACKAGE}.cli:main"]},
+)

@@ -1,0 +1,242 @@
+"""The quaternion PD law of Fjellstad & Fossen (1994), thesis eq. 2.11-2.13.
+
+    tau = -Kd nu - Kp(q) z + g(q),   Kp = blkdiag(R(q)^T Kx, c I3),
+    z   = [x - x_d; sgn(eta~) eps~],  q~ = conj(q_d) * q.
+
+:func:`pd_law` is the pure law (vectorised over a leading batch axis).
+:class:`PDController` adds the optional integrator, saturation and the mode
+masks of thesis 3.1.3; its only state is the integrator.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Callable
+
+import numpy as np
+
+from . import quaternion as quat
+
+
+@dataclasses.dataclass(frozen=True)
+class Mode:
+    """Which linear DOFs are closed-loop (thesis 3.1.3). Attitude always is.
+
+    Without XY control the law sees ``x_d[0:2] = x[0:2]`` and ``nu[0:2] = 0``;
+    without Z control the same holds for index 2.
+    """
+
+    control_z: bool = False
+    control_xy: bool = False
+
+    @property
+    def linear_mask(self) -> np.ndarray:
+        """1.0 for each closed-loop linear DOF (x, y, z)."""
+        return np.array([self.control_xy, self.control_xy, self.control_z], dtype=float)
+
+    @property
+    def name(self) -> str:
+        if self.control_xy and self.control_z:
+            return "position"
+        if self.control_xy:
+            return "attitude+xy"
+        return "attitude+z" if self.control_z else "attitude"
+
+
+ATTITUDE = Mode()
+DEPTH = Mode(control_z=True)
+FULL = Mode(control_z=True, control_xy=True)
+
+
+def _gain(value, n: int, name: str) -> np.ndarray:
+    arr = np.asarray(value, dtype=float)
+    if arr.ndim == 0:
+        arr = np.full(n, float(arr))
+    if arr.shape[-1:] != (n,):
+        raise ValueError(f"{name}: expected a scalar or {n} values, got shape {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name}: must be finite")
+    if np.any(arr < 0):
+        raise ValueError(f"{name}: must be >= 0 (a negative gain destabilises the loop)")
+    return arr
+
+
+@dataclasses.dataclass(frozen=True)
+class Gains:
+    """PD gains (thesis table 2.2). Scalars give the thesis form
+    ``Kx*I3, c*I3, Kd*I6``; per-axis vectors give diagonal matrices.
+
+    ``Kx`` acts on the world-frame position error (N/m), ``c`` on the
+    quaternion vector error (N m), ``Kd`` on body velocity (N s/m, N m s/rad).
+    Arrays may carry a leading batch axis (one gain set per vehicle).
+    """
+
+    Kx: np.ndarray
+    c: np.ndarray
+    Kd: np.ndarray
+
+    def __init__(self, Kx=0.0, c=20.0, Kd=5.0):
+        object.__setattr__(self, "Kx", _gain(Kx, 3, "Kx"))
+        object.__setattr__(self, "c", _gain(c, 3, "c"))
+        object.__setattr__(self, "Kd", _gain(Kd, 6, "Kd"))
+
+
+def error_vector(x, q, x_d, q_d, sign=None) -> np.ndarray:
+    """z = [x - x_d; s eps~] (eq. 2.12), s = sgn(eta~) unless ``sign`` is given."""
+    q_err = quat.error(q_d, q)  # eq. 2.13
+    s = quat.sgn(q_err[..., 0]) if sign is None else np.asarray(sign, dtype=float)
+    return np.concatenate(
+        [np.asarray(x, dtype=float) - np.asarray(x_d, dtype=float), s[..., None] * q_err[..., 1:]],
+        axis=-1,
+    )
+
+
+def pd_law(x, q, nu, x_d, q_d, gains: Gains, g_q, mode: Mode = ATTITUDE, sign=None):
+    """Eq. 2.11 with the mode masks of 3.1.3. Returns ``(tau, z)``.
+
+    ``x`` is the NED position (m), ``q`` the unit attitude, ``nu`` the body
+    velocity, ``g_q`` the restoring vector g(q) of the controller's model.
+    """
+    mask = mode.linear_mask
+    x = np.asarray(x, dtype=float)
+    nu = np.asarray(nu, dtype=float)
+    x_d_eff = mask * np.asarray(x_d, dtype=float) + (1.0 - mask) * x  # open-loop DOFs: x_d = x
+    nu_eff = np.concatenate([mask * nu[..., :3], nu[..., 3:]], axis=-1)
+    z = error_vector(x, q, x_d_eff, q_d, sign)
+    Kp_z_lin = np.einsum("...ji,...j->...i", quat.R(q), gains.Kx * z[..., :3])  # R^T Kx x~
+    Kp_z = np.concatenate([Kp_z_lin, gains.c * z[..., 3:]], axis=-1)
+    tau = -gains.Kd * nu_eff - Kp_z + np.asarray(g_q, dtype=float)
+    return tau, z
+
+
+@dataclasses.dataclass(frozen=True)
+class Limits:
+    """Thrust saturation.
+
+    ``force`` and ``torque`` bound the norms of the force and torque vectors:
+    each vector is scaled as a whole, which keeps its direction. ``per_axis``
+    (6 values) clips each DOF on its own, which is simpler but bends the
+    direction when more than one DOF saturates. ``None`` means no limit.
+    """
+
+    force: float | None = None
+    torque: float | None = None
+    per_axis: np.ndarray | None = None
+
+    def __post_init__(self):
+        for name in ("force", "torque"):
+            value = getattr(self, name)
+            if value is not None and not (np.isfinite(value) and value > 0):
+                raise ValueError(f"limits.{name}: must be a positive number, got {value}")
+        if self.per_axis is not None:
+            arr = np.asarray(self.per_axis, dtype=float)
+            if arr.shape != (6,) or not np.all(np.isfinite(arr)) or np.any(arr <= 0):
+                raise ValueError("limits.per_axis: must be 6 positive numbers")
+            object.__setattr__(self, "per_axis", arr)
+
+    @property
+    def active(self) -> bool:
+        return self.force is not None or self.torque is not None or self.per_axis is not None
+
+
+def saturate(tau, limits: Limits):
+    """Apply ``limits`` to tau. Returns ``(tau_sat, saturated)``; ``saturated``
+    is true (per batch element) when any limit was hit."""
+    tau = np.array(tau, dtype=float)
+    hit = np.zeros(tau.shape[:-1], dtype=bool)
+    for bound, sl in ((limits.force, slice(0, 3)), (limits.torque, slice(3, 6))):
+        if bound is None:
+            continue
+        n = np.linalg.norm(tau[..., sl], axis=-1)
+        over = n > bound
+        scale = np.where(over, bound / np.where(over, n, 1.0), 1.0)
+        tau[..., sl] *= scale[..., None]
+        hit |= over
+    if limits.per_axis is not None:
+        clipped = np.clip(tau, -limits.per_axis, limits.per_axis)
+        hit |= np.any(clipped != tau, axis=-1)
+        tau = clipped
+    return tau, hit
+
+
+class Integrator:
+    """Optional integral action on z: ``tau_I = -Ki_p xi``, ``xi_dot = z``.
+
+    Off by default. Thesis 5.1.1: the PD law is derived from the vehicle's
+    passivity, and an added integrator carries no such stability guarantee;
+    with setpoint capture on stick release, wound-up integral action would move
+    the vehicle after the pilot lets go. Use it for long setpoint holds against
+    currents, with the limits set.
+
+    * Position integral is of the world error and rotated to body like the
+      P term (``R^T Ki xi``); attitude integral is of the quaternion error.
+    * Anti-windup: each DOF's integral term is clamped to ``limit`` (N or N m),
+      and integration stops while the output is saturated.
+    * :meth:`reset` clears it (on enable, setpoint change or stale state).
+    """
+
+    def __init__(self, Ki, limit):
+        self.Ki = _gain(Ki, 6, "Ki")
+        self.limit = _gain(limit, 6, "integrator limit")
+        self.xi = np.zeros(6)
+
+    def reset(self) -> None:
+        self.xi = np.zeros(6)
+
+    def update(self, z, dt: float, frozen: bool = False) -> None:
+        if dt <= 0 or not np.isfinite(dt) or frozen:
+            return
+        self.xi = self.xi + np.asarray(z, dtype=float) * dt
+        # Clamp xi so that |Ki xi| <= limit per DOF.
+        bound = np.where(self.Ki > 0, self.limit / np.where(self.Ki > 0, self.Ki, 1.0), 0.0)
+        self.xi = np.clip(self.xi, -bound, bound)
+
+    def term(self, q) -> np.ndarray:
+        k = self.Ki * self.xi
+        return -np.concatenate([quat.R(q).T @ k[:3], k[3:]])
+
+
+@dataclasses.dataclass
+class ControlOutput:
+    tau: np.ndarray  # body wrench [X, Y, Z, K, M, N]
+    z: np.ndarray  # error vector, eq. 2.12
+    saturated: bool
+
+
+class PDController:
+    """Eq. 2.11 for one vehicle, with mode masks, optional integrator and limits.
+
+    ``g`` is the restoring-force model g(q) (usually ``vehicle.g``). The only
+    state is the integrator (and whether the last output saturated, for its
+    anti-windup).
+    """
+
+    def __init__(
+        self,
+        g: Callable[[np.ndarray], np.ndarray],
+        gains: Gains = Gains(),
+        mode: Mode = ATTITUDE,
+        limits: Limits = Limits(),
+        integrator: Integrator | None = None,
+    ):
+        self.g = g
+        self.gains = gains
+        self.mode = mode
+        self.limits = limits
+        self.integrator = integrator
+        self._saturated = False
+
+    def reset(self) -> None:
+        if self.integrator is not None:
+            self.integrator.reset()
+        self._saturated = False
+
+    def compute(self, x, q, nu, x_d, q_d, dt: float = 0.0, sign=None) -> ControlOutput:
+        tau, z = pd_law(x, q, nu, x_d, q_d, self.gains, self.g(q), self.mode, sign)
+        if self.integrator is not None:
+            z_int = np.concatenate([self.mode.linear_mask * z[:3], z[3:]])
+            self.integrator.update(z_int, dt, frozen=self._saturated)
+            tau = tau + self.integrator.term(q)
+        tau, sat = saturate(tau, self.limits)
+        self._saturated = bool(sat)
+        return ControlOutput(tau=tau, z=z, saturated=self._saturated)

@@ -1,0 +1,355 @@
+"""Fossen 6-DOF vehicle model (thesis eq. 2.5-2.10) and its YAML profiles.
+
+``M nu_dot + C(nu) nu + D(nu) nu + g(q) = tau``, body frame FRD, SI units.
+
+A profile is one YAML file per vehicle. Fields (SNAME names in brackets):
+
+=====================  =======================================================
+``mass``               m, kg
+``weight``             W, N (or ``gravity`` m/s^2: W = m g)
+``buoyancy``           B, N (or ``displaced_volume`` m^3 and ``fluid_density``
+                       kg/m^3 with ``gravity``: B = rho g V)
+``center_of_gravity``  r_g, m, body FRD, from the body origin
+``center_of_buoyancy`` r_b, m, body FRD
+``inertia``            I_b about the body origin, kg m^2: [Ix, Iy, Iz] or 3x3
+``added_mass``         [X_udot, Y_vdot, Z_wdot, K_pdot, M_qdot, N_rdot] or 6x6
+``linear_damping``     [X_u, Y_v, Z_w, K_p, M_q, N_r]
+``quadratic_damping``  [X_|u|u, Y_|v|v, Z_|w|w, K_|p|p, M_|q|q, N_|r|r]
+=====================  =======================================================
+
+Hydrodynamic derivatives are negative (SNAME sign convention), so that
+``M_A = -diag(added_mass)`` and ``D(nu) = -diag(lin + quad*|nu|)`` (eq. 2.8).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from importlib import resources
+from pathlib import Path
+from typing import Any, Mapping
+
+import numpy as np
+import yaml
+
+from ..core import quaternion as quat
+
+PROFILE_DIR = "profiles"
+
+_REQUIRED = (
+    "mass",
+    "center_of_gravity",
+    "center_of_buoyancy",
+    "inertia",
+    "added_mass",
+    "linear_damping",
+    "quadratic_damping",
+)
+_OPTIONAL = (
+    "name",
+    "description",
+    "source",
+    "notes",
+    "weight",
+    "buoyancy",
+    "gravity",
+    "displaced_volume",
+    "fluid_density",
+)
+
+
+class ProfileError(ValueError):
+    """A vehicle profile is missing, malformed or physically invalid.
+
+    ``field`` names the offending profile field (or ``None`` for the file).
+    """
+
+    def __init__(self, field: str | None, message: str):
+        self.field = field
+        super().__init__(f"{field}: {message}" if field else message)
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class Vehicle:
+    """Rigid-body and hydrodynamic parameters of one vehicle (eq. 2.6-2.10).
+
+    Build it with :func:`load_vehicle` or :meth:`from_dict`; both validate.
+    Derived matrices (``M``, ``M_inv``) are computed once at construction.
+    """
+
+    name: str
+    m: float
+    W: float
+    B: float
+    r_g: np.ndarray
+    r_b: np.ndarray
+    I_b: np.ndarray  # 3x3 inertia about the body origin
+    M_A: np.ndarray  # 6x6 added mass, = -diag(X_udot, ...) for a diagonal profile
+    D_lin: np.ndarray  # [X_u, Y_v, Z_w, K_p, M_q, N_r] (negative)
+    D_quad: np.ndarray  # [X_|u|u, ...] (negative)
+    M_RB: np.ndarray = dataclasses.field(init=False, repr=False)
+    M: np.ndarray = dataclasses.field(init=False, repr=False)
+    M_inv: np.ndarray = dataclasses.field(init=False, repr=False)
+
+    def __post_init__(self):
+        m, r_g = self.m, self.r_g
+        M_RB = np.zeros((6, 6))
+        M_RB[:3, :3] = m * np.eye(3)
+        M_RB[:3, 3:] = -m * quat.S(r_g)  # eq. 2.6: m z_g terms
+        M_RB[3:, :3] = m * quat.S(r_g)
+        M_RB[3:, 3:] = self.I_b
+        M = M_RB + self.M_A
+        for name, value in (("M_RB", M_RB), ("M", M), ("M_inv", np.linalg.inv(M))):
+            value.setflags(write=False)
+            object.__setattr__(self, name, value)
+
+    # -- eq. 2.7: Coriolis and centripetal terms ----------------------------
+    def C(self, nu: np.ndarray) -> np.ndarray:
+        """C(nu) = C_RB(nu) + C_A(nu) in the skew-symmetric form of Fossen
+        (2021) Thm 3.2, computed from the total M. Eq. 2.7 is its special case
+        for diagonal added mass and r_g = 0."""
+        p = np.asarray(nu, dtype=float) @ self.M.T  # p = M nu (generalised momentum)
+        out = np.zeros(p.shape[:-1] + (6, 6))
+        out[..., :3, 3:] = -quat.S(p[..., :3])
+        out[..., 3:, :3] = -quat.S(p[..., :3])
+        out[..., 3:, 3:] = -quat.S(p[..., 3:])
+        return out
+
+    def coriolis(self, nu: np.ndarray) -> np.ndarray:
+        """The product C(nu) nu."""
+        return coriolis(self.M, nu)
+
+    # -- eq. 2.8: damping ---------------------------------------------------
+    def D(self, nu: np.ndarray) -> np.ndarray:
+        """D(nu) = -diag(X_u + X_|u|u |u|, ...) (eq. 2.8)."""
+        d = self.damping_coefficients(nu)
+        return d[..., :, None] * np.eye(6)
+
+    def damping_coefficients(self, nu: np.ndarray) -> np.ndarray:
+        """Diagonal of D(nu); non-negative for a valid profile."""
+        return damping_coefficients(self.D_lin, self.D_quad, nu)
+
+    # -- eq. 2.9-2.10: restoring forces -------------------------------------
+    def g(self, q: np.ndarray) -> np.ndarray:
+        """Restoring forces g(q) (eq. 2.9-2.10)."""
+        return restoring(self.W, self.B, self.r_g, self.r_b, q)
+
+    def kinetic_energy(self, nu: np.ndarray) -> np.ndarray:
+        """T = nu^T M nu / 2 (rigid body plus fluid)."""
+        nu = np.asarray(nu, dtype=float)
+        return 0.5 * np.einsum("...i,ij,...j->...", nu, self.M, nu)
+
+    # -- construction -------------------------------------------------------
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any], name: str | None = None) -> "Vehicle":
+        """Validate a profile mapping and build the vehicle.
+
+        Raises :class:`ProfileError` naming the first bad field.
+        """
+        if not isinstance(data, Mapping):
+            raise ProfileError(None, "a vehicle profile must be a YAML mapping of fields")
+        unknown = sorted(set(data) - set(_REQUIRED) - set(_OPTIONAL))
+        if unknown:
+            raise ProfileError(unknown[0], "unknown field (check the spelling)")
+        for key in _REQUIRED:
+            if key not in data:
+                raise ProfileError(key, "missing")
+
+        m = _scalar(data, "mass", positive=True)
+        W, B = _weight_and_buoyancy(data, m)
+        r_g = _vector(data, "center_of_gravity", 3)
+        r_b = _vector(data, "center_of_buoyancy", 3)
+        I_b = _diag_or_matrix(data, "inertia", 3)
+        if not _is_spd(I_b):
+            raise ProfileError("inertia", "must be symmetric positive definite")
+        M_A = -_diag_or_matrix(data, "added_mass", 6)
+        D_lin = _vector(data, "linear_damping", 6)
+        D_quad = _vector(data, "quadratic_damping", 6)
+        for key, value in (("linear_damping", D_lin), ("quadratic_damping", D_quad)):
+            if np.any(value > 0):
+                raise ProfileError(
+                    key, "coefficients must be <= 0 (SNAME sign: D(nu) = -diag(...))"
+                )
+        vehicle = cls(
+            name=str(name or data.get("name") or "custom"),
+            m=m, W=W, B=B, r_g=r_g, r_b=r_b, I_b=I_b, M_A=M_A, D_lin=D_lin, D_quad=D_quad,
+        )
+        if not _is_spd(vehicle.M):
+            raise ProfileError(
+                "added_mass",
+                "M = M_RB + M_A (eq. 2.6) is not symmetric positive definite; "
+                "check added_mass signs, inertia and center_of_gravity",
+            )
+        return vehicle
+
+    def with_overrides(
+        self,
+        weight: float | None = None,
+        buoyancy: float | None = None,
+        center_of_gravity=None,
+        center_of_buoyancy=None,
+    ) -> "Vehicle":
+        """A copy with the node's override parameters applied (validated)."""
+        data = self.to_dict()
+        for key, value in (
+            ("weight", weight),
+            ("buoyancy", buoyancy),
+            ("center_of_gravity", center_of_gravity),
+            ("center_of_buoyancy", center_of_buoyancy),
+        ):
+            if value is not None:
+                data[key] = value
+        return Vehicle.from_dict(data, name=self.name)
+
+    def to_dict(self) -> dict:
+        """The profile fields of this vehicle (inverse of :meth:`from_dict`)."""
+        return {
+            "name": self.name,
+            "mass": self.m,
+            "weight": self.W,
+            "buoyancy": self.B,
+            "center_of_gravity": self.r_g.tolist(),
+            "center_of_buoyancy": self.r_b.tolist(),
+            "inertia": self.I_b.tolist(),
+            "added_mass": (-self.M_A).tolist(),
+            "linear_damping": self.D_lin.tolist(),
+            "quadratic_damping": self.D_quad.tolist(),
+        }
+
+
+# The model terms as functions of the parameters, so that they broadcast over a
+# batch of vehicles (parameters with a leading axis) as well as over states.
+
+
+def coriolis(M: np.ndarray, nu: np.ndarray) -> np.ndarray:
+    """C(nu) nu = [w x p1; v x p1 + w x p2] with p = M nu (Fossen 2021, Thm 3.2)."""
+    nu = np.asarray(nu, dtype=float)
+    p = np.einsum("...ij,...j->...i", M, nu)
+    v, w = nu[..., :3], nu[..., 3:]
+    return np.concatenate(
+        [np.cross(w, p[..., :3]), np.cross(v, p[..., :3]) + np.cross(w, p[..., 3:])], axis=-1
+    )
+
+
+def damping_coefficients(D_lin, D_quad, nu) -> np.ndarray:
+    """Diagonal of D(nu) = -diag(lin + quad |nu|) (eq. 2.8)."""
+    return -(D_lin + D_quad * np.abs(np.asarray(nu, dtype=float)))
+
+
+def restoring(W, B, r_g, r_b, q) -> np.ndarray:
+    """g(q) = [f_B - f_G; r_b x f_B - r_g x f_G], f_G = R^T [0,0,W], f_B = R^T [0,0,B]."""
+    k = quat.R(q)[..., 2, :]  # R^T e_3: world "down" in body axes
+    f_G = np.asarray(W, dtype=float)[..., None] * k
+    f_B = np.asarray(B, dtype=float)[..., None] * k
+    return np.concatenate([f_B - f_G, np.cross(r_b, f_B) - np.cross(r_g, f_G)], axis=-1)
+
+
+def _number(key: str, value) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ProfileError(key, f"must be a number, got {value!r}")
+    value = float(value)
+    if not np.isfinite(value):
+        raise ProfileError(key, "must be finite")
+    return value
+
+
+def _scalar(data, key: str, positive: bool = False) -> float:
+    value = _number(key, data[key])
+    if positive and value <= 0:
+        raise ProfileError(key, f"must be positive, got {value}")
+    return value
+
+
+def _array(key: str, value) -> np.ndarray:
+    """A list (or list of lists) of finite numbers as a float array."""
+    if not isinstance(value, (list, tuple)):
+        raise ProfileError(key, f"must be a list of numbers, got {value!r}")
+    flat = [x for row in value for x in (row if isinstance(row, (list, tuple)) else [row])]
+    for x in flat:
+        _number(key, x)
+    try:
+        return np.array(value, dtype=float)
+    except ValueError:
+        raise ProfileError(key, f"rows have different lengths: {value!r}") from None
+
+
+def _vector(data, key: str, n: int) -> np.ndarray:
+    value = _array(key, data[key])
+    if value.shape != (n,):
+        raise ProfileError(key, f"must have {n} elements, got shape {value.shape}")
+    return value
+
+
+def _diag_or_matrix(data, key: str, n: int) -> np.ndarray:
+    value = _array(key, data[key])
+    if value.shape == (n,):
+        return np.diag(value)
+    if value.shape == (n, n):
+        return value
+    raise ProfileError(key, f"must be {n} diagonal elements or an {n}x{n} matrix, got shape {value.shape}")
+
+
+def _is_spd(A: np.ndarray) -> bool:
+    if not np.allclose(A, A.T, rtol=1e-9, atol=1e-12):
+        return False
+    try:
+        np.linalg.cholesky(A)
+    except np.linalg.LinAlgError:
+        return False
+    return True
+
+
+def _weight_and_buoyancy(data, m: float) -> tuple[float, float]:
+    if "weight" in data:
+        W = _scalar(data, "weight", positive=True)
+    elif "gravity" in data:
+        W = m * _scalar(data, "gravity", positive=True)
+    else:
+        raise ProfileError("weight", "missing (give weight in N, or gravity in m/s^2)")
+    if "buoyancy" in data:
+        B = _scalar(data, "buoyancy")
+        if B < 0:
+            raise ProfileError("buoyancy", f"must be >= 0, got {B}")
+    elif "displaced_volume" in data:
+        for key in ("fluid_density", "gravity"):
+            if key not in data:
+                raise ProfileError(key, "missing (needed with displaced_volume)")
+        B = (
+            _scalar(data, "displaced_volume", positive=True)
+            * _scalar(data, "fluid_density", positive=True)
+            * _scalar(data, "gravity", positive=True)
+        )
+    else:
+        raise ProfileError(
+            "buoyancy", "missing (give buoyancy in N, or displaced_volume with fluid_density)"
+        )
+    return W, B
+
+
+def profile_names() -> list[str]:
+    """Names of the profiles shipped with the package."""
+    root = resources.files(__package__).joinpath(PROFILE_DIR)
+    return sorted(p.name[:-5] for p in root.iterdir() if p.name.endswith(".yaml"))
+
+
+def load_vehicle(name_or_path: str | Path) -> Vehicle:
+    """Load a shipped profile by name (``bluerov2_heavy``) or a YAML file by path."""
+    text_name = str(name_or_path)
+    if text_name.endswith((".yaml", ".yml")) or "/" in text_name or "\\" in text_name:
+        path = Path(text_name)
+        if not path.is_file():
+            raise ProfileError(None, f"vehicle profile file not found: {path}")
+        text, name = path.read_text(), path.stem
+    else:
+        res = resources.files(__package__).joinpath(PROFILE_DIR, f"{text_name}.yaml")
+        if not res.is_file():
+            raise ProfileError(
+                None,
+                f"unknown vehicle {text_name!r}; shipped profiles: {', '.join(profile_names())}"
+                " (or give a path to a .yaml file)",
+            )
+        text, name = res.read_text(), text_name
+    try:
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        raise ProfileError(None, f"{name}: not valid YAML: {exc}") from None
+    return Vehicle.from_dict(data, name=name)

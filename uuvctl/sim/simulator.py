@@ -1,0 +1,219 @@
+"""Closed-loop simulation: RK4 plant, zero-order-hold controller, noise, limits.
+
+The plant integrates with a fixed step ``dt`` (default 1 ms). The controller
+runs every ``1/control_rate`` seconds (default 40 Hz, as on the vehicle) on
+the possibly noisy measured state, and its wrench is held in between.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Callable
+
+import numpy as np
+
+from ..core import quaternion as quat
+from ..core.control import Gains, Limits, Mode, ATTITUDE, PDController, pd_law, saturate
+from ..model.vehicle import Vehicle, restoring
+from . import kernel
+from .dynamics import NU, Q, STATE_SIZE, X
+
+Controller = Callable[[float, np.ndarray], np.ndarray]
+
+
+@dataclasses.dataclass(frozen=True)
+class Noise:
+    """Standard deviations of Gaussian noise on the fed-back state.
+
+    ``attitude`` is a small random rotation (rad per axis) applied in body axes.
+    """
+
+    position: float = 0.0  # m
+    attitude: float = 0.0  # rad
+    linear_velocity: float = 0.0  # m/s
+    angular_velocity: float = 0.0  # rad/s
+
+    def __post_init__(self):
+        for f in dataclasses.fields(self):
+            value = getattr(self, f.name)
+            if not (np.isfinite(value) and value >= 0):
+                raise ValueError(f"noise.{f.name}: must be >= 0, got {value}")
+
+    @property
+    def active(self) -> bool:
+        return any(getattr(self, f.name) > 0 for f in dataclasses.fields(self))
+
+    def apply(self, s: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+        """A noisy copy of the state(s) ``s`` (..., 13)."""
+        out = np.array(s, dtype=float)
+        shape = out.shape[:-1]
+        out[..., X] += self.position * rng.standard_normal(shape + (3,))
+        if self.attitude > 0:
+            dtheta = self.attitude * rng.standard_normal(shape + (3,))
+            angle = np.linalg.norm(dtheta, axis=-1)
+            axis = dtheta / np.where(angle > 0, angle, 1.0)[..., None]
+            out[..., Q] = quat.multiply(out[..., Q], quat.from_axis_angle(axis, angle))
+        out[..., 7:10] += self.linear_velocity * rng.standard_normal(shape + (3,))
+        out[..., 10:13] += self.angular_velocity * rng.standard_normal(shape + (3,))
+        return out
+
+
+@dataclasses.dataclass
+class Trajectory:
+    """Recorded simulation. ``s[k]`` is the true state at ``t[k]`` and ``tau[k]``
+    the wrench applied from ``t[k]`` on (batch runs add a vehicle axis)."""
+
+    t: np.ndarray
+    s: np.ndarray
+    tau: np.ndarray
+
+    @property
+    def x(self):
+        return self.s[..., X]
+
+    @property
+    def q(self):
+        return self.s[..., Q]
+
+    @property
+    def nu(self):
+        return self.s[..., NU]
+
+
+def _substeps(dt: float, control_rate: float) -> int:
+    if not (np.isfinite(dt) and dt > 0):
+        raise ValueError(f"dt must be positive, got {dt}")
+    if not (np.isfinite(control_rate) and control_rate > 0):
+        raise ValueError(f"control_rate must be positive, got {control_rate}")
+    n = int(round(1.0 / (control_rate * dt)))
+    if n < 1 or abs(n * dt - 1.0 / control_rate) > 1e-9:
+        raise ValueError(
+            f"the control period 1/{control_rate} s must be a whole number of dt = {dt} s steps"
+        )
+    return n
+
+
+class Simulator:
+    """One or many vehicles under a zero-order-hold controller.
+
+    ``vehicle`` is the simulated plant: a :class:`Vehicle`, or a list of them
+    for a batch of different vehicles. ``thrust_limits`` saturate the applied
+    wrench (the actuators), whatever the controller asks. ``current`` is a
+    constant world-frame (NED) water velocity in m/s.
+    """
+
+    def __init__(
+        self,
+        vehicle: Vehicle | list[Vehicle],
+        dt: float = 1e-3,
+        control_rate: float = 40.0,
+        thrust_limits: Limits | None = None,
+        noise: Noise | None = None,
+        current=None,
+        seed: int | None = 0,
+    ):
+        self.vehicle = vehicle
+        self.dt = float(dt)
+        self.control_rate = float(control_rate)
+        self.substeps = _substeps(self.dt, self.control_rate)
+        self.thrust_limits = thrust_limits if thrust_limits and thrust_limits.active else None
+        self.noise = noise if noise and noise.active else None
+        self.current = None if current is None else np.asarray(current, dtype=float)
+        if self.current is not None and (self.current.shape[-1:] != (3,) or not np.all(np.isfinite(self.current))):
+            raise ValueError("current: must be 3 finite values (NED, m/s)")
+        self.rng = np.random.default_rng(seed)
+        vehicles = vehicle if isinstance(vehicle, (list, tuple)) else [vehicle]
+        P = np.stack([kernel.params(v) for v in vehicles])
+        self.P = P if isinstance(vehicle, (list, tuple)) else P[0]
+
+    def measure(self, s: np.ndarray) -> np.ndarray:
+        """What the controller sees: the true state plus configured noise."""
+        return s if self.noise is None else self.noise.apply(s, self.rng)
+
+    def run(self, controller: Controller, s0, duration: float, record_every_step: bool = True) -> Trajectory:
+        """Simulate ``duration`` seconds from state ``s0`` (..., 13).
+
+        ``controller(t, s_measured) -> tau`` is called at the control rate.
+        With ``record_every_step`` the state is recorded at every integration
+        step (else at the control ticks only, which suits large batches).
+        """
+        s = np.array(s0, dtype=float)
+        if s.shape[-1] != STATE_SIZE or not np.all(np.isfinite(s)):
+            raise ValueError("s0: must be finite states of 13 values")
+        s[..., Q] = quat.normalize(s[..., Q])
+        if not (np.isfinite(duration) and duration > 0):
+            raise ValueError(f"duration must be positive, got {duration}")
+        ticks = int(round(duration * self.control_rate))
+        per_tick = self.substeps if record_every_step else 1
+        n_rec = ticks * per_tick + 1
+        t_rec = np.empty(n_rec)
+        s_rec = np.empty((n_rec,) + s.shape)
+        tau_rec = np.empty((n_rec,) + s.shape[:-1] + (6,))
+        k = 0
+        for tick in range(ticks):
+            t = tick / self.control_rate
+            tau = np.asarray(controller(t, self.measure(s)), dtype=float)
+            tau = np.broadcast_to(tau, s.shape[:-1] + (6,))
+            if self.thrust_limits is not None:
+                tau, _ = saturate(tau, self.thrust_limits)
+            if record_every_step:
+                for i in range(self.substeps):
+                    t_rec[k], s_rec[k], tau_rec[k] = t + i * self.dt, s, tau
+                    s = kernel.rk4_hold(s, tau, self.P, self.dt, 1, self.current)
+                    k += 1
+            else:
+                t_rec[k], s_rec[k], tau_rec[k] = t, s, tau
+                s = kernel.rk4_hold(s, tau, self.P, self.dt, self.substeps, self.current)
+                k += 1
+        t_rec[k], s_rec[k], tau_rec[k] = ticks / self.control_rate, s, tau_rec[k - 1]
+        return Trajectory(t=t_rec, s=s_rec, tau=tau_rec)
+
+
+def pd_controller(
+    vehicle: Vehicle,
+    gains: Gains,
+    x_d,
+    q_d,
+    mode: Mode = ATTITUDE,
+    limits: Limits = Limits(),
+    integrator=None,
+    control_rate: float = 40.0,
+) -> Controller:
+    """A closed-loop controller for :meth:`Simulator.run` that holds one setpoint.
+
+    ``vehicle`` is the controller's model (for g(q)); it need not be the plant.
+    """
+    ctl = PDController(vehicle.g, gains, mode, limits, integrator)
+    x_d = np.asarray(x_d, dtype=float)
+    q_d = quat.normalize(q_d)
+    dt = 1.0 / control_rate
+
+    def control(t: float, s: np.ndarray) -> np.ndarray:
+        return ctl.compute(s[X], s[Q], s[NU], x_d, q_d, dt).tau
+
+    return control
+
+
+def batch_pd_controller(
+    vehicle: Vehicle | list[Vehicle], gains: Gains, x_d, q_d, mode: Mode = ATTITUDE,
+    limits: Limits = Limits(),
+) -> Controller:
+    """Eq. 2.11 for a batch: one gain set and setpoint per vehicle (arrays with
+    a leading axis, or shared). Vectorised with numpy."""
+    many = isinstance(vehicle, (list, tuple))
+
+    def stacked(attr: str) -> np.ndarray:
+        return np.array([getattr(v, attr) for v in vehicle]) if many else getattr(vehicle, attr)
+
+    W, B, r_g, r_b = (stacked(a) for a in ("W", "B", "r_g", "r_b"))
+    x_d = np.asarray(x_d, dtype=float)
+    q_d = quat.normalize(q_d)
+
+    def control(t: float, s: np.ndarray) -> np.ndarray:
+        g_q = restoring(W, B, r_g, r_b, s[..., Q])
+        tau, _ = pd_law(s[..., X], s[..., Q], s[..., NU], x_d, q_d, gains, g_q, mode)
+        if limits.active:
+            tau, _ = saturate(tau, limits)
+        return tau
+
+    return control
