@@ -122,9 +122,16 @@ def to_euler(q: np.ndarray) -> np.ndarray:
     """
     q = np.asarray(q, dtype=float)
     eta, e1, e2, e3 = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
+    sin_pitch = 2 * (eta * e2 - e1 * e3)
+    pitch = np.arcsin(np.clip(sin_pitch, -1.0, 1.0))
     roll = np.arctan2(2 * (eta * e1 + e2 * e3), 1 - 2 * (e1**2 + e2**2))
-    pitch = np.arcsin(np.clip(2 * (eta * e2 - e1 * e3), -1.0, 1.0))
     yaw = np.arctan2(2 * (eta * e3 + e1 * e2), 1 - 2 * (e2**2 + e3**2))
+    # At gimbal lock only yaw -/+ roll is defined: put it all in yaw, roll = 0,
+    # from R[0,1] = -sin(yaw), R[1,1] = cos(yaw).
+    locked = np.abs(sin_pitch) > 1.0 - 1e-9
+    yaw_locked = np.arctan2(-2 * (e1 * e2 - eta * e3), eta**2 + e2**2 - e1**2 - e3**2)
+    roll = np.where(locked, 0.0, roll)
+    yaw = np.where(locked, yaw_locked, yaw)
     return np.stack([roll, pitch, yaw], axis=-1)
 
 

@@ -1,0 +1,75 @@
+"""`uuvctl step`: files, columns, metrics and argument errors."""
+
+import csv
+import json
+import math
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from uuvctl.cli import CSV_COLUMNS, main
+from uuvctl.core import quaternion as quat
+
+
+def test_step_writes_csv_metrics_and_plot(tmp_path):
+    out = tmp_path / "yaw90"
+    assert main(["step", "--vehicle", "bluerov2_heavy", "--roll", "0", "--pitch", "0", "--yaw", "90",
+                 "--kx", "0", "--c", "20", "--kd", "5", "--duration", "6", "--out", str(out)]) == 0
+    with open(out / "response.csv") as fh:
+        rows = list(csv.reader(fh))
+    assert rows[0] == CSV_COLUMNS
+    data = np.array(rows[1:], dtype=float)
+    assert data[0, 0] == 0.0 and data[-1, 0] == pytest.approx(6.0)
+    assert np.all(np.diff(data[:, 0]) > 0)
+    q = data[:, 4:8]
+    np.testing.assert_allclose(np.linalg.norm(q, axis=1), 1.0, atol=1e-6)
+    # The CSV's own last attitude is at 90 deg yaw.
+    assert np.degrees(quat.to_euler(q[-1])[2]) == pytest.approx(90.0, abs=0.5)
+    metrics = json.loads((out / "metrics.json").read_text())
+    for key in ("rise_time_s", "overshoot_pct", "settling_time_s", "steady_state_error_deg"):
+        assert isinstance(metrics[key], float) and math.isfinite(metrics[key])
+    assert metrics["gains"] == {"kx": 0.0, "c": 20.0, "kd": 5.0}
+    assert metrics["vehicle"] == "bluerov2_heavy"
+    png = (out / "response.png").read_bytes()
+    assert png[:8] == b"\x89PNG\r\n\x1a\n" and len(png) > 10_000
+
+
+def test_scenario_writes_a_summary(tmp_path):
+    out = tmp_path / "t32"
+    assert main(["step", "--scenario", "table3.2", "--duration", "6", "--out", str(out)]) == 0
+    with open(out / "summary.csv") as fh:
+        rows = list(csv.DictReader(fh))
+    assert [r["step"] for r in rows] == ["roll 45", "roll 90", "pitch 45", "pitch 90",
+                                         "yaw 45", "yaw 90", "yaw 135", "yaw 180"]
+    assert all(float(r["steady_state_error_deg"]) < 2.0 for r in rows)
+    assert (out / "summary.png").stat().st_size > 5_000
+    assert (out / "responses.png").stat().st_size > 20_000
+
+
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["--vehicle", "atlantis"], "unknown vehicle"),
+        (["--kd", "-1"], "Kd"),
+        (["--c", "nan"], "finite"),
+        (["--duration", "0"], "positive"),
+        (["--yaw", "ninety"], "not a number"),
+        (["--rate", "30"], "whole number"),
+        (["--scenario", "table3.2", "--yaw", "10"], "--scenario"),
+        (["--yaw", "0"], "empty"),
+    ],
+)
+def test_bad_arguments_exit_2_with_a_message(args, message, capsys, tmp_path):
+    with pytest.raises(SystemExit) as info:
+        main(["step", "--out", str(tmp_path / "x")] + args)
+    assert info.value.code == 2
+    assert message in capsys.readouterr().err
+    assert not (tmp_path / "x").exists()
+
+
+def test_console_script_runs(tmp_path):
+    """The installed entry point, as a user runs it."""
+    res = subprocess.run([sys.executable, "-m", "uuvctl.cli", "vehicles"], capture_output=True, text=True)
+    assert res.returncode == 0 and "bluerov2_heavy_vonbenzon" in res.stdout

@@ -1,0 +1,241 @@
+"""The ``uuvctl`` command.
+
+``uuvctl step``      simulate a step response (or a named scenario) and write
+                     response.csv, metrics.json and response.png
+``uuvctl vehicles``  list the shipped vehicle profiles
+
+Bad arguments print a message and exit with code 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import math
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+CSV_COLUMNS = (
+    "t,x,y,z,qw,qx,qy,qz,u,v,w,p,q,r,tau_x,tau_y,tau_z,tau_k,tau_m,tau_n".split(",")
+)
+
+
+def _finite_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    if not math.isfinite(value):
+        raise argparse.ArgumentTypeError(f"must be finite: {text!r}")
+    return value
+
+
+def _gain(text: str):
+    """A scalar gain, or comma-separated per-axis values."""
+    parts = [_finite_float(p) for p in text.split(",")]
+    return parts[0] if len(parts) == 1 else parts
+
+
+def _positive(text: str) -> float:
+    value = _finite_float(text)
+    if value <= 0:
+        raise argparse.ArgumentTypeError(f"must be positive: {text!r}")
+    return value
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="uuvctl", description=__doc__.split("\n\n")[0])
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    step = sub.add_parser(
+        "step",
+        help="simulate a step response on a vehicle model",
+        description="Simulate a step from rest (level, at the origin) to a target attitude "
+        "and/or position under the quaternion PD law, and write response.csv, "
+        "metrics.json and response.png.",
+    )
+    step.add_argument("--vehicle", default="bluerov2_heavy", help="profile name or YAML path [%(default)s]")
+    step.add_argument("--roll", type=_finite_float, default=0.0, help="target roll, deg")
+    step.add_argument("--pitch", type=_finite_float, default=0.0, help="target pitch, deg")
+    step.add_argument("--yaw", type=_finite_float, default=None, help="target yaw, deg [90 if no other target]")
+    step.add_argument("--x", type=_finite_float, default=0.0, help="target north, m")
+    step.add_argument("--y", type=_finite_float, default=0.0, help="target east, m")
+    step.add_argument("--z", type=_finite_float, default=0.0, help="target depth, m")
+    step.add_argument("--kx", type=_gain, default=0.0, help="position gain Kx, N/m (or kx,ky,kz) [%(default)s]")
+    step.add_argument("--c", type=_gain, default=20.0, help="attitude gain c, N m [%(default)s]")
+    step.add_argument("--kd", type=_gain, default=5.0, help="damping gain Kd (or 6 values) [%(default)s]")
+    step.add_argument(
+        "--mode", choices=("auto", "attitude", "depth", "position"), default="auto",
+        help="closed-loop DOFs (thesis 3.1.3); auto: attitude for attitude steps, "
+        "position when a position target is given",
+    )
+    step.add_argument("--duration", type=_positive, default=10.0, help="simulated time, s [%(default)s]")
+    step.add_argument("--dt", type=_positive, default=1e-3, help="RK4 step, s [%(default)s]")
+    step.add_argument("--rate", type=_positive, default=40.0, help="control rate, Hz [%(default)s]")
+    step.add_argument("--attitude-noise", type=_finite_float, default=0.0,
+                      help="measurement noise on attitude, deg (1 sigma)")
+    step.add_argument("--scenario", choices=("table3.2",), help="run a named set of steps instead")
+    step.add_argument("--out", type=Path, help="output directory [runs/step-<timestamp>]")
+    step.set_defaults(func=cmd_step)
+
+    veh = sub.add_parser("vehicles", help="list the shipped vehicle profiles")
+    veh.set_defaults(func=cmd_vehicles)
+    return parser
+
+
+def _mode(name: str, is_attitude: bool):
+    from .core.control import ATTITUDE, DEPTH, FULL
+
+    if name == "auto":
+        return ATTITUDE if is_attitude else FULL
+    return {"attitude": ATTITUDE, "depth": DEPTH, "position": FULL}[name]
+
+
+def _write_step(out: Path, result, gains_args: dict, vehicle_name: str, mode, extra: dict) -> dict:
+    from .core import quaternion as quat
+    from .io import plots
+    from .sim import metrics as met
+
+    traj = result.trajectory
+    out.mkdir(parents=True, exist_ok=True)
+    table = np.column_stack([traj.t, traj.s, traj.tau])
+    with open(out / "response.csv", "w", newline="") as fh:
+        writer = csv.writer(fh)
+        writer.writerow(CSV_COLUMNS)
+        writer.writerows(np.round(table, 9).tolist())
+    att = met.attitude_metrics(traj.t, traj.q, result.step.q_d)
+    figures = result.metrics.as_dict(result.angular)
+    if not result.angular:
+        figures["steady_state_error_deg"] = att.as_dict(True)["steady_state_error_deg"]
+    final_att_deg = float(np.degrees(quat.error_angle(result.step.q_d, traj.q[-1])))
+    doc = {
+        **figures,
+        "final_attitude_error_deg": final_att_deg,
+        "final_position_error_m": float(np.linalg.norm(traj.x[-1] - result.step.x_d)),
+        "gains": gains_args,
+        "vehicle": vehicle_name,
+        "mode": mode.name,
+        "step": {"name": result.step.name, "roll_deg": result.step.roll, "pitch_deg": result.step.pitch,
+                 "yaw_deg": result.step.yaw, "position_m": list(result.step.position)},
+        **extra,
+    }
+    (out / "metrics.json").write_text(json.dumps(doc, indent=2) + "\n")
+    plots.save_quaternion_response(
+        out / "response.png", traj.t, traj.q, result.step.q_d,
+        plots.metrics_title(f"{vehicle_name}, {result.step.name}", figures),
+    )
+    return doc
+
+
+def cmd_step(args, parser) -> int:
+    from .core.control import Gains
+    from .model.vehicle import ProfileError, load_vehicle
+    from .sim.scenarios import SCENARIOS, Step, run_step
+    from .sim.simulator import Noise
+
+    try:
+        vehicle = load_vehicle(args.vehicle)
+    except ProfileError as exc:
+        parser.error(f"--vehicle: {exc}")
+    try:
+        gains = Gains(Kx=args.kx, c=args.c, Kd=args.kd)
+    except ValueError as exc:
+        parser.error(str(exc))
+    if args.attitude_noise < 0:
+        parser.error("--attitude-noise: must be >= 0")
+    if args.scenario:
+        if args.yaw is not None or args.roll or args.pitch or args.x or args.y or args.z:
+            parser.error("--scenario replaces --roll/--pitch/--yaw/--x/--y/--z; give one or the other")
+        steps = SCENARIOS[args.scenario]
+    else:
+        yaw = args.yaw
+        if yaw is None:
+            yaw = 0.0 if (args.roll or args.pitch or args.x or args.y or args.z) else 90.0
+        step = Step(
+            f"roll {args.roll:g} pitch {args.pitch:g} yaw {yaw:g}"
+            + (f" to ({args.x:g}, {args.y:g}, {args.z:g}) m" if (args.x or args.y or args.z) else ""),
+            roll=args.roll, pitch=args.pitch, yaw=yaw, position=(args.x, args.y, args.z),
+        )
+        if step.is_attitude and not any((args.roll, args.pitch, yaw)):
+            parser.error("the step is empty: give a target attitude or position")
+        steps = (step,)
+    out = args.out or Path("runs") / time.strftime("step-%Y%m%d-%H%M%S")
+    noise = Noise(attitude=math.radians(args.attitude_noise))
+    gains_doc = {"kx": args.kx, "c": args.c, "kd": args.kd}
+    extra = {"duration_s": args.duration, "dt_s": args.dt, "control_rate_hz": args.rate,
+             "attitude_noise_deg": args.attitude_noise}
+    try:
+        results = []
+        for step in steps:
+            mode = _mode(args.mode, step.is_attitude)
+            result = run_step(vehicle, step, gains, args.duration, mode, args.dt, args.rate, noise=noise)
+            target = out if len(steps) == 1 else out / step.name.replace(" ", "_")
+            doc = _write_step(target, result, gains_doc, vehicle.name, mode, extra)
+            results.append((result, doc))
+            print(_summary_line(step.name, doc), flush=True)
+        if len(steps) > 1:
+            _write_summary(out, args.scenario, results, vehicle.name, gains_doc)
+    except ValueError as exc:  # e.g. a control period that is not a whole number of dt
+        parser.error(str(exc))
+    except OSError as exc:
+        print(f"uuvctl step: cannot write to {out}: {exc}", file=sys.stderr)
+        return 1
+    print(f"wrote {out}")
+    return 0
+
+
+def _fmt(value, spec: str) -> str:
+    return "n/a" if value is None else format(value, spec)
+
+
+def _summary_line(name: str, doc: dict) -> str:
+    return (
+        f"{name:>12}: rise {_fmt(doc['rise_time_s'], '6.3f')} s  overshoot {_fmt(doc['overshoot_pct'], '5.2f')} %"
+        f"  settling {_fmt(doc['settling_time_s'], '6.3f')} s  ss error {_fmt(doc['steady_state_error_deg'], '.2e')} deg"
+    )
+
+
+def _write_summary(out: Path, scenario: str, results, vehicle_name: str, gains_doc: dict) -> None:
+    from .io import plots
+
+    header = ["step", "rise_time_s", "overshoot_pct", "settling_time_s", "steady_state_error_deg"]
+    rows = [[r.step.name] + [doc[h] for h in header[1:]] for r, doc in results]
+    with open(out / "summary.csv", "w", newline="") as fh:
+        writer = csv.writer(fh)
+        writer.writerow(header)
+        writer.writerows(rows)
+    gains_txt = f"Kx = {gains_doc['kx']}, c = {gains_doc['c']}, Kd = {gains_doc['kd']}"
+    plots.save_table(
+        out / "summary.png", header,
+        [[rows[i][0]] + [_fmt(v, ".3g") for v in rows[i][1:]] for i in range(len(rows))],
+        f"{scenario} on {vehicle_name} ({gains_txt})",
+    )
+    plots.save_response_grid(
+        out / "responses.png",
+        [(plots.metrics_title(r.step.name, doc), r.trajectory.t, r.trajectory.q, r.step.q_d)
+         for r, doc in results],
+    )
+
+
+def cmd_vehicles(args, parser) -> int:
+    from .model.vehicle import load_vehicle, profile_names
+
+    for name in profile_names():
+        v = load_vehicle(name)
+        print(f"{name:28s} m = {v.m:g} kg, W = {v.W:.2f} N, B = {v.B:.2f} N")
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    sub = parser._subparsers._group_actions[0].choices[args.command]  # the subcommand's parser, for its errors
+    return args.func(args, sub)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,84 @@
+"""Thesis-style figures (figs. 4.1-4.6): quaternion components against time,
+with the setpoint dashed in the same colour."""
+
+from __future__ import annotations
+
+import math
+import textwrap
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")  # files only; no display needed
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+COMPONENTS = (r"$\eta$", r"$\epsilon_1$", r"$\epsilon_2$", r"$\epsilon_3$")
+COLOURS = ("tab:blue", "tab:orange", "tab:green", "tab:red")
+
+
+def metrics_title(name: str, metrics: dict) -> str:
+    """One-line title with the step metrics (values may be None)."""
+    fmt = lambda v, f: "n/a" if v is None else format(v, f)  # noqa: E731
+    sse = metrics.get("steady_state_error_deg")
+    unit = "deg"
+    if sse is None and "steady_state_error_m" in metrics:
+        sse, unit = metrics["steady_state_error_m"], "m"
+    return (
+        f"{name}: rise {fmt(metrics.get('rise_time_s'), '.2f')} s, "
+        f"overshoot {fmt(metrics.get('overshoot_pct'), '.1f')} %, "
+        f"settling {fmt(metrics.get('settling_time_s'), '.2f')} s, "
+        f"ss error {fmt(sse, '.2g')} {unit}"
+    )
+
+
+def quaternion_axes(ax, t, q, q_d, title: str = "") -> None:
+    """Draw q(t) solid and q_d dashed on ``ax``. ``q_d`` is (4,) or (K, 4)."""
+    q_d = np.broadcast_to(np.asarray(q_d, dtype=float), np.shape(q))
+    for i in range(4):
+        ax.plot(t, q[:, i], color=COLOURS[i], label=COMPONENTS[i])
+        ax.plot(t, q_d[:, i], color=COLOURS[i], linestyle="--", linewidth=1.0)
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel("quaternion")
+    ax.set_ylim(-1.05, 1.05)
+    ax.grid(True, alpha=0.3)
+    if title:
+        ax.set_title(title, fontsize=9)
+
+
+def save_quaternion_response(path: Path, t, q, q_d, title: str) -> None:
+    fig, ax = plt.subplots(figsize=(8, 4.5))
+    quaternion_axes(ax, t, q, q_d, title)
+    ax.legend(loc="lower right", ncol=4, fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def save_response_grid(path: Path, panels: list[tuple[str, np.ndarray, np.ndarray, np.ndarray]]) -> None:
+    """Several responses side by side; ``panels`` holds (title, t, q, q_d)."""
+    cols = min(4, len(panels))
+    rows = math.ceil(len(panels) / cols)
+    fig, axes = plt.subplots(rows, cols, figsize=(4.2 * cols, 3.4 * rows), squeeze=False)
+    for ax, (title, t, q, q_d) in zip(axes.flat, panels):
+        quaternion_axes(ax, t, q, q_d, "\n".join(textwrap.wrap(title, 42)))
+    for ax in list(axes.flat)[len(panels):]:
+        ax.axis("off")
+    axes.flat[0].legend(loc="lower left", ncol=2, fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def save_table(path: Path, header: list[str], rows: list[list[str]], title: str) -> None:
+    """A table rendered as an image (for READMEs and reports)."""
+    fig, ax = plt.subplots(figsize=(1.6 * len(header), 0.45 * (len(rows) + 2)))
+    ax.axis("off")
+    table = ax.table(cellText=rows, colLabels=header, loc="center", cellLoc="center")
+    table.auto_set_font_size(False)
+    table.set_fontsize(9)
+    table.scale(1.0, 1.3)
+    ax.set_title(title, fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path, dpi=130)
+    plt.close(fig)
