@@ -19,7 +19,7 @@ setup(
     license="BSD-3-Clause",
     python_requires=">=3.10",
     packages=find_packages(include=[PACKAGE, f"{PACKAGE}.*"]),
-    package_data={f"{PACKAGE}.model": ["profiles/*.yaml"]},
+    package_data={f"{PACKAGE}.model": ["profiles/*.yaml"], f"{PACKAGE}.core": ["pads/*.yaml"]},
     data_files=[
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
         (f"share/{PACKAGE}", ["package.xml"]),
@@ -35,7 +35,19 @@ setup(
     ],
     extras_require={
         "test": ["pytest>=7", "hypothesis>=6"],
+        # The ROS 2 Jazzy Python runtime from PyPI (real rclpy over Fast DDS).
+        # Under a sourced system ROS 2 these come from the ROS install instead.
+        "ros": [f"ros-jazzy-{name}" for name in (
+            "rclpy", "rmw-fastrtps-cpp", "geometry-msgs", "nav-msgs", "sensor-msgs",
+            "std-msgs", "std-srvs", "rosgraph-msgs",
+        )],
     },
     zip_safe=False,
-    entry_points={"console_scripts": [f"{PACKAGE} = {PACKAGE}.cli:main"]},
+    entry_points={
+        "console_scripts": [
+            f"{PACKAGE} = {PACKAGE}.cli:main",
+            # `ros2 run uuvctl controller` (installed to lib/uuvctl by setup.cfg)
+            f"controller = {PACKAGE}.ros.controller_node:main",
+        ]
+    },
 )

@@ -3,6 +3,7 @@
 ``uuvctl step``      simulate a step response (or a named scenario) and write
                      response.csv, metrics.json and response.png
 ``uuvctl vehicles``  list the shipped vehicle profiles
+``uuvctl controller [--ros-args ...]``  the ROS 2 controller node
 
 Bad arguments print a message and exit with code 2.
 """
@@ -81,6 +82,9 @@ def build_parser() -> argparse.ArgumentParser:
     step.add_argument("--scenario", choices=("table3.2",), help="run a named set of steps instead")
     step.add_argument("--out", type=Path, help="output directory [runs/step-<timestamp>]")
     step.set_defaults(func=cmd_step)
+
+    for verb, (_, text) in ROS_VERBS.items():
+        sub.add_parser(verb, help=f"run {text} [--ros-args ...]", add_help=False)
 
     veh = sub.add_parser("vehicles", help="list the shipped vehicle profiles")
     veh.set_defaults(func=cmd_vehicles)
@@ -230,7 +234,24 @@ def cmd_vehicles(args, parser) -> int:
     return 0
 
 
+#: Verbs that start ROS 2 nodes; their arguments go to rclpy (``--ros-args ...``).
+ROS_VERBS = {
+    "controller": ("uuvctl.ros.controller_node", "the controller node (DESIGN.md topics and parameters)"),
+}
+
+
 def main(argv: list[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if argv and argv[0] in ROS_VERBS:
+        import importlib
+
+        try:
+            module = importlib.import_module(ROS_VERBS[argv[0]][0])
+        except ImportError as exc:
+            print(f"uuvctl {argv[0]}: the ROS 2 runtime is not installed ({exc}); "
+                  "install it with: pip install -e '.[ros]'", file=sys.stderr)
+            return 1
+        return module.main([f"uuvctl {argv[0]}"] + argv[1:])
     parser = build_parser()
     args = parser.parse_args(argv)
     sub = parser._subparsers._group_actions[0].choices[args.command]  # the subcommand's parser, for its errors

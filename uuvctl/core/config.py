@@ -1,0 +1,204 @@
+"""The controller's parameters (DESIGN.md contract) and their validation.
+
+:data:`PARAMETERS` lists every parameter with its default and meaning; the
+ROS node declares exactly these. :func:`build_config` turns a complete set of
+values into an immutable :class:`ControllerConfig`, or raises
+:class:`ConfigError` naming the parameter, so a bad value never reaches the
+running controller.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import Any, Mapping
+
+import numpy as np
+
+from ..model.vehicle import ProfileError, Vehicle, load_vehicle
+from .control import Gains, Integrator, Limits, Mode, PDController
+from .operator import OperatorSettings
+from .teleop import JoyDecoder, PadError, PadMapping, load_pad
+
+# name: (default, description). None means "not set" (dynamic type).
+PARAMETERS: dict[str, tuple[Any, str]] = {
+    "vehicle": ("bluerov2_heavy", "vehicle profile name or YAML path (for g(q))"),
+    "weight": (None, "W [N], overrides the profile"),
+    "buoyancy": (None, "B [N], overrides the profile"),
+    "center_of_gravity": (None, "r_g [m] (3 values, body FRD), overrides the profile"),
+    "center_of_buoyancy": (None, "r_b [m] (3 values, body FRD), overrides the profile"),
+    "enable_controller": (False, "closed-loop control on; off = pure teleoperation"),
+    "linear_control_z": (False, "close the loop on depth"),
+    "linear_control_xy": (False, "close the loop on north/east"),
+    "setpoint_from_topic": (False, "take the setpoint from the `setpoint` topic"),
+    "gains.position": (0.0, "Kx [N/m], scalar or 3 values (world x, y, z)"),
+    "gains.attitude": (20.0, "c [N m], scalar or 3 values"),
+    "gains.damping": (5.0, "Kd, scalar or 6 values [N s/m, N m s/rad]"),
+    "enable_integrator": (False, "integral action on z (off: thesis 5.1.1)"),
+    "integrator.gain": (0.0, "Ki, scalar or 6 values"),
+    "integrator.limit": (10.0, "largest integral term per DOF [N, N m], scalar or 6 values"),
+    "teleop.scale_linear": (40.0, "force at full stick [N]"),
+    "teleop.scale_angular": (20.0, "torque at full stick [N m]"),
+    "teleop.deadzone": (0.05, "stick deadzone, fraction of full deflection"),
+    "teleop.mapping": ("xbox", "pad layout: xbox, dualshock4 or a YAML path"),
+    "frame_convention": ("ned", "ned (NED/FRD messages) or enu (REP-103 ENU/FLU)"),
+    "odometry_timeout": (0.5, "odometry older than this [s] is stale: closed loop off"),
+    "joy_timeout": (0.5, "joy older than this [s] counts as all sticks released"),
+    "limits.force": (0.0, "largest force norm [N]; 0 = no limit"),
+    "limits.torque": (0.0, "largest torque norm [N m]; 0 = no limit"),
+    "limits.per_axis": (None, "6 per-DOF limits [N, N m]; unset = none"),
+    "rate": (40.0, "timer rate [Hz] when no odometry arrives"),
+    "logging.enabled": (False, "record every tick (Table 3.1)"),
+    "logging.directory": ("uuvctl_logs", "where sessions are recorded"),
+}
+
+
+class ConfigError(ValueError):
+    def __init__(self, name: str, message: str):
+        self.name = name
+        super().__init__(f"{name}: {message}")
+
+
+@dataclasses.dataclass(frozen=True)
+class ControllerConfig:
+    values: Mapping[str, Any]
+    vehicle: Vehicle
+    gains: Gains
+    mode: Mode
+    operator: OperatorSettings
+    pad: PadMapping
+    deadzone: float
+    integrator: tuple[np.ndarray, np.ndarray] | None  # (Ki, limit)
+    frame_convention: str
+    odometry_timeout: float
+    joy_timeout: float
+    rate: float
+
+    def make_controller(self) -> PDController:
+        integ = Integrator(*self.integrator) if self.integrator is not None else None
+        return PDController(self.vehicle.g, self.gains, self.mode, self.operator.limits, integ)
+
+    def make_decoder(self) -> JoyDecoder:
+        return JoyDecoder(self.pad, self.deadzone)
+
+
+def _bool(values, name) -> bool:
+    v = values[name]
+    if not isinstance(v, bool):
+        raise ConfigError(name, f"must be true or false, got {v!r}")
+    return v
+
+
+def _float(values, name, lo=None, hi=None, lo_open=False) -> float:
+    v = values[name]
+    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+        raise ConfigError(name, f"must be a finite number, got {v!r}")
+    v = float(v)
+    if lo is not None and (v < lo or (lo_open and v == lo)):
+        raise ConfigError(name, f"must be {'>' if lo_open else '>='} {lo}, got {v}")
+    if hi is not None and v > hi:
+        raise ConfigError(name, f"must be <= {hi}, got {v}")
+    return v
+
+
+def _vector(values, name, n: int, allow_scalar=True, nonneg=True):
+    v = values[name]
+    if isinstance(v, (int, float)) and not isinstance(v, bool) and allow_scalar:
+        arr = np.full(n, float(v))
+    elif isinstance(v, (list, tuple, np.ndarray)) and len(v) == n and all(
+        isinstance(x, (int, float)) and not isinstance(x, bool) for x in v
+    ):
+        arr = np.array(v, dtype=float)
+    else:
+        want = f"a number or {n} numbers" if allow_scalar else f"{n} numbers"
+        raise ConfigError(name, f"must be {want}, got {v!r}")
+    if not np.all(np.isfinite(arr)):
+        raise ConfigError(name, "must be finite")
+    if nonneg and np.any(arr < 0):
+        raise ConfigError(name, "must be >= 0 (a negative gain destabilises the loop)")
+    return arr
+
+
+def build_config(values: Mapping[str, Any], vehicle_cache: dict | None = None) -> ControllerConfig:
+    """Validate a complete set of parameter values."""
+    missing = set(PARAMETERS) - set(values)
+    if missing:
+        raise ConfigError(sorted(missing)[0], "missing")
+    name = values["vehicle"]
+    if not isinstance(name, str) or not name:
+        raise ConfigError("vehicle", "must be a profile name or a YAML path")
+    try:
+        base = vehicle_cache[name] if vehicle_cache is not None and name in vehicle_cache else load_vehicle(name)
+    except ProfileError as exc:
+        raise ConfigError("vehicle", str(exc)) from None
+    if vehicle_cache is not None:
+        vehicle_cache[name] = base
+    overrides = {}
+    for key in ("weight", "buoyancy"):
+        if values[key] is not None:
+            overrides[key] = _float(values, key, 0.0, lo_open=True)
+    for key in ("center_of_gravity", "center_of_buoyancy"):
+        if values[key] is not None:
+            overrides[key] = _vector(values, key, 3, allow_scalar=False, nonneg=False).tolist()
+    try:
+        vehicle = base.with_overrides(**overrides) if overrides else base
+    except ProfileError as exc:
+        raise ConfigError(exc.field or "vehicle", str(exc)) from None
+
+    gains = Gains(
+        Kx=_vector(values, "gains.position", 3),
+        c=_vector(values, "gains.attitude", 3),
+        Kd=_vector(values, "gains.damping", 6),
+    )
+    mode = Mode(control_z=_bool(values, "linear_control_z"), control_xy=_bool(values, "linear_control_xy"))
+    force = _float(values, "limits.force", 0.0)
+    torque = _float(values, "limits.torque", 0.0)
+    per_axis = values["limits.per_axis"]
+    per_axis_arr = None
+    if per_axis is not None and len(per_axis) > 0:
+        per_axis_arr = _vector(values, "limits.per_axis", 6, allow_scalar=False)
+        if np.any(per_axis_arr <= 0):
+            raise ConfigError("limits.per_axis", "must be positive")
+    limits = Limits(force or None, torque or None, per_axis_arr)
+    settings = OperatorSettings(
+        enabled=_bool(values, "enable_controller"),
+        mode=mode,
+        setpoint_from_topic=_bool(values, "setpoint_from_topic"),
+        scale_linear=_float(values, "teleop.scale_linear", 0.0),
+        scale_angular=_float(values, "teleop.scale_angular", 0.0),
+        limits=limits,
+    )
+    try:
+        pad = load_pad(values["teleop.mapping"])
+    except PadError as exc:
+        raise ConfigError("teleop.mapping", str(exc)) from None
+    deadzone = _float(values, "teleop.deadzone", 0.0)
+    if deadzone >= 1.0:
+        raise ConfigError("teleop.deadzone", f"must be below 1, got {deadzone}")
+    integrator = None
+    if _bool(values, "enable_integrator"):
+        integrator = (_vector(values, "integrator.gain", 6), _vector(values, "integrator.limit", 6))
+    convention = values["frame_convention"]
+    if convention not in ("ned", "enu"):
+        raise ConfigError("frame_convention", f"must be 'ned' or 'enu', got {convention!r}")
+    _bool(values, "logging.enabled")
+    if not isinstance(values["logging.directory"], str) or not values["logging.directory"]:
+        raise ConfigError("logging.directory", "must be a path")
+    return ControllerConfig(
+        values=dict(values),
+        vehicle=vehicle,
+        gains=gains,
+        mode=mode,
+        operator=settings,
+        pad=pad,
+        deadzone=deadzone,
+        integrator=integrator,
+        frame_convention=convention,
+        odometry_timeout=_float(values, "odometry_timeout", 0.0, lo_open=True),
+        joy_timeout=_float(values, "joy_timeout", 0.0, lo_open=True),
+        rate=_float(values, "rate", 0.0, hi=10_000.0, lo_open=True),
+    )
+
+
+def defaults() -> dict:
+    return {name: default for name, (default, _) in PARAMETERS.items()}

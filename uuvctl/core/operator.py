@@ -1,0 +1,131 @@
+"""Operator logic of thesis 3.1.2-3.1.4 ("action as output"), without ROS.
+
+Each control tick takes the latest state estimate (or None when there is none
+or it is stale), the joystick action and button edges, and returns the wrench:
+
+* A DOF whose stick is moved is overridden: tau_i = action_i * scale. The
+  controller keeps the other DOFs.
+* While a stick is moved, and on the tick it is released, the setpoint of
+  that DOF follows the vehicle, so the vehicle holds the pose it had at
+  release. Linear DOFs are compared in the world frame: the stick vector is
+  rotated by R(q) and each world axis with a component is captured (the
+  thesis' rule). Attitude DOFs are captured per ZYX Euler angle.
+* Enabling the controller, or fresh state after a stale period, takes the
+  current pose as setpoint (bumpless).
+* A resets the attitude setpoint to [1, 0, 0, 0]; B toggles a logging
+  interval. Both act on the press edge.
+* With ``setpoint_from_topic`` releases do not move the setpoint; the latest
+  ``setpoint`` message does.
+* Without state, or with the controller disabled, the closed-loop DOFs get
+  zero and the joystick still works (pure teleoperation).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from . import quaternion as quat
+from .control import Mode, PDController, Limits, saturate
+
+#: A world axis counts as commanded when the rotated stick has more than this.
+WORLD_AXIS_EPS = 1e-6
+
+
+@dataclasses.dataclass(frozen=True)
+class OperatorSettings:
+    enabled: bool = False
+    mode: Mode = Mode()
+    setpoint_from_topic: bool = False
+    scale_linear: float = 40.0  # N at full stick
+    scale_angular: float = 20.0  # N m at full stick
+    limits: Limits = Limits()
+
+
+@dataclasses.dataclass
+class TickResult:
+    tau: np.ndarray  # body wrench, NED/FRD
+    z: np.ndarray  # error vector (zeros when the loop is open)
+    override: np.ndarray  # bool per DOF: the joystick has it
+    x_d: np.ndarray | None
+    q_d: np.ndarray | None
+    closed_loop: bool  # the PD law contributed
+    events: set  # "reset_attitude", "toggle_logging", "captured", "resumed"
+
+
+class Operator:
+    """Holds the setpoint and the stick history between ticks."""
+
+    def __init__(self):
+        self.x_d: np.ndarray | None = None
+        self.q_d: np.ndarray | None = None
+        self._was_closed = False
+        self._world_moved = np.zeros(3, dtype=bool)
+        self._angular_moved = np.zeros(3, dtype=bool)
+        self._topic_seq = -1
+
+    def _capture_all(self, x, q) -> None:
+        self.x_d, self.q_d = np.array(x, dtype=float), np.array(q, dtype=float)
+
+    def tick(
+        self,
+        settings: OperatorSettings,
+        controller: PDController,
+        state,  # (x, q, nu) or None
+        action: np.ndarray,
+        edges: set = frozenset(),
+        topic_setpoint=None,  # (seq, x_d, q_d) or None
+        dt: float = 0.0,
+    ) -> TickResult:
+        action = np.asarray(action, dtype=float)
+        override = np.abs(action) > 0.0
+        scale = np.array([settings.scale_linear] * 3 + [settings.scale_angular] * 3)
+        tau_joy = action * scale
+        events = set()
+        if "log_interval" in edges:
+            events.add("toggle_logging")
+
+        if not settings.enabled or state is None:
+            # Pure teleoperation, or no usable state: open loop.
+            if self._was_closed and settings.enabled:
+                events.add("stale")
+            self._was_closed = False
+            tau, _ = saturate(tau_joy, settings.limits)
+            return TickResult(tau, np.zeros(6), override, self.x_d, self.q_d, False, events)
+
+        x, q, nu = state
+        if not self._was_closed or self.x_d is None:
+            self._capture_all(x, q)  # bumpless: enable, or state is back
+            controller.reset()
+            events.add("resumed")
+        self._was_closed = True
+
+        if settings.setpoint_from_topic:
+            if topic_setpoint is not None and topic_setpoint[0] != self._topic_seq:
+                self._topic_seq = topic_setpoint[0]
+                self.x_d, self.q_d = np.array(topic_setpoint[1]), np.array(topic_setpoint[2])
+        else:
+            world_moved = np.abs(quat.R(q) @ action[:3]) > WORLD_AXIS_EPS
+            follow = world_moved | self._world_moved  # moving, or released this tick
+            if np.any(follow):
+                self.x_d = np.where(follow, x, self.x_d)
+            angular_moved = override[3:]
+            follow_ang = angular_moved | self._angular_moved
+            if np.any(follow_ang):
+                e_d, e = quat.to_euler(self.q_d), quat.to_euler(q)
+                self.q_d = quat.from_euler(*np.where(follow_ang, e, e_d))
+            released = (self._world_moved & ~world_moved).any() or (self._angular_moved & ~angular_moved).any()
+            if released:
+                controller.reset()  # no wound-up integral after a release (thesis 5.1.1)
+                events.add("captured")
+            self._world_moved, self._angular_moved = world_moved, angular_moved
+
+        if "reset_attitude" in edges:
+            self.q_d = np.array([1.0, 0.0, 0.0, 0.0])
+            events.add("reset_attitude")
+
+        out = controller.compute(x, q, nu, self.x_d, self.q_d, dt)
+        tau = np.where(override, tau_joy, out.tau)
+        tau, _ = saturate(tau, settings.limits)
+        return TickResult(tau, out.z, override, self.x_d, self.q_d, True, events)

@@ -1,0 +1,56 @@
+"""Plausibility checks for incoming state, setpoints and joystick input.
+
+Bad input is rejected with a reason (:class:`InputError`); the caller keeps
+the last good value. A quaternion with norm in [0.5, 2] is normalised; outside
+that range it is treated as garbage rather than guessed at.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+MAX_POSITION = 10_000.0  # m: 10 km from the origin
+MAX_SPEED = 20.0  # m/s
+MAX_ANGULAR_RATE = 20.0  # rad/s (about 3 turns a second)
+QUAT_NORM_RANGE = (0.5, 2.0)
+
+
+class InputError(ValueError):
+    pass
+
+
+def _finite(name: str, v) -> np.ndarray:
+    arr = np.asarray(v, dtype=float)
+    if not np.all(np.isfinite(arr)):
+        raise InputError(f"{name} has NaN or infinite values")
+    return arr
+
+
+def check_quaternion(q) -> np.ndarray:
+    q = _finite("orientation", q)
+    n = float(np.linalg.norm(q))
+    lo, hi = QUAT_NORM_RANGE
+    if not lo <= n <= hi:
+        raise InputError(f"orientation quaternion has norm {n:.3g}, outside [{lo}, {hi}]")
+    return q / n
+
+
+def check_position(x) -> np.ndarray:
+    x = _finite("position", x)
+    if np.linalg.norm(x) > MAX_POSITION:
+        raise InputError(f"position {np.linalg.norm(x):.3g} m from the origin is beyond {MAX_POSITION:g} m")
+    return x
+
+
+def check_pose(x, q) -> tuple[np.ndarray, np.ndarray]:
+    return check_position(x), check_quaternion(q)
+
+
+def check_state(x, q, nu) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    x, q = check_pose(x, q)
+    nu = _finite("twist", nu)
+    if np.linalg.norm(nu[:3]) > MAX_SPEED:
+        raise InputError(f"speed {np.linalg.norm(nu[:3]):.3g} m/s is beyond {MAX_SPEED:g} m/s")
+    if np.linalg.norm(nu[3:]) > MAX_ANGULAR_RATE:
+        raise InputError(f"angular rate {np.linalg.norm(nu[3:]):.3g} rad/s is beyond {MAX_ANGULAR_RATE:g} rad/s")
+    return x, q, nu

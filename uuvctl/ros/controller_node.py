@@ -1,0 +1,248 @@
+"""The ROS 2 node ``controller``: message handling around the core.
+
+Subscribes ``odometry`` (nav_msgs/Odometry), ``joy`` (sensor_msgs/Joy) and
+``setpoint`` (geometry_msgs/Pose); publishes ``desired_wrench``
+(geometry_msgs/Wrench) on every odometry message, and from a timer at ``rate``
+Hz while no odometry arrives. Status for pilots and GUIs:
+``controller/setpoint`` (PoseStamped), ``controller/error`` (z, Float64MultiArray)
+and ``controller/status`` (JSON in std_msgs/String).
+
+All control math is in :mod:`uuvctl.core`; this module converts, validates
+and publishes. Parameters are checked as a whole set in the set-parameters
+callback and swapped in atomically; the single-threaded executor runs that
+callback between ticks, never inside one.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+import time
+
+import numpy as np
+import rclpy
+import rclpy.executors
+from geometry_msgs.msg import Pose, PoseStamped, Wrench
+from nav_msgs.msg import Odometry
+from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+from rclpy.node import Node
+from rclpy.qos import QoSProfile, qos_profile_sensor_data
+from sensor_msgs.msg import Joy
+from std_msgs.msg import Float64MultiArray, String
+
+from ..core.config import PARAMETERS, ConfigError, ControllerConfig, build_config
+from ..core.operator import Operator
+from ..core.teleop import DOF_NAMES
+from ..core.validate import InputError
+from . import convert
+
+STATUS_PERIOD = 0.5  # s between status messages when nothing changes
+WARN_PERIOD = 2.0  # s between repeats of one throttled warning
+
+
+class ControllerNode(Node):
+    def __init__(self, **kwargs):
+        super().__init__("controller", **kwargs)
+        for name, (default, doc) in PARAMETERS.items():
+            # Dynamic typing: a YAML "20" is as good as "20.0"; build_config checks types.
+            self.declare_parameter(name, default, ParameterDescriptor(description=doc, dynamic_typing=True))
+        self._vehicles: dict = {}
+        values = {name: self.get_parameter(name).value for name in PARAMETERS}
+        self.config: ControllerConfig = build_config(values, self._vehicles)  # raises ConfigError
+        self.controller = self.config.make_controller()
+        self.decoder = self.config.make_decoder()
+        self.operator = Operator()
+
+        self._state = None
+        self._state_time = None  # receipt time (node clock, s)
+        self._last_stamp = 0
+        self._frame_id = "world"
+        self._action = np.zeros(6)
+        self._joy_axes: list[float] = []
+        self._joy_time = None
+        self._edges: set = set()
+        self._topic_setpoint = None  # (seq, x_d, q_d)
+        self._last_tick = None
+        self._logging_interval = False
+        self._last_status = None
+        self._last_status_time = 0.0
+        self._warned: dict[str, float] = {}
+        self._reported_once: set[str] = set()
+
+        qos = QoSProfile(depth=10)
+        self.pub_wrench = self.create_publisher(Wrench, "desired_wrench", qos)
+        self.pub_setpoint = self.create_publisher(PoseStamped, "controller/setpoint", qos)
+        self.pub_error = self.create_publisher(Float64MultiArray, "controller/error", qos)
+        self.pub_status = self.create_publisher(String, "controller/status", qos)
+        self.create_subscription(Odometry, "odometry", self._on_odometry, qos)
+        self.create_subscription(Joy, "joy", self._on_joy, qos_profile_sensor_data)
+        self.create_subscription(Pose, "setpoint", self._on_setpoint, qos)
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+        self.timer = self.create_timer(1.0 / self.config.rate, self._on_timer)
+        self.get_logger().info(
+            f"controller ready: vehicle {self.config.vehicle.name}, "
+            f"{'enabled' if self.config.operator.enabled else 'pure teleoperation'}, "
+            f"frames {self.config.frame_convention}, pad {self.config.pad.name}"
+        )
+
+    # -- helpers ----------------------------------------------------------------
+    def _now(self) -> float:
+        return self.get_clock().now().nanoseconds * 1e-9
+
+    def _warn(self, key: str, message: str) -> None:
+        """A warning at most every WARN_PERIOD seconds per key."""
+        now = time.monotonic()
+        if now - self._warned.get(key, -1e9) >= WARN_PERIOD:
+            self._warned[key] = now
+            self.get_logger().warning(message)
+
+    def _report_once(self, key: str, message: str) -> None:
+        if key not in self._reported_once:
+            self._reported_once.add(key)
+            self.get_logger().error(message)
+
+    # -- parameters -------------------------------------------------------------
+    def _on_set_parameters(self, params) -> SetParametersResult:
+        values = dict(self.config.values)
+        for p in params:
+            if p.name in PARAMETERS:
+                values[p.name] = p.value
+        try:
+            config = build_config(values, self._vehicles)
+        except (ConfigError, ValueError) as exc:
+            return SetParametersResult(successful=False, reason=str(exc))
+        self._apply(config)
+        return SetParametersResult(successful=True)
+
+    def _apply(self, config: ControllerConfig) -> None:
+        old = self.config
+        self.config = config
+        self.controller = config.make_controller()
+        if (config.pad, config.deadzone) != (old.pad, old.deadzone):
+            self.decoder = config.make_decoder()
+        if config.rate != old.rate:
+            self.timer.cancel()
+            self.destroy_timer(self.timer)
+            self.timer = self.create_timer(1.0 / config.rate, self._on_timer)
+
+    # -- inputs -----------------------------------------------------------------
+    def _on_odometry(self, msg: Odometry) -> None:
+        stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+        if stamp != 0 and stamp < self._last_stamp:
+            self._warn("odom-order", "dropped odometry older than the last accepted one")
+            return
+        try:
+            state = convert.odometry_to_state(msg, self.config.frame_convention)
+        except InputError as exc:
+            self._warn("odom-bad", f"rejected odometry: {exc}; keeping the last good state")
+            self.tick()
+            return
+        if stamp != 0:
+            self._last_stamp = stamp
+        if msg.header.frame_id:
+            self._frame_id = msg.header.frame_id
+        self._state, self._state_time = state, self._now()
+        self.tick()
+
+    def _on_joy(self, msg: Joy) -> None:
+        try:
+            action = self.decoder.action(msg.axes, msg.buttons)
+        except ValueError as exc:
+            self._report_once(f"joy:{len(msg.axes)}:{len(msg.buttons)}:{exc}", f"ignoring Joy message: {exc}")
+            return
+        self._action = action
+        self._joy_axes = [float(a) for a in msg.axes]
+        self._joy_time = self._now()
+        self._edges |= self.decoder.edges(msg.buttons)
+
+    def _on_setpoint(self, msg: Pose) -> None:
+        try:
+            x_d, q_d = convert.pose_to_setpoint(msg, self.config.frame_convention)
+        except InputError as exc:
+            self._warn("setpoint-bad", f"rejected setpoint: {exc}; keeping the last good one")
+            return
+        seq = self._topic_setpoint[0] + 1 if self._topic_setpoint else 0
+        self._topic_setpoint = (seq, x_d, q_d)
+
+    def _on_timer(self) -> None:
+        now = self._now()
+        if self._last_tick is None or now - self._last_tick >= 0.9 / self.config.rate:
+            self.tick()
+
+    # -- the control tick ---------------------------------------------------------
+    def tick(self) -> None:
+        cfg = self.config
+        now = self._now()
+        state_fresh = self._state is not None and now - self._state_time <= cfg.odometry_timeout
+        joy_fresh = self._joy_time is not None and now - self._joy_time <= cfg.joy_timeout
+        if not joy_fresh and self._joy_time is not None:
+            self.decoder.release_all()  # dead-man: a silent pad is a released pad
+        action = self._action if joy_fresh else np.zeros(6)
+        edges, self._edges = self._edges, set()
+        dt = 0.0 if self._last_tick is None else max(0.0, now - self._last_tick)
+        self._last_tick = now
+        res = self.operator.tick(
+            cfg.operator, self.controller, self._state if state_fresh else None, action, edges,
+            self._topic_setpoint, dt,
+        )
+        self.pub_wrench.publish(convert.tau_to_wrench(res.tau, cfg.frame_convention))
+
+        if "stale" in res.events:
+            self.get_logger().warning(
+                f"odometry stale (> {cfg.odometry_timeout} s): closed loop off, joystick only")
+        if "resumed" in res.events and self._last_status is not None:
+            self.get_logger().info("closed loop on: holding the current pose")
+        if "toggle_logging" in res.events:
+            self._logging_interval = not self._logging_interval
+        stamp = self.get_clock().now().to_msg()
+        if res.x_d is not None:
+            self.pub_setpoint.publish(convert.pose_stamped(stamp, self._frame_id, res.x_d, res.q_d, cfg.frame_convention))
+        self.pub_error.publish(Float64MultiArray(data=[float(v) for v in res.z]))
+        self._publish_status(res, state_fresh, joy_fresh, now)
+
+    def _publish_status(self, res, state_fresh: bool, joy_fresh: bool, now: float) -> None:
+        cfg = self.config
+        status = {
+            "mode": cfg.mode.name if cfg.operator.enabled else "teleoperation",
+            "enabled": cfg.operator.enabled,
+            "closed_loop": res.closed_loop,
+            "setpoint_from_topic": cfg.operator.setpoint_from_topic,
+            "state_fresh": state_fresh,
+            "joy_fresh": joy_fresh,
+            "override": [n for n, o in zip(DOF_NAMES, res.override) if o],
+            "logging_interval": self._logging_interval,
+            "frame_convention": cfg.frame_convention,
+        }
+        if res.x_d is not None:
+            status["setpoint"] = {"position": [round(float(v), 4) for v in res.x_d],
+                                  "orientation_wxyz": [round(float(v), 5) for v in res.q_d]}
+        changed = {k: v for k, v in status.items() if k != "setpoint"} != (
+            {k: v for k, v in self._last_status.items() if k != "setpoint"} if self._last_status else None)
+        if changed or res.events or now - self._last_status_time >= STATUS_PERIOD:
+            status["events"] = sorted(res.events)
+            self.pub_status.publish(String(data=json.dumps(status)))
+            self._last_status, self._last_status_time = status, now
+
+
+def main(args: list[str] | None = None) -> int:
+    """Entry point for ``uuvctl controller`` and ``ros2 run uuvctl controller``."""
+    rclpy.init(args=args if args is not None else sys.argv)
+    try:
+        try:
+            node = ControllerNode()
+        except ConfigError as exc:
+            print(f"controller: invalid parameter {exc}", file=sys.stderr)
+            return 2
+        try:
+            rclpy.spin(node)
+        except (KeyboardInterrupt, rclpy.executors.ExternalShutdownException):
+            pass
+        node.destroy_node()
+    finally:
+        if rclpy.ok():
+            rclpy.shutdown()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,67 @@
+"""ROS message <-> core conversions, the only place frames are switched.
+
+Quaternion fields map ``x, y, z, w`` -> ``e1, e2, e3, eta``. With the ``enu``
+convention, incoming poses are ENU/FLU and twists FLU; they are converted to
+NED/FRD here, and outgoing wrenches and poses back.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from geometry_msgs.msg import Pose, PoseStamped, Wrench
+
+from ..core import frames
+from ..core.validate import check_pose, check_state
+
+
+def _pose_arrays(pose) -> tuple[np.ndarray, np.ndarray]:
+    p, o = pose.position, pose.orientation
+    return np.array([p.x, p.y, p.z]), np.array([o.w, o.x, o.y, o.z])
+
+
+def odometry_to_state(msg, convention: str):
+    """(x, q, nu) in NED/FRD from nav_msgs/Odometry; raises InputError."""
+    x, q = _pose_arrays(msg.pose.pose)
+    t = msg.twist.twist
+    nu = np.array([t.linear.x, t.linear.y, t.linear.z, t.angular.x, t.angular.y, t.angular.z])
+    x, q, nu = check_state(x, q, nu)
+    if convention == "enu":
+        x, q = frames.pose_enu_to_ned(x, q)
+        nu = frames.twist_flu_to_frd(nu)
+    return x, q, nu
+
+
+def pose_to_setpoint(msg: Pose, convention: str):
+    x, q = check_pose(*_pose_arrays(msg))
+    if convention == "enu":
+        x, q = frames.pose_enu_to_ned(x, q)
+    return x, q
+
+
+def fill_pose(pose, x, q, convention: str):
+    if convention == "enu":
+        x, q = frames.pose_ned_to_enu(x, q)
+    pose.position.x, pose.position.y, pose.position.z = (float(v) for v in x)
+    pose.orientation.w, pose.orientation.x, pose.orientation.y, pose.orientation.z = (float(v) for v in q)
+    return pose
+
+
+def tau_to_wrench(tau, convention: str) -> Wrench:
+    if convention == "enu":
+        tau = frames.wrench_frd_to_flu(tau)
+    w = Wrench()
+    w.force.x, w.force.y, w.force.z, w.torque.x, w.torque.y, w.torque.z = (float(v) for v in tau)
+    return w
+
+
+def wrench_to_tau(msg: Wrench, convention: str) -> np.ndarray:
+    tau = np.array([msg.force.x, msg.force.y, msg.force.z, msg.torque.x, msg.torque.y, msg.torque.z])
+    return frames.wrench_flu_to_frd(tau) if convention == "enu" else tau
+
+
+def pose_stamped(stamp, frame_id: str, x, q, convention: str) -> PoseStamped:
+    msg = PoseStamped()
+    msg.header.stamp = stamp
+    msg.header.frame_id = frame_id
+    fill_pose(msg.pose, x, q, convention)
+    return msg
