@@ -4,8 +4,6 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from scipy.linalg import block_diag
-from scipy.spatial.transform import Rotation
 
 from uuvctl.core import quaternion as quat
 from uuvctl.core.control import (
@@ -13,24 +11,12 @@ from uuvctl.core.control import (
 )
 from uuvctl.model.vehicle import load_vehicle
 
+from reference import reference_tau
+
 ROV = load_vehicle("bluerov2_heavy")
 f = st.floats(-5, 5, allow_nan=False)
 vec = lambda n: st.tuples(*(f,) * n).map(np.array)  # noqa: E731
 quats = vec(4).filter(lambda v: np.linalg.norm(v) > 0.1).map(lambda v: v / np.linalg.norm(v))
-
-
-def reference_tau(x, q, nu, x_d, q_d, Kx, c, Kd, mode):
-    """Eq. 2.11 with explicit matrices; rotations and the error quaternion via
-    scipy (scalar-last), masks as written in thesis 3.1.3."""
-    r, r_d = (Rotation.from_quat([v[1], v[2], v[3], v[0]]) for v in (q, q_d))
-    e = (r_d.inv() * r).as_quat()  # q~ = conj(q_d) q, [x, y, z, w]
-    eps, eta = e[:3], e[3]
-    s = 1.0 if eta >= 0 else -1.0
-    keep = np.array([mode.control_xy, mode.control_xy, mode.control_z], dtype=float)
-    z = np.concatenate([keep * (x - x_d), s * eps])
-    nu_l = np.concatenate([keep * nu[:3], nu[3:]])
-    Kp = block_diag(r.as_matrix().T @ np.diag(Kx), np.diag(c))
-    return -np.diag(Kd) @ nu_l - Kp @ z + ROV.g(q), z
 
 
 @settings(max_examples=60)
@@ -42,7 +28,7 @@ def test_pd_law_matches_the_matrix_form(x, q, nu, x_d, q_d, mode, per_axis):
     else:
         Kx, c, Kd = np.full(3, 4.0), np.full(3, 20.0), np.full(6, 5.0)
     tau, z = pd_law(x, q, nu, x_d, q_d, Gains(Kx, c, Kd), ROV.g(q), mode)
-    tau_ref, z_ref = reference_tau(x, q, nu, x_d, q_d, Kx, c, Kd, mode)
+    tau_ref, z_ref = reference_tau(x, q, nu, x_d, q_d, Kx, c, Kd, ROV.g(q), mode.control_xy, mode.control_z)
     np.testing.assert_allclose(z, z_ref, atol=1e-9)
     np.testing.assert_allclose(tau, tau_ref, atol=1e-8)
 

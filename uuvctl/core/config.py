@@ -9,6 +9,7 @@ running controller.
 
 from __future__ import annotations
 
+import array
 import dataclasses
 import math
 from typing import Any, Mapping
@@ -105,8 +106,8 @@ def _vector(values, name, n: int, allow_scalar=True, nonneg=True):
     v = values[name]
     if isinstance(v, (int, float)) and not isinstance(v, bool) and allow_scalar:
         arr = np.full(n, float(v))
-    elif isinstance(v, (list, tuple, np.ndarray)) and len(v) == n and all(
-        isinstance(x, (int, float)) and not isinstance(x, bool) for x in v
+    elif isinstance(v, (list, tuple, np.ndarray, array.array)) and len(v) == n and all(
+        isinstance(x, (int, float, np.floating, np.integer)) and not isinstance(x, bool) for x in v
     ):
         arr = np.array(v, dtype=float)
     else:

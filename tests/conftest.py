@@ -1,0 +1,50 @@
+"""Test-run isolation for the ROS 2 tests: every run gets its own DDS domain
+and discovery stays on this host, so parallel runs never see each other."""
+
+import os
+import random
+
+if "UUVCTL_TEST_DOMAIN_ID" in os.environ:
+    os.environ["ROS_DOMAIN_ID"] = os.environ["UUVCTL_TEST_DOMAIN_ID"]
+else:
+    os.environ["ROS_DOMAIN_ID"] = str(random.Random(os.getpid() ^ int.from_bytes(os.urandom(4), "little")).randint(1, 100))
+os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+os.environ.pop("ROS_LOCALHOST_ONLY", None)
+os.environ.setdefault("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp")
+
+
+import pytest  # noqa: E402
+
+
+@pytest.fixture(scope="session")
+def ros_node():
+    """One rclpy context and test node for the whole run."""
+    import rclpy
+
+    rclpy.init()
+    node = rclpy.create_node("uuvctl_test_harness")
+    yield node
+    node.destroy_node()
+    rclpy.shutdown()
+
+
+@pytest.fixture
+def controller(ros_node, tmp_path):
+    """Factory: start a controller node process in a fresh namespace and
+    return (process, harness). Stopped at the end of the test."""
+    from ros_harness import Harness, NodeProcess, unique_ns
+
+    started = []
+
+    def start(params=None, extra=(), ns=None, odometry_topic=None, wait=True):
+        ns = ns or unique_ns()
+        proc = NodeProcess("controller", tmp_path, ns, params, extra)
+        started.append(proc)
+        h = Harness(ros_node, ns, odometry_topic)
+        if wait:
+            h.wait_ready(proc)
+        return proc, h
+
+    yield start
+    for proc in started:
+        proc.stop()

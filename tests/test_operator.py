@@ -1,0 +1,144 @@
+"""Operator logic and joystick decoding, without ROS."""
+
+import numpy as np
+import pytest
+
+from uuvctl.core import quaternion as quat
+from uuvctl.core.config import ConfigError, build_config, defaults
+from uuvctl.core.control import FULL, Gains, PDController
+from uuvctl.core.operator import Operator, OperatorSettings
+from uuvctl.core.teleop import JoyDecoder, PadError, apply_deadzone, load_pad, pad_from_dict, pad_names
+from uuvctl.model.vehicle import load_vehicle
+
+ROV = load_vehicle("bluerov2_heavy")
+
+
+def xbox_axes(**kw):
+    axes = [0.0] * 8
+    names = {"lx": 0, "ly": 1, "lt": 2, "rx": 3, "ry": 4, "rt": 5}
+    for k, v in kw.items():
+        axes[names[k]] = v
+    return axes
+
+
+def test_shipped_pads_load_and_agree_on_functions():
+    assert {"xbox", "dualshock4"} <= set(pad_names())
+    for name in pad_names():
+        pad = load_pad(name)
+        assert set(pad.buttons) == {"reset_attitude", "log_interval", "arm"}
+        assert pad.n_axes == 6
+
+
+def test_xbox_layout_of_fig_3_2():
+    dec = JoyDecoder(load_pad("xbox"), deadzone=0.0)
+    buttons = [0] * 11
+    # left stick up = surge forward; left stick left (+1) = sway to port (-Y)
+    np.testing.assert_allclose(dec.action(xbox_axes(ly=1.0, lx=1.0), buttons), [1, -1, 0, 0, 0, 0])
+    # RT pressed (-1) with LT released (+1): dive at full; RB = roll +1
+    b = list(buttons)
+    b[5] = 1
+    np.testing.assert_allclose(dec.action(xbox_axes(lt=1.0, rt=-1.0), b), [0, 0, 1, 1, 0, 0])
+    # right stick up = pitch up; right stick right (-1) = yaw right (+)
+    np.testing.assert_allclose(dec.action(xbox_axes(ry=1.0, rx=-1.0), buttons), [0, 0, 0, 0, 1, 1])
+
+
+def test_untouched_trigger_is_released_not_half_pressed():
+    """The joy driver reports 0.0 for a trigger never touched; after RT alone
+    has been used, LT's 0.0 must not read as half a heave command."""
+    dec = JoyDecoder(load_pad("xbox"), deadzone=0.0)
+    b = [0] * 11
+    np.testing.assert_allclose(dec.action(xbox_axes(), b), 0.0)
+    np.testing.assert_allclose(dec.action(xbox_axes(rt=-1.0), b)[2], 1.0)
+    np.testing.assert_allclose(dec.action(xbox_axes(rt=1.0), b)[2], 0.0)  # RT released, LT untouched
+
+
+def test_deadzone_is_continuous_and_reaches_full_scale():
+    v = np.array([-1.0, -0.5, -0.05, 0.0, 0.04, 0.05, 0.5, 1.0])
+    out = apply_deadzone(v, 0.05)
+    np.testing.assert_allclose(out[[2, 3, 4, 5]], 0.0)
+    np.testing.assert_allclose(out[[0, 7]], [-1.0, 1.0])
+    np.testing.assert_allclose(out[6], (0.5 - 0.05) / 0.95)
+
+
+def test_joy_checks_and_button_edges():
+    dec = JoyDecoder(load_pad("xbox"))
+    with pytest.raises(ValueError, match="axes"):
+        dec.action([0.0, 0.0], [0] * 11)
+    with pytest.raises(ValueError):
+        dec.action(xbox_axes(lx=float("nan")), [0] * 11)
+    assert dec.edges([1] + [0] * 10) == {"reset_attitude"}
+    assert dec.edges([1] + [0] * 10) == set()  # held
+    start_back = [0] * 11
+    start_back[6] = start_back[7] = 1
+    assert dec.edges(start_back) == {"arm"}
+
+
+@pytest.mark.parametrize("data", [{}, {"dofs": {"surge": [{"axis": -1}]}}, {"dofs": {"warp": []}},
+                                  {"dofs": {"surge": [{"axis": 1, "button": 2}]}},
+                                  {"dofs": {}, "buttons": {"self_destruct": 3}}])
+def test_bad_pad_layouts_are_refused(data):
+    with pytest.raises(PadError):
+        pad_from_dict(data)
+
+
+def make(mode=FULL, topic=False, enabled=True):
+    settings = OperatorSettings(enabled=enabled, mode=mode, setpoint_from_topic=topic)
+    return settings, PDController(ROV.g, Gains(Kx=10.0, c=20.0, Kd=5.0), mode)
+
+
+def test_linear_capture_is_checked_in_the_world_frame():
+    """Yawed 90 deg, a surge stick moves the vehicle east: the east setpoint
+    follows and is captured at release, north stays held."""
+    settings, ctl = make()
+    op = Operator()
+    q = quat.from_euler(0, 0, np.pi / 2)
+    op.tick(settings, ctl, (np.zeros(3), q, np.zeros(6)), np.zeros(6))
+    surge = np.array([1.0, 0, 0, 0, 0, 0])
+    res = op.tick(settings, ctl, (np.array([0.2, 3.0, 0.0]), q, np.zeros(6)), surge)
+    assert res.override[0] and not res.override[1]
+    np.testing.assert_allclose(res.x_d, [0.0, 3.0, 0.0])  # east follows, north held
+    res = op.tick(settings, ctl, (np.array([0.2, 3.5, 0.0]), q, np.zeros(6)), np.zeros(6))
+    assert "captured" in res.events
+    np.testing.assert_allclose(res.x_d, [0.0, 3.5, 0.0])
+    res = op.tick(settings, ctl, (np.array([0.2, 3.9, 0.0]), q, np.zeros(6)), np.zeros(6))
+    np.testing.assert_allclose(res.x_d, [0.0, 3.5, 0.0])  # held after release
+
+
+def test_topic_mode_release_does_not_move_the_setpoint():
+    settings, ctl = make(topic=True)
+    op = Operator()
+    sp = (0, np.array([5.0, 0, 1.0]), quat.from_euler(0, 0, 1.0))
+    op.tick(settings, ctl, (np.zeros(3), [1, 0, 0, 0], np.zeros(6)), np.zeros(6), topic_setpoint=sp)
+    op.tick(settings, ctl, (np.array([1.0, 0, 0]), [1, 0, 0, 0], np.zeros(6)), np.array([1.0, 0, 0, 0, 0, 1.0]),
+            topic_setpoint=sp)
+    res = op.tick(settings, ctl, (np.array([2.0, 0, 0]), [1, 0, 0, 0], np.zeros(6)), np.zeros(6), topic_setpoint=sp)
+    np.testing.assert_allclose(res.x_d, sp[1])
+    np.testing.assert_allclose(res.q_d, sp[2])
+
+
+def test_no_state_means_teleoperation_and_resume_is_bumpless():
+    settings, ctl = make()
+    op = Operator()
+    x, q, nu = np.array([1.0, 2, 3]), quat.from_euler(0.1, 0, 0.5), np.array([0.1, 0, 0, 0, 0, 0.2])
+    op.tick(settings, ctl, (x, q, nu), np.zeros(6))
+    res = op.tick(settings, ctl, None, np.array([0, 0, 0, 0, 0, 0.5]))
+    np.testing.assert_allclose(res.tau, [0, 0, 0, 0, 0, 10.0])
+    assert "stale" in res.events and not res.closed_loop
+    x2 = np.array([4.0, 4, 4])
+    res = op.tick(settings, ctl, (x2, q, nu), np.zeros(6))
+    assert "resumed" in res.events
+    np.testing.assert_allclose(res.tau, -5.0 * nu + ROV.g(q))  # z = 0 at the new pose
+    np.testing.assert_allclose(res.x_d, x2)
+
+
+def test_config_defaults_are_valid_and_errors_name_the_parameter():
+    cfg = build_config(defaults())
+    assert cfg.operator.enabled is False and cfg.frame_convention == "ned"
+    np.testing.assert_allclose(cfg.gains.c, 20.0)
+    for name, value in (("gains.position", -1.0), ("rate", 0.0), ("teleop.mapping", "n64"),
+                        ("limits.per_axis", [1.0, 2.0]), ("weight", "heavy"), ("odometry_timeout", float("nan")),
+                        ("enable_controller", "yes"), ("teleop.deadzone", 1.0)):
+        values = dict(defaults(), **{name: value})
+        with pytest.raises(ConfigError) as info:
+            build_config(values)
+        assert info.value.name == name
