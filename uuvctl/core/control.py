@@ -11,6 +11,7 @@ masks of thesis 3.1.3; its only state is the integrator.
 from __future__ import annotations
 
 import dataclasses
+import functools
 from typing import Callable
 
 import numpy as np
@@ -29,10 +30,15 @@ class Mode:
     control_z: bool = False
     control_xy: bool = False
 
-    @property
+    @functools.cached_property
     def linear_mask(self) -> np.ndarray:
         """1.0 for each closed-loop linear DOF (x, y, z)."""
         return np.array([self.control_xy, self.control_xy, self.control_z], dtype=float)
+
+    @functools.cached_property
+    def nu_mask(self) -> np.ndarray:
+        """The mask on nu for the law: open-loop linear DOFs are zeroed."""
+        return np.concatenate([self.linear_mask, np.ones(3)])
 
     @property
     def name(self) -> str:
@@ -84,11 +90,12 @@ class Gains:
 def error_vector(x, q, x_d, q_d, sign=None) -> np.ndarray:
     """z = [x - x_d; s eps~] (eq. 2.12), s = sgn(eta~) unless ``sign`` is given."""
     q_err = quat.error(q_d, q)  # eq. 2.13
-    s = quat.sgn(q_err[..., 0]) if sign is None else np.asarray(sign, dtype=float)
-    return np.concatenate(
-        [np.asarray(x, dtype=float) - np.asarray(x_d, dtype=float), s[..., None] * q_err[..., 1:]],
-        axis=-1,
-    )
+    s = quat.sgn(q_err[..., 0] if q_err.ndim > 1 else float(q_err[0])) if sign is None else sign
+    x_err = np.asarray(x, dtype=float) - np.asarray(x_d, dtype=float)
+    z = np.empty(np.broadcast_shapes(x_err.shape[:-1], q_err.shape[:-1]) + (6,))
+    z[..., :3] = x_err
+    z[..., 3:] = np.asarray(s, dtype=float)[..., None] * q_err[..., 1:]
+    return z
 
 
 def pd_law(x, q, nu, x_d, q_d, gains: Gains, g_q, mode: Mode = ATTITUDE, sign=None):
@@ -96,17 +103,28 @@ def pd_law(x, q, nu, x_d, q_d, gains: Gains, g_q, mode: Mode = ATTITUDE, sign=No
 
     ``x`` is the NED position (m), ``q`` the unit attitude, ``nu`` the body
     velocity, ``g_q`` the restoring vector g(q) of the controller's model.
+
+    Written per component so that one vehicle runs on Python floats (this is
+    the controller's hot path, run on every odometry message) and a batch on
+    numpy arrays, through the same lines.
     """
-    mask = mode.linear_mask
-    x = np.asarray(x, dtype=float)
-    nu = np.asarray(nu, dtype=float)
-    x_d_eff = mask * np.asarray(x_d, dtype=float) + (1.0 - mask) * x  # open-loop DOFs: x_d = x
-    nu_eff = np.concatenate([mask * nu[..., :3], nu[..., 3:]], axis=-1)
-    z = error_vector(x, q, x_d_eff, q_d, sign)
-    Kp_z_lin = np.einsum("...ji,...j->...i", quat.R(q), gains.Kx * z[..., :3])  # R^T Kx x~
-    Kp_z = np.concatenate([Kp_z_lin, gains.c * z[..., 3:]], axis=-1)
-    tau = -gains.Kd * nu_eff - Kp_z + np.asarray(g_q, dtype=float)
-    return tau, z
+    C = quat.components
+    m = mode.linear_mask.tolist()
+    x, x_d = C(np.asarray(x, dtype=float)), C(np.asarray(x_d, dtype=float))
+    z_lin = [m[i] * (x[i] - x_d[i]) for i in range(3)]  # open-loop DOFs: x_d = x
+    e = C(quat.error(q_d, q))  # eq. 2.13
+    s = quat.sgn(e[0]) if sign is None else sign
+    z = z_lin + [s * e[1], s * e[2], s * e[3]]  # eq. 2.12
+    r = quat.R_entries(q)
+    Kx, c, Kd = C(gains.Kx), C(gains.c), C(gains.Kd)
+    k = [Kx[i] * z_lin[i] for i in range(3)]
+    nu, g = C(np.asarray(nu, dtype=float)), C(np.asarray(g_q, dtype=float))
+    tau = [
+        # -Kd nu - R^T Kx x~ + g (linear), with nu masked like x~
+        -Kd[i] * m[i] * nu[i] - (r[i] * k[0] + r[3 + i] * k[1] + r[6 + i] * k[2]) + g[i]
+        for i in range(3)
+    ] + [-Kd[3 + i] * nu[3 + i] - c[i] * z[3 + i] + g[3 + i] for i in range(3)]
+    return quat.assemble(tau), quat.assemble(z)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -237,6 +255,7 @@ class PDController:
             z_int = np.concatenate([self.mode.linear_mask * z[:3], z[3:]])
             self.integrator.update(z_int, dt, frozen=self._saturated)
             tau = tau + self.integrator.term(q)
-        tau, sat = saturate(tau, self.limits)
-        self._saturated = bool(sat)
+        if self.limits.active:
+            tau, sat = saturate(tau, self.limits)
+            self._saturated = bool(sat)
         return ControlOutput(tau=tau, z=z, saturated=self._saturated)

@@ -79,9 +79,9 @@ class Operator:
         dt: float = 0.0,
     ) -> TickResult:
         action = np.asarray(action, dtype=float)
-        override = np.abs(action) > 0.0
-        scale = np.array([settings.scale_linear] * 3 + [settings.scale_angular] * 3)
-        tau_joy = action * scale
+        override = action != 0.0
+        moving = bool(override.any())
+        tau_joy = action * np.array([settings.scale_linear] * 3 + [settings.scale_angular] * 3)
         events = set()
         if "log_interval" in edges:
             events.add("toggle_logging")
@@ -91,7 +91,7 @@ class Operator:
             if self._was_closed and settings.enabled:
                 events.add("stale")
             self._was_closed = False
-            tau, _ = saturate(tau_joy, settings.limits)
+            tau = saturate(tau_joy, settings.limits)[0] if settings.limits.active else tau_joy
             return TickResult(tau, np.zeros(6), override, self.x_d, self.q_d, False, events)
 
         x, q, nu = state
@@ -105,7 +105,7 @@ class Operator:
             if topic_setpoint is not None and topic_setpoint[0] != self._topic_seq:
                 self._topic_seq = topic_setpoint[0]
                 self.x_d, self.q_d = np.array(topic_setpoint[1]), np.array(topic_setpoint[2])
-        else:
+        elif moving or self._world_moved.any() or self._angular_moved.any():
             world_moved = np.abs(quat.R(q) @ action[:3]) > WORLD_AXIS_EPS
             follow = world_moved | self._world_moved  # moving, or released this tick
             if np.any(follow):
@@ -126,6 +126,7 @@ class Operator:
             events.add("reset_attitude")
 
         out = controller.compute(x, q, nu, self.x_d, self.q_d, dt)
-        tau = np.where(override, tau_joy, out.tau)
-        tau, _ = saturate(tau, settings.limits)
+        tau = np.where(override, tau_joy, out.tau) if moving else out.tau
+        if moving and settings.limits.active:
+            tau, _ = saturate(tau, settings.limits)
         return TickResult(tau, out.z, override, self.x_d, self.q_d, True, events)

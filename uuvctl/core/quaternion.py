@@ -28,27 +28,49 @@ def S(a: np.ndarray) -> np.ndarray:
     return out
 
 
+def components(a: np.ndarray):
+    """Components along the last axis: Python floats for a single vector (numpy
+    scalar arithmetic costs about ten times more), arrays for a batch."""
+    return a.tolist() if a.ndim == 1 else list(np.moveaxis(a, -1, 0))
+
+
+def assemble(values, shape_tail: tuple = ()) -> np.ndarray:
+    """Inverse of :func:`components`: stack along a new last axis (floats and
+    arrays may mix; they broadcast), then shape it as ``shape_tail``."""
+    try:
+        out = np.array(values, dtype=float)  # all floats, or arrays of one shape
+    except ValueError:  # floats and arrays mixed
+        out = np.array(np.broadcast_arrays(*values), dtype=float)
+    if out.ndim > 1:
+        out = np.moveaxis(out, 0, -1)
+    return out.reshape(out.shape[:-1] + shape_tail) if shape_tail else out
+
+
 def multiply(p: np.ndarray, q: np.ndarray) -> np.ndarray:
     """Hamilton product ``p * q``."""
-    p = np.asarray(p, dtype=float)
-    q = np.asarray(q, dtype=float)
-    pw, px, py, pz = p[..., 0], p[..., 1], p[..., 2], p[..., 3]
-    qw, qx, qy, qz = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
-    return np.stack(
+    pw, px, py, pz = components(np.asarray(p, dtype=float))
+    qw, qx, qy, qz = components(np.asarray(q, dtype=float))
+    return assemble(
         [
             pw * qw - px * qx - py * qy - pz * qz,
             pw * qx + px * qw + py * qz - pz * qy,
             pw * qy - px * qz + py * qw + pz * qx,
             pw * qz + px * qy - py * qx + pz * qw,
-        ],
-        axis=-1,
+        ]
     )
+
+
+def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """a x b along the last axis (np.cross is slow for single 3-vectors)."""
+    a1, a2, a3 = components(np.asarray(a, dtype=float))
+    b1, b2, b3 = components(np.asarray(b, dtype=float))
+    return assemble([a2 * b3 - a3 * b2, a3 * b1 - a1 * b3, a1 * b2 - a2 * b1])
 
 
 def conjugate(q: np.ndarray) -> np.ndarray:
     """Quaternion conjugate ``[eta, -eps]`` (the inverse of a unit quaternion)."""
-    q = np.asarray(q, dtype=float)
-    return q * np.array([1.0, -1.0, -1.0, -1.0])
+    eta, e1, e2, e3 = components(np.asarray(q, dtype=float))
+    return assemble([eta, -e1, -e2, -e3])
 
 
 def normalize(q: np.ndarray) -> np.ndarray:
@@ -66,21 +88,26 @@ def normalize(q: np.ndarray) -> np.ndarray:
     return q / n
 
 
+def R_entries(q: np.ndarray) -> list:
+    """The nine entries of R(q), row by row (eq. A.1), as components."""
+    eta, e1, e2, e3 = components(np.asarray(q, dtype=float))
+    return [
+        eta**2 + e1**2 - e2**2 - e3**2, 2 * (e1 * e2 - eta * e3), 2 * (e1 * e3 + eta * e2),
+        2 * (e1 * e2 + eta * e3), eta**2 + e2**2 - e1**2 - e3**2, 2 * (e2 * e3 - eta * e1),
+        2 * (e1 * e3 - eta * e2), 2 * (e2 * e3 + eta * e1), eta**2 + e3**2 - e1**2 - e2**2,
+    ]
+
+
 def R(q: np.ndarray) -> np.ndarray:
     """Rotation matrix body -> world (eq. A.1)."""
+    return assemble(R_entries(q), (3, 3))
+
+
+def down_in_body(q: np.ndarray) -> np.ndarray:
+    """R(q)^T e_3, the world "down" axis in body coordinates (the third row of R)."""
     q = np.asarray(q, dtype=float)
-    eta, e1, e2, e3 = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
-    out = np.empty(q.shape[:-1] + (3, 3))
-    out[..., 0, 0] = eta**2 + e1**2 - e2**2 - e3**2
-    out[..., 0, 1] = 2 * (e1 * e2 - eta * e3)
-    out[..., 0, 2] = 2 * (e1 * e3 + eta * e2)
-    out[..., 1, 0] = 2 * (e1 * e2 + eta * e3)
-    out[..., 1, 1] = eta**2 + e2**2 - e1**2 - e3**2
-    out[..., 1, 2] = 2 * (e2 * e3 - eta * e1)
-    out[..., 2, 0] = 2 * (e1 * e3 - eta * e2)
-    out[..., 2, 1] = 2 * (e2 * e3 + eta * e1)
-    out[..., 2, 2] = eta**2 + e3**2 - e1**2 - e2**2
-    return out
+    eta, e1, e2, e3 = components(q)
+    return assemble([2 * (e1 * e3 - eta * e2), 2 * (e2 * e3 + eta * e1), eta**2 + e3**2 - e1**2 - e2**2])
 
 
 def U(q: np.ndarray) -> np.ndarray:
@@ -154,6 +181,8 @@ def sgn(x) -> np.ndarray:
     Eq. 2.12 needs a non-zero sign: with ``sgn(0) = 0`` a 180 deg step gives
     ``z = 0`` and the vehicle would sit at the unstable equilibrium.
     """
+    if isinstance(x, float):
+        return 1.0 if x >= 0.0 else -1.0
     return np.where(np.asarray(x) >= 0.0, 1.0, -1.0)
 
 

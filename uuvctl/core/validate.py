@@ -7,6 +7,8 @@ that range it is treated as garbage rather than guessed at.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 MAX_POSITION = 10_000.0  # m: 10 km from the origin
@@ -19,27 +21,33 @@ class InputError(ValueError):
     pass
 
 
-def _finite(name: str, v) -> np.ndarray:
-    arr = np.asarray(v, dtype=float)
-    if not np.all(np.isfinite(arr)):
+def _finite(name: str, v) -> list[float]:
+    # Plain-float checks: this runs on every message, and numpy's per-call
+    # overhead would dominate for a handful of values.
+    values = [float(a) for a in v]
+    if not all(math.isfinite(a) for a in values):
         raise InputError(f"{name} has NaN or infinite values")
-    return arr
+    return values
+
+
+def _norm(values) -> float:
+    return math.sqrt(sum(a * a for a in values))
 
 
 def check_quaternion(q) -> np.ndarray:
     q = _finite("orientation", q)
-    n = float(np.linalg.norm(q))
+    n = _norm(q)
     lo, hi = QUAT_NORM_RANGE
     if not lo <= n <= hi:
         raise InputError(f"orientation quaternion has norm {n:.3g}, outside [{lo}, {hi}]")
-    return q / n
+    return np.array(q) / n
 
 
 def check_position(x) -> np.ndarray:
     x = _finite("position", x)
-    if np.linalg.norm(x) > MAX_POSITION:
-        raise InputError(f"position {np.linalg.norm(x):.3g} m from the origin is beyond {MAX_POSITION:g} m")
-    return x
+    if _norm(x) > MAX_POSITION:
+        raise InputError(f"position {_norm(x):.3g} m from the origin is beyond {MAX_POSITION:g} m")
+    return np.array(x)
 
 
 def check_pose(x, q) -> tuple[np.ndarray, np.ndarray]:
@@ -49,8 +57,8 @@ def check_pose(x, q) -> tuple[np.ndarray, np.ndarray]:
 def check_state(x, q, nu) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     x, q = check_pose(x, q)
     nu = _finite("twist", nu)
-    if np.linalg.norm(nu[:3]) > MAX_SPEED:
-        raise InputError(f"speed {np.linalg.norm(nu[:3]):.3g} m/s is beyond {MAX_SPEED:g} m/s")
-    if np.linalg.norm(nu[3:]) > MAX_ANGULAR_RATE:
-        raise InputError(f"angular rate {np.linalg.norm(nu[3:]):.3g} rad/s is beyond {MAX_ANGULAR_RATE:g} rad/s")
-    return x, q, nu
+    if _norm(nu[:3]) > MAX_SPEED:
+        raise InputError(f"speed {_norm(nu[:3]):.3g} m/s is beyond {MAX_SPEED:g} m/s")
+    if _norm(nu[3:]) > MAX_ANGULAR_RATE:
+        raise InputError(f"angular rate {_norm(nu[3:]):.3g} rad/s is beyond {MAX_ANGULAR_RATE:g} rad/s")
+    return x, q, np.array(nu)

@@ -101,6 +101,9 @@ class Vehicle:
         for name, value in (("M_RB", M_RB), ("M", M), ("M_inv", np.linalg.inv(M))):
             value.setflags(write=False)
             object.__setattr__(self, name, value)
+        # Constants of g(q), eq. 2.9: r_b x (B k) - r_g x (W k) = (B r_b - W r_g) x k.
+        object.__setattr__(self, "_B_minus_W", self.B - self.W)
+        object.__setattr__(self, "_moment_arm", self.B * self.r_b - self.W * self.r_g)
 
     # -- eq. 2.7: Coriolis and centripetal terms ----------------------------
     def C(self, nu: np.ndarray) -> np.ndarray:
@@ -131,7 +134,8 @@ class Vehicle:
     # -- eq. 2.9-2.10: restoring forces -------------------------------------
     def g(self, q: np.ndarray) -> np.ndarray:
         """Restoring forces g(q) (eq. 2.9-2.10)."""
-        return restoring(self.W, self.B, self.r_g, self.r_b, q)
+        k = quat.down_in_body(q)
+        return np.concatenate([self._B_minus_W * k, quat.cross(self._moment_arm, k)], axis=-1)
 
     def kinetic_energy(self, nu: np.ndarray) -> np.ndarray:
         """T = nu^T M nu / 2 (rigid body plus fluid)."""
@@ -226,7 +230,7 @@ def coriolis(M: np.ndarray, nu: np.ndarray) -> np.ndarray:
     p = np.einsum("...ij,...j->...i", M, nu)
     v, w = nu[..., :3], nu[..., 3:]
     return np.concatenate(
-        [np.cross(w, p[..., :3]), np.cross(v, p[..., :3]) + np.cross(w, p[..., 3:])], axis=-1
+        [quat.cross(w, p[..., :3]), quat.cross(v, p[..., :3]) + quat.cross(w, p[..., 3:])], axis=-1
     )
 
 
@@ -237,10 +241,10 @@ def damping_coefficients(D_lin, D_quad, nu) -> np.ndarray:
 
 def restoring(W, B, r_g, r_b, q) -> np.ndarray:
     """g(q) = [f_B - f_G; r_b x f_B - r_g x f_G], f_G = R^T [0,0,W], f_B = R^T [0,0,B]."""
-    k = quat.R(q)[..., 2, :]  # R^T e_3: world "down" in body axes
-    f_G = np.asarray(W, dtype=float)[..., None] * k
-    f_B = np.asarray(B, dtype=float)[..., None] * k
-    return np.concatenate([f_B - f_G, np.cross(r_b, f_B) - np.cross(r_g, f_G)], axis=-1)
+    k = quat.down_in_body(q)
+    W = np.asarray(W, dtype=float)[..., None]
+    B = np.asarray(B, dtype=float)[..., None]
+    return np.concatenate([(B - W) * k, quat.cross(B * r_b - W * r_g, k)], axis=-1)
 
 
 def _number(key: str, value) -> float:

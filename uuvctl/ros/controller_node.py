@@ -25,6 +25,7 @@ import rclpy.executors
 from geometry_msgs.msg import Pose, PoseStamped, Wrench
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, qos_profile_sensor_data
 from sensor_msgs.msg import Joy
@@ -63,6 +64,8 @@ class ControllerNode(Node):
         self._edges: set = set()
         self._topic_setpoint = None  # (seq, x_d, q_d)
         self._last_tick = None
+        self._last_aux = -1e9
+        self._wrench = Wrench()  # reused: building a message costs more than the law
         self._logging_interval = False
         self._last_status = None
         self._last_status_time = 0.0
@@ -70,13 +73,17 @@ class ControllerNode(Node):
         self._reported_once: set[str] = set()
 
         qos = QoSProfile(depth=10)
-        self.pub_wrench = self.create_publisher(Wrench, "desired_wrench", qos)
-        self.pub_setpoint = self.create_publisher(PoseStamped, "controller/setpoint", qos)
-        self.pub_error = self.create_publisher(Float64MultiArray, "controller/error", qos)
-        self.pub_status = self.create_publisher(String, "controller/status", qos)
-        self.create_subscription(Odometry, "odometry", self._on_odometry, qos)
-        self.create_subscription(Joy, "joy", self._on_joy, qos_profile_sensor_data)
-        self.create_subscription(Pose, "setpoint", self._on_setpoint, qos)
+        # No QoS-event handlers: each one is a waitable that rclpy's executor
+        # walks on every wake-up, and this node must answer 1 kHz odometry.
+        pub_ev = PublisherEventCallbacks(use_default_callbacks=False)
+        sub_ev = SubscriptionEventCallbacks(use_default_callbacks=False)
+        self.pub_wrench = self.create_publisher(Wrench, "desired_wrench", qos, event_callbacks=pub_ev)
+        self.pub_setpoint = self.create_publisher(PoseStamped, "controller/setpoint", qos, event_callbacks=pub_ev)
+        self.pub_error = self.create_publisher(Float64MultiArray, "controller/error", qos, event_callbacks=pub_ev)
+        self.pub_status = self.create_publisher(String, "controller/status", qos, event_callbacks=pub_ev)
+        self.create_subscription(Odometry, "odometry", self._on_odometry, qos, event_callbacks=sub_ev)
+        self.create_subscription(Joy, "joy", self._on_joy, qos_profile_sensor_data, event_callbacks=sub_ev)
+        self.create_subscription(Pose, "setpoint", self._on_setpoint, qos, event_callbacks=sub_ev)
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.timer = self.create_timer(1.0 / self.config.rate, self._on_timer)
         self.get_logger().info(
@@ -141,8 +148,9 @@ class ControllerNode(Node):
             self._last_stamp = stamp
         if msg.header.frame_id:
             self._frame_id = msg.header.frame_id
-        self._state, self._state_time = state, self._now()
-        self.tick()
+        now = self._now()
+        self._state, self._state_time = state, now
+        self.tick(now)
 
     def _on_joy(self, msg: Joy) -> None:
         try:
@@ -170,9 +178,9 @@ class ControllerNode(Node):
             self.tick()
 
     # -- the control tick ---------------------------------------------------------
-    def tick(self) -> None:
+    def tick(self, now: float | None = None) -> None:
         cfg = self.config
-        now = self._now()
+        now = self._now() if now is None else now
         state_fresh = self._state is not None and now - self._state_time <= cfg.odometry_timeout
         joy_fresh = self._joy_time is not None and now - self._joy_time <= cfg.joy_timeout
         if not joy_fresh and self._joy_time is not None:
@@ -185,7 +193,7 @@ class ControllerNode(Node):
             cfg.operator, self.controller, self._state if state_fresh else None, action, edges,
             self._topic_setpoint, dt,
         )
-        self.pub_wrench.publish(convert.tau_to_wrench(res.tau, cfg.frame_convention))
+        self.pub_wrench.publish(convert.tau_to_wrench(res.tau, cfg.frame_convention, self._wrench))
 
         if "stale" in res.events:
             self.get_logger().warning(
@@ -194,11 +202,16 @@ class ControllerNode(Node):
             self.get_logger().info("closed loop on: holding the current pose")
         if "toggle_logging" in res.events:
             self._logging_interval = not self._logging_interval
-        stamp = self.get_clock().now().to_msg()
-        if res.x_d is not None:
-            self.pub_setpoint.publish(convert.pose_stamped(stamp, self._frame_id, res.x_d, res.q_d, cfg.frame_convention))
-        self.pub_error.publish(Float64MultiArray(data=[float(v) for v in res.z]))
-        self._publish_status(res, state_fresh, joy_fresh, now)
+        # Status topics at most at the control rate: a 1 kHz estimator must not
+        # pay for them on every message.
+        if res.events or now - self._last_aux >= 1.0 / cfg.rate:
+            self._last_aux = now
+            stamp = self.get_clock().now().to_msg()
+            if res.x_d is not None:
+                self.pub_setpoint.publish(
+                    convert.pose_stamped(stamp, self._frame_id, res.x_d, res.q_d, cfg.frame_convention))
+            self.pub_error.publish(Float64MultiArray(data=res.z.tolist()))
+            self._publish_status(res, state_fresh, joy_fresh, now)
 
     def _publish_status(self, res, state_fresh: bool, joy_fresh: bool, now: float) -> None:
         cfg = self.config
@@ -224,6 +237,19 @@ class ControllerNode(Node):
             self._last_status, self._last_status_time = status, now
 
 
+def spin(*nodes) -> None:
+    """Spin on one thread: ticks and parameter changes never interleave."""
+    executor = rclpy.executors.SingleThreadedExecutor()
+    for node in nodes:
+        executor.add_node(node)
+    try:
+        executor.spin()
+    except (KeyboardInterrupt, rclpy.executors.ExternalShutdownException):
+        pass
+    finally:
+        executor.shutdown()
+
+
 def main(args: list[str] | None = None) -> int:
     """Entry point for ``uuvctl controller`` and ``ros2 run uuvctl controller``."""
     rclpy.init(args=args if args is not None else sys.argv)
@@ -233,10 +259,7 @@ def main(args: list[str] | None = None) -> int:
         except ConfigError as exc:
             print(f"controller: invalid parameter {exc}", file=sys.stderr)
             return 2
-        try:
-            rclpy.spin(node)
-        except (KeyboardInterrupt, rclpy.executors.ExternalShutdownException):
-            pass
+        spin(node)
         node.destroy_node()
     finally:
         if rclpy.ok():

@@ -14,16 +14,16 @@ from ..core import frames
 from ..core.validate import check_pose, check_state
 
 
-def _pose_arrays(pose) -> tuple[np.ndarray, np.ndarray]:
+def _pose_arrays(pose) -> tuple[list, list]:
     p, o = pose.position, pose.orientation
-    return np.array([p.x, p.y, p.z]), np.array([o.w, o.x, o.y, o.z])
+    return [p.x, p.y, p.z], [o.w, o.x, o.y, o.z]
 
 
 def odometry_to_state(msg, convention: str):
     """(x, q, nu) in NED/FRD from nav_msgs/Odometry; raises InputError."""
     x, q = _pose_arrays(msg.pose.pose)
     t = msg.twist.twist
-    nu = np.array([t.linear.x, t.linear.y, t.linear.z, t.angular.x, t.angular.y, t.angular.z])
+    nu = [t.linear.x, t.linear.y, t.linear.z, t.angular.x, t.angular.y, t.angular.z]
     x, q, nu = check_state(x, q, nu)
     if convention == "enu":
         x, q = frames.pose_enu_to_ned(x, q)
@@ -46,11 +46,13 @@ def fill_pose(pose, x, q, convention: str):
     return pose
 
 
-def tau_to_wrench(tau, convention: str) -> Wrench:
+def tau_to_wrench(tau, convention: str, w: Wrench | None = None) -> Wrench:
+    """Fill ``w`` (or a new Wrench) with tau."""
     if convention == "enu":
         tau = frames.wrench_frd_to_flu(tau)
-    w = Wrench()
-    w.force.x, w.force.y, w.force.z, w.torque.x, w.torque.y, w.torque.z = (float(v) for v in tau)
+    w = Wrench() if w is None else w
+    f, m = w.force, w.torque
+    f.x, f.y, f.z, m.x, m.y, m.z = np.asarray(tau, dtype=float).tolist()
     return w
 
 

@@ -1,0 +1,168 @@
+"""Round trip from an Odometry publish to the Wrench receipt, for the uuvctl
+controller node and a bare rclpy echo node, in the same run.
+
+    python bench/bench_latency.py [--seconds 10] [--json bench/results/latency.json]
+
+Each Odometry carries a sequence number in its yaw rate r_k; the controller
+answers with yaw torque -Kd r_k (attitude mode, level attitude) and the echo
+copies r_k, so every reply is matched to its request. Rates: 100 Hz and 1 kHz.
+Target: controller p50 and p99 within 1.25x the echo's; no message dropped
+at 1 kHz.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import random
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+HERE = Path(__file__).resolve().parent
+R_STEP = 1e-6  # rad/s per sequence number
+KD = 5.0
+
+
+def start(args, log):
+    return subprocess.Popen(args, stdout=log, stderr=subprocess.STDOUT)
+
+
+def measure(node, ns: str, rate: float, seconds: float, decode) -> dict:
+    """One block: publish at ``rate`` for ``seconds`` (after 1 s of warm-up)."""
+    import rclpy
+    from geometry_msgs.msg import Wrench
+    from nav_msgs.msg import Odometry
+    from rclpy.qos import QoSProfile
+
+    qos = QoSProfile(depth=1000)
+    pub = node.create_publisher(Odometry, f"{ns}/odometry", qos)
+    recv: dict[int, int] = {}
+
+    def on_wrench(msg):
+        k = decode(msg)
+        if k is not None and k not in recv:
+            recv[k] = time.perf_counter_ns()
+
+    sub = node.create_subscription(Wrench, f"{ns}/desired_wrench", on_wrench, qos)
+    end = time.monotonic() + 20
+    while (pub.get_subscription_count() == 0 or sub.get_publisher_count() == 0) and time.monotonic() < end:
+        rclpy.spin_once(node, timeout_sec=0.05)
+    # Warm up, then measure.
+    sent: dict[int, int] = {}
+    msg = Odometry()
+    msg.pose.pose.orientation.w = 1.0
+    period = 1.0 / rate
+    n_total = int((seconds + 1.0) * rate)
+    n_warm = int(1.0 * rate)
+    t_next = time.perf_counter()
+    for k in range(1, n_total + 1):
+        while True:
+            wait = t_next - time.perf_counter()
+            if wait <= 0:
+                break
+            rclpy.spin_once(node, timeout_sec=wait)
+        msg.twist.twist.angular.z = k * R_STEP
+        sent[k] = time.perf_counter_ns()
+        pub.publish(msg)
+        t_next += period
+    end = time.monotonic() + 1.0
+    while time.monotonic() < end:
+        rclpy.spin_once(node, timeout_sec=0.01)
+    node.destroy_publisher(pub)
+    node.destroy_subscription(sub)
+    keys = [k for k in sent if k > n_warm]
+    return {"sent": len(keys), "latencies_us": [(recv[k] - sent[k]) / 1e3 for k in keys if k in recv]}
+
+
+def summarise(name: str, rate: float, blocks: list[dict]) -> dict:
+    lat = np.array([v for b in blocks for v in b["latencies_us"]])
+    sent = sum(b["sent"] for b in blocks)
+    return {
+        "node": name,
+        "rate_hz": rate,
+        "sent": sent,
+        "received": int(lat.size),
+        "dropped": sent - int(lat.size),
+        "p50_us": float(np.percentile(lat, 50)) if lat.size else float("nan"),
+        "p99_us": float(np.percentile(lat, 99)) if lat.size else float("nan"),
+        "max_us": float(lat.max()) if lat.size else float("nan"),
+    }
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--seconds", type=float, default=12.0, help="measured seconds per node and rate")
+    ap.add_argument("--blocks", type=int, default=4,
+                    help="the seconds are split into this many blocks, alternating echo and controller")
+    ap.add_argument("--json", type=Path, default=HERE / "results" / "latency.json")
+    args = ap.parse_args()
+    os.environ.setdefault("ROS_DOMAIN_ID", str(random.randint(1, 100)))
+    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+
+    import rclpy
+
+    tmp = Path(tempfile.mkdtemp(prefix="uuvctl-bench-"))
+    params = tmp / "controller.yaml"
+    params.write_text(yaml.safe_dump({"/**": {"ros__parameters": {
+        "enable_controller": True, "gains.damping": KD, "odometry_timeout": 5.0}}}))
+    log = open(tmp / "nodes.log", "w")
+    procs = {
+        "echo": start([sys.executable, str(HERE / "echo_node.py"), "--ros-args", "-r", "__ns:=/bench_echo"], log),
+        "controller": start([sys.executable, "-m", "uuvctl.cli", "controller", "--ros-args", "-r",
+                             "__ns:=/bench_ctl", "--params-file", str(params)], log),
+    }
+    rclpy.init()
+    node = rclpy.create_node("latency_bench")
+    decoders = {
+        "echo": ("/bench_echo", lambda w: int(round(w.torque.z / R_STEP)) or None),
+        # tau_N = -Kd r_k at level attitude (g_N = 0); the timer's replies (r = 0) decode to None.
+        "controller": ("/bench_ctl", lambda w: int(round(-w.torque.z / (KD * R_STEP))) or None),
+    }
+    rows = []
+    try:
+        for rate in (100.0, 1000.0):
+            blocks = {"echo": [], "controller": []}
+            for _ in range(args.blocks):  # alternate, so slow drifts of the machine hit both alike
+                for name in ("echo", "controller"):
+                    ns, decode = decoders[name]
+                    blocks[name].append(measure(node, ns, rate, args.seconds / args.blocks, decode))
+            for name in ("echo", "controller"):
+                r = summarise(name, rate, blocks[name])
+                rows.append(r)
+                print(f"{name:10s} {rate:6.0f} Hz  sent {r['sent']:6d}  dropped {r['dropped']:4d}  "
+                      f"p50 {r['p50_us']:8.1f} us  p99 {r['p99_us']:8.1f} us  max {r['max_us']:8.1f} us", flush=True)
+    finally:
+        node.destroy_node()
+        rclpy.shutdown()
+        for p in procs.values():
+            p.send_signal(signal.SIGINT)
+        for p in procs.values():
+            try:
+                p.wait(timeout=5)
+            except subprocess.TimeoutExpired:
+                p.kill()
+    ratios = {}
+    for rate in (100.0, 1000.0):
+        e = next(r for r in rows if r["node"] == "echo" and r["rate_hz"] == rate)
+        c = next(r for r in rows if r["node"] == "controller" and r["rate_hz"] == rate)
+        ratios[f"{int(rate)}hz"] = {"p50_ratio": c["p50_us"] / e["p50_us"], "p99_ratio": c["p99_us"] / e["p99_us"]}
+        print(f"{int(rate):5d} Hz: controller/echo p50 x{ratios[f'{int(rate)}hz']['p50_ratio']:.2f}, "
+              f"p99 x{ratios[f'{int(rate)}hz']['p99_ratio']:.2f}")
+    result = {"benchmark": "odometry -> wrench round trip", "rmw": os.environ.get("RMW_IMPLEMENTATION", "default"),
+              "seconds_per_case": args.seconds, "rows": rows, "ratios": ratios,
+              "target": "controller p50 and p99 <= 1.25 x echo; no drops at 1 kHz"}
+    args.json.parent.mkdir(parents=True, exist_ok=True)
+    args.json.write_text(json.dumps(result, indent=2) + "\n")
+    print(f"wrote {args.json}")
+
+
+if __name__ == "__main__":
+    main()

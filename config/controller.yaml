@@ -1,0 +1,38 @@
+# uuvctl controller parameters (DESIGN.md). Load with
+#   uuvctl controller --ros-args --params-file config/controller.yaml
+# or the launch file. "/**" matches the node in any namespace.
+/**:
+  ros__parameters:
+    vehicle: bluerov2_heavy          # profile name or path to a YAML profile
+    # weight: 112.8                  # N, overrides the profile
+    # buoyancy: 114.8                # N
+    # center_of_gravity: [0.0, 0.0, 0.02]    # m, body FRD
+    # center_of_buoyancy: [0.0, 0.0, 0.0]
+
+    enable_controller: false         # false = pure teleoperation
+    linear_control_z: false          # depth hold
+    linear_control_xy: false         # north/east hold
+    setpoint_from_topic: false       # follow geometry_msgs/Pose on `setpoint`
+
+    gains.position: 0.0              # Kx [N/m], or [kx, ky, kz]
+    gains.attitude: 20.0             # c [N m], or 3 values
+    gains.damping: 5.0               # Kd, or 6 values
+
+    enable_integrator: false
+    integrator.gain: 0.0             # Ki, or 6 values
+    integrator.limit: 10.0           # largest integral term [N, N m]
+
+    teleop.scale_linear: 40.0        # N at full stick
+    teleop.scale_angular: 20.0       # N m at full stick
+    teleop.deadzone: 0.05
+    teleop.mapping: xbox             # xbox, dualshock4, or a YAML layout
+
+    frame_convention: ned            # ned, or enu (REP-103 ENU/FLU)
+    odometry_timeout: 0.5            # s
+    joy_timeout: 0.5                 # s
+    limits.force: 0.0                # N, norm of (X, Y, Z); 0 = no limit
+    limits.torque: 0.0               # N m, norm of (K, M, N); 0 = no limit
+    rate: 40.0                       # Hz, when no odometry arrives
+
+    logging.enabled: false
+    logging.directory: uuvctl_logs
