@@ -227,3 +227,12 @@ def test_status_reports_mode_setpoint_and_override(controller):
     assert status["mode"] == "attitude+z" and status["closed_loop"] is True
     np.testing.assert_allclose(status["setpoint"]["position"], [1, 2, 3])
     assert json.loads(h.status[-1])["override"] == []
+
+
+def test_shipped_parameter_file_starts_the_node(controller):
+    from pathlib import Path
+
+    cfg = Path(__file__).resolve().parents[1] / "config" / "controller.yaml"
+    proc, h = controller(extra=["--params-file", str(cfg)])
+    h.send_joy(axes={1: 1.0})  # full surge in pure teleoperation
+    assert h.wait_for(lambda: abs(_last(h)[0] - 40.0) < 1e-9, 5)
