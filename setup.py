@@ -48,6 +48,7 @@ setup(
             f"{PACKAGE} = {PACKAGE}.cli:main",
             # `ros2 run uuvctl controller` (installed to lib/uuvctl by setup.cfg)
             f"controller = {PACKAGE}.ros.controller_node:main",
+            f"simulator = {PACKAGE}.ros.simulator_node:main",
         ]
     },
 )

@@ -86,6 +86,9 @@ def build_parser() -> argparse.ArgumentParser:
     for verb, (_, text) in ROS_VERBS.items():
         sub.add_parser(verb, help=f"run {text} [--ros-args ...]", add_help=False)
 
+    sub.add_parser("demo", help="the closed-loop demo on the simulated BlueROV2 Heavy (see uuvctl demo -h)",
+                   add_help=False)
+
     veh = sub.add_parser("vehicles", help="list the shipped vehicle profiles")
     veh.set_defaults(func=cmd_vehicles)
     return parser
@@ -237,11 +240,16 @@ def cmd_vehicles(args, parser) -> int:
 #: Verbs that start ROS 2 nodes; their arguments go to rclpy (``--ros-args ...``).
 ROS_VERBS = {
     "controller": ("uuvctl.ros.controller_node", "the controller node (DESIGN.md topics and parameters)"),
+    "simulator": ("uuvctl.ros.simulator_node", "the simulated vehicle node (odometry, /clock)"),
 }
 
 
 def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
+    if argv and argv[0] == "demo":
+        from .ros.demo import main as demo_main
+
+        return demo_main(argv[1:])
     if argv and argv[0] in ROS_VERBS:
         import importlib
 

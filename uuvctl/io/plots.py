@@ -82,3 +82,44 @@ def save_table(path: Path, header: list[str], rows: list[list[str]], title: str)
     fig.tight_layout()
     fig.savefig(path, dpi=130)
     plt.close(fig)
+
+
+def save_path(path: Path, x: np.ndarray, x_d: np.ndarray | None, title: str) -> None:
+    """Trajectory in 2D (north-east, and depth) and 3D, as thesis fig. 4.7.
+    ``x`` (K, 3) NED positions; ``x_d`` the setpoints (K, 3) or None."""
+    fig = plt.figure(figsize=(13, 4.6))
+    ax = fig.add_subplot(1, 3, 1)
+    ax.plot(x[:, 1], x[:, 0], label="vehicle")
+    if x_d is not None:
+        ax.plot(x_d[:, 1], x_d[:, 0], "--", label="setpoint")
+    ax.set_xlabel("east [m]")
+    ax.set_ylabel("north [m]")
+    ax.set_title("2D (top view)", fontsize=9)
+    ax.axis("equal")
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=8)
+    ax = fig.add_subplot(1, 3, 2)
+    ax.plot(x[:, 0], x[:, 2], label="vehicle")
+    if x_d is not None:
+        ax.plot(x_d[:, 0], x_d[:, 2], "--", label="setpoint")
+    ax.invert_yaxis()
+    ax.set_xlabel("north [m]")
+    ax.set_ylabel("depth [m]")
+    ax.set_title("2D (side view)", fontsize=9)
+    ax.grid(True, alpha=0.3)
+    ax = fig.add_subplot(1, 3, 3, projection="3d")
+    ax.plot(x[:, 0], x[:, 1], x[:, 2], label="vehicle")
+    if x_d is not None:
+        ax.plot(x_d[:, 0], x_d[:, 1], x_d[:, 2], "--", label="setpoint")
+    ax.invert_zaxis()
+    for setter, col in ((ax.set_xlim, 0), (ax.set_ylim, 1)):  # no zoom onto millimetre wiggles
+        mid, half = (x[:, col].max() + x[:, col].min()) / 2, max(np.ptp(x[:, col]) / 2, 1.0)
+        setter(mid - half, mid + half)
+    ax.set_xlabel("north [m]")
+    ax.set_ylabel("east [m]")
+    ax.set_zlabel("depth [m]")
+    ax.set_title("3D", fontsize=9)
+    fig.suptitle(title, fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)

@@ -20,8 +20,6 @@ import sys
 import time
 
 import numpy as np
-import rclpy
-import rclpy.executors
 from geometry_msgs.msg import Pose, PoseStamped, Wrench
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
@@ -36,6 +34,7 @@ from ..core.operator import Operator
 from ..core.teleop import DOF_NAMES
 from ..core.validate import InputError
 from . import convert
+from .runtime import run
 
 STATUS_PERIOD = 0.5  # s between status messages when nothing changes
 WARN_PERIOD = 2.0  # s between repeats of one throttled warning
@@ -237,34 +236,9 @@ class ControllerNode(Node):
             self._last_status, self._last_status_time = status, now
 
 
-def spin(*nodes) -> None:
-    """Spin on one thread: ticks and parameter changes never interleave."""
-    executor = rclpy.executors.SingleThreadedExecutor()
-    for node in nodes:
-        executor.add_node(node)
-    try:
-        executor.spin()
-    except (KeyboardInterrupt, rclpy.executors.ExternalShutdownException):
-        pass
-    finally:
-        executor.shutdown()
-
-
 def main(args: list[str] | None = None) -> int:
     """Entry point for ``uuvctl controller`` and ``ros2 run uuvctl controller``."""
-    rclpy.init(args=args if args is not None else sys.argv)
-    try:
-        try:
-            node = ControllerNode()
-        except ConfigError as exc:
-            print(f"controller: invalid parameter {exc}", file=sys.stderr)
-            return 2
-        spin(node)
-        node.destroy_node()
-    finally:
-        if rclpy.ok():
-            rclpy.shutdown()
-    return 0
+    return run(ControllerNode, args, "controller")
 
 
 if __name__ == "__main__":

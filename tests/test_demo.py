@@ -1,0 +1,188 @@
+"""The closed-loop demo: simulator and controller as separate ROS 2
+processes. Its summary is checked against the thresholds, and the figures
+are recomputed independently from the recorded topics."""
+
+import csv
+import os
+import re
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+RTF = 8.0
+
+
+def read_csv(path):
+    with open(path) as fh:
+        rows = list(csv.reader(fh))
+    return rows[0], np.array(rows[1:], dtype=float)
+
+
+def yaw_of(wxyz):
+    return Rotation.from_quat(wxyz[:, [1, 2, 3, 0]]).as_euler("ZYX")[:, 0]
+
+
+def table(md: str, heading: str) -> list[list[str]]:
+    part = md.split(heading, 1)[1]
+    rows = [line for line in part.splitlines() if line.startswith("| /rov")]
+    out = []
+    for line in rows:
+        out.append([c.strip() for c in line.strip("|").split("|")])
+        if not part.split(line, 1)[1].lstrip("\n").startswith("| /rov"):
+            break
+    return out
+
+
+@pytest.fixture(scope="module")
+def demo_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("demo") / "run"
+    t0 = time.monotonic()
+    res = subprocess.run([sys.executable, "-m", "uuvctl.cli", "demo", "--rtf", str(RTF), "--out", str(out)],
+                         capture_output=True, text=True, timeout=300)
+    assert res.returncode == 0, res.stdout + res.stderr
+    return out, res.stdout, time.monotonic() - t0
+
+
+def test_demo_shows_progress_and_writes_everything(demo_run):
+    out, stdout, wall = demo_run
+    assert stdout.count("[demo]") >= 8  # a line per segment
+    for name in ("summary.md", "summary.json", "steps.png", "path.png"):
+        assert (out / name).stat().st_size > 1000, name
+    for topic in ("odometry", "desired_wrench", "setpoint", "controller_setpoint", "joy"):
+        assert (out / "logs" / f"rov1_{topic}.csv").exists()
+
+
+def test_every_step_settles_within_2_degrees(demo_run):
+    out, _, _ = demo_run
+    md = (out / "summary.md").read_text()
+    rows = table(md, "## Step responses")
+    assert [r[1] for r in rows] == ["yaw 90", "yaw 180", "roll 90", "pitch 90"]
+    for r in rows:
+        assert float(r[6]) < 2.0, r  # final error of the segment, deg
+        assert float(r[4]) < 10.0, r  # settled (2 % band) within the segment
+
+
+def test_path_ends_within_10_cm_recomputed_from_the_odometry(demo_run):
+    out, _, _ = demo_run
+    md = (out / "summary.md").read_text()
+    row = table(md, "## Path following")[0]
+    goal = np.array([float(v) for v in row[1].split(",")])
+    assert float(row[3]) < 0.1
+    # Independently: the recorded odometry when the joystick segment begins
+    # (the path segment's end) against the goal in the summary.
+    _, odom = read_csv(out / "logs" / "rov1_odometry.csv")
+    _, joy = read_csv(out / "logs" / "rov1_joy.csv")
+    t_end = joy[0, 0]
+    x_end = odom[odom[:, 0] <= t_end][-1, 1:4]
+    assert goal[2] == pytest.approx(0.4) and np.linalg.norm(x_end - goal) < 0.1
+    # and the surge really was 10 m from where the path began
+    _, sp = read_csv(out / "logs" / "rov1_setpoint.csv")
+    assert sp[-1, 1] - sp[sp[:, 3] == sp[:, 3].min()][0, 1] == pytest.approx(10.0, abs=0.05)
+
+
+def test_joystick_release_holds_the_yaw_for_5_s(demo_run):
+    out, _, _ = demo_run
+    _, odom = read_csv(out / "logs" / "rov1_odometry.csv")
+    _, joy = read_csv(out / "logs" / "rov1_joy.csv")
+    _, held = read_csv(out / "logs" / "rov1_controller_setpoint.csv")
+    moving = np.abs(joy[:, 4]) > 0  # axis 3, the yaw stick
+    t_release = joy[np.flatnonzero(moving)[-1] + 1, 0]
+    # The controller's held yaw after the release is constant: that is the capture.
+    after = held[held[:, 0] >= t_release]
+    yaw_held = yaw_of(after[:, 4:8])
+    assert np.ptp(yaw_held[after[:, 0] > t_release + 0.5]) < 1e-9
+    t_capture = after[np.flatnonzero(np.abs(yaw_held - yaw_held[-1]) < 1e-9)[0], 0]
+    sel = (odom[:, 0] >= t_capture) & (odom[:, 0] <= t_capture + 5.0)
+    assert odom[sel, 0][-1] - t_capture > 4.9
+    dev = np.degrees(np.angle(np.exp(1j * (yaw_of(odom[sel, 4:8]) - yaw_held[-1]))))
+    assert np.abs(dev).max() < 2.0
+    # The stick really turned the vehicle first.
+    before = odom[(odom[:, 0] >= joy[0, 0]) & (odom[:, 0] <= t_release)]
+    assert abs(np.degrees(yaw_of(before[[0, -1], 4:8])[1] - yaw_of(before[[0, -1], 4:8])[0])) > 30
+
+
+def _pids_matching(*needles):
+    pids = []
+    for d in Path("/proc").iterdir():
+        if d.name.isdigit():
+            try:
+                cmd = (d / "cmdline").read_bytes().replace(b"\0", b" ").decode()
+            except OSError:
+                continue
+            if all(n in cmd for n in needles):
+                pids.append(int(d.name))
+    return pids
+
+
+def test_demo_fails_cleanly_when_the_simulator_dies(tmp_path):
+    out = tmp_path / "killed"
+    proc = subprocess.Popen([sys.executable, "-m", "uuvctl.cli", "demo", "--rtf", "4", "--out", str(out)],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        for line in proc.stdout:
+            if "step yaw 180" in line:
+                break
+        pids = _pids_matching("simulator", str(out))
+        assert pids, "simulator process not found"
+        for pid in pids:
+            os.kill(pid, signal.SIGKILL)
+        _, err = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode != 0
+    assert "simulator" in err and "exited" in err
+    assert not _pids_matching("controller", str(out)), "the controller was left running"
+
+
+def test_simulator_refuses_a_bad_wrench(ros_node, tmp_path):
+    from geometry_msgs.msg import Wrench
+    from nav_msgs.msg import Odometry
+
+    from ros_harness import NodeProcess, unique_ns
+
+    ns = unique_ns("sim")
+    odom = []
+    ros_node.create_subscription(Odometry, f"{ns}/odometry", lambda m: odom.append(m), 50)
+    pub = ros_node.create_publisher(Wrench, f"{ns}/desired_wrench", 10)
+    import rclpy
+
+    def spin(seconds):
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            rclpy.spin_once(ros_node, timeout_sec=0.01)
+
+    with NodeProcess("simulator", tmp_path, ns, {"publish_clock": False}) as sim:
+        # A pure yaw torque at level attitude drives one DOF: I_z' r_dot = N + N_r r + N_|r|r |r| r,
+        # whose steady rate solves 1.55 r^2 + 0.07 r = N (table A.3).
+        good = Wrench()
+        good.torque.z = 2.0
+        good.force.z = -2.0  # cancels the 2 N of net buoyancy
+        r_ss = (-0.07 + np.sqrt(0.07**2 + 4 * 1.55 * 2.0)) / (2 * 1.55)
+        end = time.monotonic() + 20
+        while not odom and time.monotonic() < end:
+            pub.publish(good)
+            spin(0.05)
+        assert odom, sim.log()
+        spin(2.0)
+        assert odom[-1].twist.twist.angular.z == pytest.approx(r_ss, abs=1e-3)
+        bad = Wrench()
+        bad.force.x = float("nan")
+        bad.torque.z = float("inf")
+        for _ in range(5):
+            pub.publish(bad)
+            spin(0.1)
+        spin(1.0)
+        last = odom[-1]
+        values = [last.pose.pose.position.x, last.twist.twist.linear.x, last.twist.twist.angular.z,
+                  last.pose.pose.orientation.w]
+        assert all(np.isfinite(values))
+        # The previous wrench still acts: the yaw rate stays at its steady value.
+        assert last.twist.twist.angular.z == pytest.approx(r_ss, abs=1e-3)
+        assert "refused a wrench" in sim.log()

@@ -1,0 +1,468 @@
+"""``uuvctl demo``: the simulator and the controller as separate ROS 2
+processes, driven as a pilot and a path generator would, reproducing the
+thesis' results chapter on the simulated BlueROV2 Heavy.
+
+Segments (simulated time):
+1. Step responses of table 4.1 / figs. 4.1-4.6 (c = 20, Kd = 5, Kx = 0,
+   attitude control, setpoints on ``setpoint``): yaw 90, yaw 180, roll 90,
+   pitch 90, each from level, with a return to level in between.
+2. Path following of 4.2: dive to 0.4 m, then surge 10 m, with linear XY and
+   Z control on (gains in :data:`PATH_GAINS`).
+3. Joystick: yaw stick for 2 s, then release; the yaw at release is held.
+
+Everything lands in ``runs/<timestamp>/`` (or ``--out``): ``summary.md``,
+``summary.json``, ``steps.png``, ``path.png`` and the recorded topics in
+``logs/`` (CSV per topic).
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import json
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from ..core import quaternion as quat
+from ..sim import metrics as met
+
+STEP_GAINS = {"gains.position": 0.0, "gains.attitude": 20.0, "gains.damping": 5.0}  # table 4.1
+PATH_GAINS = {"gains.position": 20.0, "gains.attitude": 20.0, "gains.damping": [20.0, 20.0, 20.0, 5.0, 5.0, 5.0]}
+STEPS = (("yaw 90", (0, 0, 90)), ("yaw 180", (0, 0, 180)), ("roll 90", (90, 0, 0)), ("pitch 90", (0, 90, 0)))
+STEP_TIME = 10.0  # s of simulated time per step (figs. 4.1-4.6 span about 10 s)
+LEVEL_TIME = 6.0  # s back to level between steps
+PATH_DEPTH, PATH_LENGTH, PATH_SPEED = 0.4, 10.0, 0.5  # m, m, m/s
+JOY_STICK = 0.08  # right stick deflection for the yaw segment: a slow, careful turn of about 35 deg/s
+JOY_TIME, HOLD_TIME = 2.0, 6.0
+WATCHDOG = 5.0  # s of wall time without odometry or wrench before giving up
+
+
+class DemoError(RuntimeError):
+    pass
+
+
+@dataclasses.dataclass
+class Vehicle:
+    """The demo's view of one simulator + controller pair."""
+
+    ns: str
+    odom: list = dataclasses.field(default_factory=list)  # (t, x, q, nu)
+    wrench: list = dataclasses.field(default_factory=list)  # (t, tau)
+    setpoints: list = dataclasses.field(default_factory=list)  # (t, x_d, q_d)
+    joy: list = dataclasses.field(default_factory=list)  # (t, axes)
+    held: list = dataclasses.field(default_factory=list)  # controller/setpoint: (t, x_d, q_d)
+    last_odom_wall: float = 0.0
+    last_wrench_wall: float = 0.0
+
+    def state(self):
+        if not self.odom:
+            raise DemoError(f"no odometry from {self.ns}/simulator")
+        return self.odom[-1]
+
+
+def _odom_tuple(m):
+    p, o, t = m.pose.pose.position, m.pose.pose.orientation, m.twist.twist
+    stamp = m.header.stamp.sec + m.header.stamp.nanosec * 1e-9
+    return (stamp, np.array([p.x, p.y, p.z]), np.array([o.w, o.x, o.y, o.z]),
+            np.array([t.linear.x, t.linear.y, t.linear.z, t.angular.x, t.angular.y, t.angular.z]))
+
+
+class Demo:
+    def __init__(self, out: Path, rtf: float, n_vehicles: int, progress=print):
+        self.out = out
+        self.rtf = rtf
+        self.fleet = n_vehicles > 1
+        self.progress = progress
+        self.procs: list[tuple[str, subprocess.Popen]] = []
+        self.vehicles = [Vehicle(f"/rov{i + 1}") for i in range(n_vehicles)]
+        self.results: dict = {}
+
+    # -- processes --------------------------------------------------------------
+    def _start(self, verb: str, ns: str, params: dict) -> None:
+        import yaml
+
+        (self.out / "logs").mkdir(parents=True, exist_ok=True)
+        pfile = self.out / "logs" / f"{verb}{ns.replace('/', '_')}.params.yaml"
+        pfile.write_text(yaml.safe_dump({"/**": {"ros__parameters": params}}))
+        log = open(self.out / "logs" / f"{verb}{ns.replace('/', '_')}.log", "w")
+        proc = subprocess.Popen(
+            [sys.executable, "-m", "uuvctl.cli", verb, "--ros-args", "-r", f"__ns:={ns}", "--params-file", str(pfile)],
+            stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
+        )
+        self.procs.append((f"{verb} {ns}", proc))
+
+    def start_nodes(self) -> None:
+        sim_time = not self.fleet  # one /clock; a fleet runs on wall time
+        for v in self.vehicles:
+            self._start("simulator", v.ns, {
+                "real_time_factor": self.rtf if sim_time else 1.0, "publish_clock": sim_time, "rate": 50.0})
+            self._start("controller", v.ns, {
+                "use_sim_time": sim_time, "enable_controller": True, "setpoint_from_topic": True,
+                "odometry_timeout": 0.5, "joy_timeout": 0.5, **STEP_GAINS})
+
+    def check_processes(self) -> None:
+        for name, proc in self.procs:
+            code = proc.poll()
+            if code is not None:
+                raise DemoError(f"the {name} node exited with code {code}; see {self.out / 'logs'}")
+
+    def stop_nodes(self) -> None:
+        for _, proc in self.procs:
+            if proc.poll() is None:
+                proc.send_signal(signal.SIGINT)
+        deadline = time.monotonic() + 5
+        for _, proc in self.procs:
+            try:
+                proc.wait(timeout=max(0.1, deadline - time.monotonic()))
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                proc.wait()
+
+    # -- ROS side ---------------------------------------------------------------
+    def connect(self) -> None:
+        import rclpy
+        from geometry_msgs.msg import Pose, PoseStamped, Wrench
+        from nav_msgs.msg import Odometry
+        from rclpy.parameter import Parameter
+        from rclpy.qos import QoSProfile, qos_profile_sensor_data
+        from sensor_msgs.msg import Joy
+
+        self.node = rclpy.create_node(
+            "uuvctl_demo", parameter_overrides=[Parameter("use_sim_time", value=not self.fleet)])
+        qos = QoSProfile(depth=100)
+        self.pubs = {}
+        for v in self.vehicles:
+            def on_odom(m, v=v):
+                v.odom.append(_odom_tuple(m))
+                v.last_odom_wall = time.monotonic()
+
+            def on_wrench(m, v=v):
+                v.wrench.append((self.now(), np.array([m.force.x, m.force.y, m.force.z,
+                                                       m.torque.x, m.torque.y, m.torque.z])))
+                v.last_wrench_wall = time.monotonic()
+
+            def on_held(m, v=v):  # stamped with the controller's (simulated) time
+                p, o = m.pose.position, m.pose.orientation
+                v.held.append((m.header.stamp.sec + m.header.stamp.nanosec * 1e-9,
+                               np.array([p.x, p.y, p.z]), np.array([o.w, o.x, o.y, o.z])))
+
+            self.node.create_subscription(Odometry, f"{v.ns}/odometry", on_odom, qos)
+            self.node.create_subscription(PoseStamped, f"{v.ns}/controller/setpoint", on_held, qos)
+            self.node.create_subscription(Wrench, f"{v.ns}/desired_wrench", on_wrench, qos)
+            self.pubs[v.ns] = (self.node.create_publisher(Pose, f"{v.ns}/setpoint", qos),
+                               self.node.create_publisher(Joy, f"{v.ns}/joy", qos_profile_sensor_data))
+
+    def now(self) -> float:
+        return self.node.get_clock().now().nanoseconds * 1e-9
+
+    def spin_wall(self, seconds: float) -> None:
+        import rclpy
+
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            rclpy.spin_once(self.node, timeout_sec=0.01)
+
+    def wait_ready(self, timeout: float = 60.0) -> None:
+        end = time.monotonic() + timeout
+        while time.monotonic() < end:
+            self.check_processes()
+            self.spin_wall(0.1)
+            if all(v.odom and v.wrench for v in self.vehicles) and self.now() > 0:
+                return
+        raise DemoError(f"the nodes did not start within {timeout:.0f} s; see {self.out / 'logs'}")
+
+    def set_params(self, params: dict) -> None:
+        import rclpy
+        from rcl_interfaces.srv import SetParameters
+        from rclpy.parameter import Parameter
+
+        for v in self.vehicles:
+            client = self.node.create_client(SetParameters, f"{v.ns}/controller/set_parameters")
+            if not client.wait_for_service(timeout_sec=10.0):
+                raise DemoError(f"{v.ns}/controller does not offer set_parameters")
+            req = SetParameters.Request(parameters=[Parameter(k, value=val).to_parameter_msg()
+                                                    for k, val in params.items()])
+            future = client.call_async(req)
+            end = time.monotonic() + 10
+            while not future.done() and time.monotonic() < end:
+                self.check_processes()
+                rclpy.spin_once(self.node, timeout_sec=0.05)
+            if not future.done():
+                raise DemoError(f"{v.ns}/controller did not answer a parameter change")
+            for r in future.result().results:
+                if not r.successful:
+                    raise DemoError(f"{v.ns}/controller refused {params}: {r.reason}")
+            self.node.destroy_client(client)
+
+    def publish_setpoint(self, v: Vehicle, x_d, q_d) -> None:
+        from geometry_msgs.msg import Pose
+
+        m = Pose()
+        m.position.x, m.position.y, m.position.z = (float(a) for a in x_d)
+        m.orientation.w, m.orientation.x, m.orientation.y, m.orientation.z = (float(a) for a in q_d)
+        self.pubs[v.ns][0].publish(m)
+        v.setpoints.append((self.now(), np.array(x_d, dtype=float), np.array(q_d, dtype=float)))
+
+    def publish_joy(self, v: Vehicle, axes: list[float]) -> None:
+        from sensor_msgs.msg import Joy
+
+        m = Joy()
+        m.header.stamp = self.node.get_clock().now().to_msg()
+        m.axes, m.buttons = [float(a) for a in axes], [0] * 11
+        self.pubs[v.ns][1].publish(m)
+        v.joy.append((self.now(), list(axes)))
+
+    def run_for(self, seconds: float, each=None, period: float = 0.1) -> tuple[float, float]:
+        """Advance ``seconds`` of (simulated) time, calling ``each(t)`` every
+        ``period``. Returns (start, end) times. Watches the nodes throughout."""
+        import rclpy
+
+        t0 = self.now()
+        next_call = t0
+        while True:
+            t = self.now()
+            if t >= t0 + seconds:
+                return t0, t
+            if each is not None and t >= next_call:
+                each(t)
+                next_call = t + period
+            rclpy.spin_once(self.node, timeout_sec=0.005)
+            self.check_processes()
+            wall = time.monotonic()
+            for v in self.vehicles:
+                if wall - v.last_odom_wall > WATCHDOG:
+                    raise DemoError(f"no odometry from {v.ns}/simulator for {WATCHDOG:.0f} s")
+                if wall - v.last_wrench_wall > WATCHDOG:
+                    raise DemoError(f"no wrench from {v.ns}/controller for {WATCHDOG:.0f} s")
+
+    # -- the scenario -----------------------------------------------------------
+    def hold(self, x_d, q_d, seconds):
+        def each(t):
+            for v in self.vehicles:
+                self.publish_setpoint(v, x_d(v) if callable(x_d) else x_d, q_d)
+        return self.run_for(seconds, each)
+
+    def scenario(self) -> None:
+        level = np.array([1.0, 0, 0, 0])
+        steps = {}
+        for name, rpy in STEPS:
+            self.progress(f"[demo] step {name} (c = 20, Kd = 5, Kx = 0) ...")
+            q_d = quat.from_euler(*np.radians(rpy))
+            steps[name] = (self.hold(lambda v: v.state()[1], q_d, STEP_TIME), q_d)
+            self.hold(lambda v: v.state()[1], level, LEVEL_TIME)
+        self.results["steps"] = steps
+
+        self.progress(f"[demo] path: dive to {PATH_DEPTH} m, then surge {PATH_LENGTH} m "
+                      f"(Kx = {PATH_GAINS['gains.position']}, Kd = {PATH_GAINS['gains.damping']}) ...")
+        self.set_params({"linear_control_z": True, "linear_control_xy": True, **PATH_GAINS})
+        starts = {v.ns: v.state()[1].copy() for v in self.vehicles}
+        t_start = self.now()
+        dive_time = 4.0
+        surge_time = PATH_LENGTH / PATH_SPEED
+
+        def path_point(v, t):
+            p0 = starts[v.ns]
+            s = t - t_start
+            z = p0[2] + (PATH_DEPTH - p0[2]) * min(1.0, s / dive_time)
+            north = p0[0] + PATH_LENGTH * min(1.0, max(0.0, s - dive_time - 2.0) / surge_time)
+            return np.array([north, p0[1], z])
+
+        def each(t):
+            for v in self.vehicles:
+                self.publish_setpoint(v, path_point(v, t), level)
+
+        span = self.run_for(dive_time + 2.0 + surge_time + 14.0, each)
+        goals = {v.ns: np.array([starts[v.ns][0] + PATH_LENGTH, starts[v.ns][1], PATH_DEPTH]) for v in self.vehicles}
+        self.results["path"] = (span, goals)
+
+        self.progress(f"[demo] joystick: yaw stick {JOY_STICK} for {JOY_TIME:g} s, then release and hold ...")
+        self.set_params({"setpoint_from_topic": False})
+        axes_yaw = [0.0] * 8
+        axes_yaw[3] = -JOY_STICK  # right stick to the right: yaw right
+        pushed = self.run_for(JOY_TIME, lambda t: [self.publish_joy(v, axes_yaw) for v in self.vehicles], 0.05)
+        released = self.run_for(HOLD_TIME, lambda t: [self.publish_joy(v, [0.0] * 8) for v in self.vehicles], 0.05)
+        self.results["joystick"] = (pushed, released)
+
+    # -- outputs ----------------------------------------------------------------
+    def analyse(self, v: Vehicle) -> dict:
+        t = np.array([o[0] for o in v.odom])
+        x = np.array([o[1] for o in v.odom])
+        q = np.array([o[2] for o in v.odom])
+        out = {"steps": {}, "vehicle": v.ns}
+        for name, ((t0, t1), q_d) in self.results["steps"].items():
+            sel = (t >= t0) & (t <= t1)
+            m = met.attitude_metrics(t[sel], q[sel], q_d).as_dict(True)
+            m["final_error_deg"] = float(np.degrees(quat.error_angle(q_d, q[sel][-1])))
+            out["steps"][name] = m
+        (p0, p1), goals = self.results["path"]
+        sel = (t >= p0) & (t <= p1)
+        out["path"] = {"goal_m": goals[v.ns].tolist(), "final_m": x[sel][-1].tolist(),
+                       "final_error_m": float(np.linalg.norm(x[sel][-1] - goals[v.ns]))}
+        pushed, (r0, r1) = self.results["joystick"]
+        # Release is when the controller saw the stick go back: its held
+        # setpoint follows the vehicle while the stick is moved and stops
+        # changing at the capture. The yaw at release is that capture.
+        held = [(h[0], quat.to_euler(h[2])[2]) for h in v.held if r0 - 1.0 <= h[0] <= r1]
+        if not held:
+            raise DemoError(f"{v.ns}/controller published no setpoint around the release")
+        yaw_release = held[-1][1]
+        t_capture = next(th for th, yh in held if abs(yh - yaw_release) < 1e-9)
+        sel = (t >= t_capture) & (t <= t_capture + 5.0)
+        dev = np.degrees(np.angle(np.exp(1j * (quat.to_euler(q[sel])[:, 2] - yaw_release))))
+        turned = quat.to_euler(q[(t >= pushed[0]) & (t <= pushed[1])])[[0, -1], 2]
+        out["joystick"] = {"yaw_at_release_deg": float(np.degrees(yaw_release)),
+                           "turned_deg": float(np.degrees(np.angle(np.exp(1j * (turned[1] - turned[0]))))),
+                           "max_deviation_after_release_deg": float(np.abs(dev).max()),
+                           "final_deviation_deg": float(dev[-1])}
+        return out
+
+    def write_logs(self, v: Vehicle) -> None:
+        logs = self.out / "logs"
+        tag = v.ns.strip("/")
+        with open(logs / f"{tag}_odometry.csv", "w", newline="") as fh:
+            w = csv.writer(fh)
+            w.writerow("t,x,y,z,qw,qx,qy,qz,u,v,w,p,q,r".split(","))
+            w.writerows([[o[0], *o[1], *o[2], *o[3]] for o in v.odom])
+        with open(logs / f"{tag}_desired_wrench.csv", "w", newline="") as fh:
+            w = csv.writer(fh)
+            w.writerow("t,X,Y,Z,K,M,N".split(","))
+            w.writerows([[t, *tau] for t, tau in v.wrench])
+        with open(logs / f"{tag}_setpoint.csv", "w", newline="") as fh:
+            w = csv.writer(fh)
+            w.writerow("t,x,y,z,qw,qx,qy,qz".split(","))
+            w.writerows([[t, *x, *q] for t, x, q in v.setpoints])
+        with open(logs / f"{tag}_controller_setpoint.csv", "w", newline="") as fh:
+            w = csv.writer(fh)
+            w.writerow("t,x,y,z,qw,qx,qy,qz".split(","))
+            w.writerows([[t, *x, *q] for t, x, q in v.held])
+        with open(logs / f"{tag}_joy.csv", "w", newline="") as fh:
+            w = csv.writer(fh)
+            w.writerow(["t"] + [f"axis{i}" for i in range(8)])
+            w.writerows([[t, *a] for t, a in v.joy])
+
+    def write_outputs(self) -> list[dict]:
+        from ..io import plots
+
+        analyses = []
+        for v in self.vehicles:
+            self.write_logs(v)
+            analyses.append(self.analyse(v))
+        v, a = self.vehicles[0], analyses[0]
+        t = np.array([o[0] for o in v.odom])
+        q = np.array([o[2] for o in v.odom])
+        x = np.array([o[1] for o in v.odom])
+        panels = []
+        for name, ((t0, t1), q_d) in self.results["steps"].items():
+            sel = (t >= t0) & (t <= t1)
+            panels.append((plots.metrics_title(f"{v.ns} {name}", a["steps"][name]), t[sel] - t0, q[sel], q_d))
+        plots.save_response_grid(self.out / "steps.png", panels)
+        (p0, p1), goals = self.results["path"]
+        sel = (t >= p0) & (t <= p1)
+        ts = np.array([s[0] for s in v.setpoints])
+        xs = np.array([s[1] for s in v.setpoints])
+        ssel = (ts >= p0) & (ts <= p1)
+        plots.save_path(self.out / "path.png", x[sel], xs[ssel],
+                        f"{v.ns}: dive to {PATH_DEPTH} m, surge {PATH_LENGTH} m; final error "
+                        f"{a['path']['final_error_m'] * 100:.1f} cm")
+        (self.out / "summary.json").write_text(json.dumps(
+            {"vehicles": analyses, "step_gains": STEP_GAINS, "path_gains": PATH_GAINS,
+             "real_time_factor": self.rtf if not self.fleet else 1.0}, indent=2) + "\n")
+        (self.out / "summary.md").write_text(summary_markdown(analyses, self.rtf if not self.fleet else 1.0))
+        return analyses
+
+
+def _f(v, spec=".2f") -> str:
+    return "n/a" if v is None else format(v, spec)
+
+
+def summary_markdown(analyses: list[dict], rtf: float) -> str:
+    lines = ["# uuvctl demo", "",
+             f"Simulated BlueROV2 Heavy (`bluerov2_heavy`), simulator and controller as separate ROS 2 "
+             f"processes, real-time factor {rtf:g}.", "",
+             "## Step responses (thesis table 4.1: c = 20, Kd = 5, Kx = 0, attitude control)", "",
+             "| vehicle | step | rise 10-90 % [s] | overshoot [%] | 2 % settling [s] | steady-state error [deg] "
+             "| final error [deg] |",
+             "|---|---|---|---|---|---|---|"]
+    for a in analyses:
+        for name, m in a["steps"].items():
+            lines.append(f"| {a['vehicle']} | {name} | {_f(m['rise_time_s'])} | {_f(m['overshoot_pct'])} | "
+                         f"{_f(m['settling_time_s'])} | {_f(m['steady_state_error_deg'], '.3f')} | "
+                         f"{_f(m['final_error_deg'], '.3f')} |")
+    lines += ["", f"## Path following (thesis 4.2): dive to {PATH_DEPTH} m, then surge {PATH_LENGTH} m", "",
+              f"Linear XY and Z control on; Kx = {PATH_GAINS['gains.position']} N/m, c = "
+              f"{PATH_GAINS['gains.attitude']} N m, Kd = {PATH_GAINS['gains.damping']}; the setpoint moves at "
+              f"{PATH_SPEED} m/s.", "",
+              "| vehicle | goal (N, E, D) [m] | final (N, E, D) [m] | final position error [m] |", "|---|---|---|---|"]
+    for a in analyses:
+        p = a["path"]
+        lines.append(f"| {a['vehicle']} | {', '.join(f'{c:.2f}' for c in p['goal_m'])} | "
+                     f"{', '.join(f'{c:.3f}' for c in p['final_m'])} | {p['final_error_m']:.4f} |")
+    lines += ["", f"## Joystick: yaw stick {JOY_STICK} for {JOY_TIME:g} s, then release", "",
+              "| vehicle | turned [deg] | yaw at release [deg] | largest deviation in the 5 s after release [deg] "
+              "| deviation after 5 s [deg] |", "|---|---|---|---|---|"]
+    for a in analyses:
+        j = a["joystick"]
+        lines.append(f"| {a['vehicle']} | {j['turned_deg']:.1f} | {j['yaw_at_release_deg']:.2f} | "
+                     f"{j['max_deviation_after_release_deg']:.3f} | {j['final_deviation_deg']:.3f} |")
+    lines += ["", "Recorded topics: `logs/` (CSV per topic and vehicle); node logs beside them.", ""]
+    return "\n".join(lines)
+
+
+def run_demo(out: Path, rtf: float = 4.0, n_vehicles: int = 1) -> int:
+    """Run the whole demo; returns the process exit code."""
+    import rclpy
+
+    out.mkdir(parents=True, exist_ok=True)
+    demo = Demo(out, rtf, n_vehicles)
+    t_wall = time.monotonic()
+    rclpy.init()
+    try:
+        demo.progress(f"[demo] starting {n_vehicles} simulator + controller pair(s) "
+                      f"({'wall-clock time' if demo.fleet else f'x{rtf:g} real time'}) ...")
+        demo.start_nodes()
+        demo.connect()
+        demo.wait_ready()
+        demo.scenario()
+        demo.stop_nodes()
+        analyses = demo.write_outputs()
+    except DemoError as exc:
+        print(f"uuvctl demo: {exc}", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        print("uuvctl demo: interrupted", file=sys.stderr)
+        return 130
+    finally:
+        demo.stop_nodes()
+        if rclpy.ok():
+            rclpy.shutdown()
+    a = analyses[0]
+    demo.progress("[demo] results (" + a["vehicle"] + "): " + ", ".join(
+        f"{k} settles to {m['final_error_deg']:.2f} deg" for k, m in a["steps"].items())
+        + f"; path error {a['path']['final_error_m'] * 100:.1f} cm; yaw held within "
+        f"{a['joystick']['max_deviation_after_release_deg']:.2f} deg after release")
+    demo.progress(f"[demo] wrote {out} in {time.monotonic() - t_wall:.0f} s of wall time")
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    import argparse
+
+    ap = argparse.ArgumentParser(prog="uuvctl demo", description=__doc__.split("\n\n")[0])
+    ap.add_argument("--out", type=Path, help="output directory [runs/<timestamp>]")
+    ap.add_argument("--rtf", type=float, default=4.0, help="real-time factor of the simulation [%(default)s]")
+    ap.add_argument("--vehicles", type=int, default=1, help="number of simulator + controller pairs [%(default)s]")
+    args = ap.parse_args(argv)
+    if not (math.isfinite(args.rtf) and 0 < args.rtf <= 100):
+        ap.error("--rtf: must be in (0, 100]")
+    if not 1 <= args.vehicles <= 64:
+        ap.error("--vehicles: must be between 1 and 64")
+    os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    out = args.out or Path("runs") / time.strftime("%Y%m%d-%H%M%S")
+    return run_demo(out, args.rtf, args.vehicles)

@@ -1,0 +1,208 @@
+"""The ROS 2 node ``simulator``: the core vehicle model as a stand-in vehicle.
+
+Integrates the Fossen model (RK4, 1 ms) under the latest ``desired_wrench``
+(zero-order hold) and publishes nav_msgs/Odometry on ``odometry`` at ``rate``
+Hz: pose in world, twist in body, frame ids filled in. It owns simulated time:
+with ``publish_clock`` it publishes ``/clock``, paced at ``real_time_factor``
+times wall-clock, so nodes running with ``use_sim_time`` stay correct when the
+simulation runs faster than real time.
+
+A Wrench with a NaN or an infinity is refused: the previous one stays and a
+throttled warning is logged.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+import time
+
+import numpy as np
+from builtin_interfaces.msg import Time as TimeMsg
+from geometry_msgs.msg import Wrench
+from nav_msgs.msg import Odometry
+from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+from rclpy.qos import QoSProfile
+from rosgraph_msgs.msg import Clock as ClockMsg
+
+from ..core import frames
+from ..core import quaternion as quat
+from ..core.control import Limits, saturate
+from ..model.vehicle import ProfileError, load_vehicle
+from ..sim import kernel
+from ..sim.dynamics import pack
+from ..sim.simulator import Noise
+from . import convert
+from .runtime import run
+
+PARAMETERS = {
+    "vehicle": ("bluerov2_heavy", "vehicle profile name or YAML path"),
+    "rate": (50.0, "odometry rate [Hz] (simulated time)"),
+    "dt": (0.001, "RK4 step [s]; 1/rate must be a whole number of steps"),
+    "real_time_factor": (1.0, "simulated seconds per wall-clock second"),
+    "publish_clock": (True, "publish /clock (simulated time)"),
+    "frame_convention": ("ned", "ned or enu for the messages"),
+    "world_frame": ("world", "header.frame_id of the odometry"),
+    "body_frame": ("base_link", "child_frame_id of the odometry"),
+    "initial_position": ([0.0, 0.0, 0.0], "start position [m], in the message convention"),
+    "initial_rpy_deg": ([0.0, 0.0, 0.0], "start roll, pitch, yaw [deg] (ZYX), in the message convention"),
+    "noise.position": (0.0, "measurement noise, 1 sigma [m]"),
+    "noise.attitude": (0.0, "measurement noise, 1 sigma [rad]"),
+    "noise.linear_velocity": (0.0, "measurement noise, 1 sigma [m/s]"),
+    "noise.angular_velocity": (0.0, "measurement noise, 1 sigma [rad/s]"),
+    "thrust_limits.force": (0.0, "largest force norm the thrusters give [N]; 0 = none"),
+    "thrust_limits.torque": (0.0, "largest torque norm [N m]; 0 = none"),
+    "current": ([0.0, 0.0, 0.0], "constant water current in the world frame [m/s]"),
+    "seed": (0, "random seed of the noise"),
+    "wait_for_controller": (True, "hold simulated time at 0 until desired_wrench has a publisher"),
+}
+WARN_PERIOD = 2.0
+MAX_LAG_STEPS = 2  # odometry periods the simulator may fall behind before it slows time
+
+
+def _vec3(node, name) -> np.ndarray:
+    v = node.get_parameter(name).value
+    try:
+        arr = np.array(list(v), dtype=float)
+    except (TypeError, ValueError):
+        arr = None
+    if arr is None or arr.shape != (3,) or not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name}: must be 3 finite numbers, got {v!r}")
+    return arr
+
+
+def _number(node, name, lo=0.0, lo_open=False) -> float:
+    v = node.get_parameter(name).value
+    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+        raise ValueError(f"{name}: must be a finite number, got {v!r}")
+    if v < lo or (lo_open and v == lo):
+        raise ValueError(f"{name}: must be {'>' if lo_open else '>='} {lo}, got {v}")
+    return float(v)
+
+
+class SimulatorNode(Node):
+    def __init__(self, **kwargs):
+        super().__init__("simulator", **kwargs)
+        for name, (default, doc) in PARAMETERS.items():
+            self.declare_parameter(name, default, ParameterDescriptor(description=doc, dynamic_typing=True))
+        try:
+            self.vehicle = load_vehicle(self.get_parameter("vehicle").value)
+        except ProfileError as exc:
+            raise ValueError(f"vehicle: {exc}") from None
+        self.convention = self.get_parameter("frame_convention").value
+        if self.convention not in ("ned", "enu"):
+            raise ValueError(f"frame_convention: must be 'ned' or 'enu', got {self.convention!r}")
+        self.rate = _number(self, "rate", 0.0, lo_open=True)
+        self.dt = _number(self, "dt", 0.0, lo_open=True)
+        self.substeps = int(round(1.0 / (self.rate * self.dt)))
+        if self.substeps < 1 or abs(self.substeps * self.dt * self.rate - 1.0) > 1e-9:
+            raise ValueError("rate/dt: 1/rate must be a whole number of dt steps")
+        self.rtf = _number(self, "real_time_factor", 0.0, lo_open=True)
+        self.noise = Noise(*(_number(self, f"noise.{k}") for k in
+                             ("position", "attitude", "linear_velocity", "angular_velocity")))
+        force, torque = _number(self, "thrust_limits.force"), _number(self, "thrust_limits.torque")
+        self.limits = Limits(force or None, torque or None)
+        current = _vec3(self, "current")
+        self.current = frames.world_enu_to_ned(current) if self.convention == "enu" else current
+        x0 = _vec3(self, "initial_position")
+        q0 = quat.from_euler(*np.radians(_vec3(self, "initial_rpy_deg")))
+        if self.convention == "enu":
+            x0, q0 = frames.pose_enu_to_ned(x0, q0)
+        self.s = pack(x0, q0, np.zeros(6))
+        self.tau = np.zeros(6)
+        self.P = kernel.params(self.vehicle)
+        self.rng = np.random.default_rng(int(self.get_parameter("seed").value))
+        self.world_frame = str(self.get_parameter("world_frame").value)
+        self.body_frame = str(self.get_parameter("body_frame").value)
+        self.publish_clock = bool(self.get_parameter("publish_clock").value)
+        kernel.rk4_hold(self.s, self.tau, self.P, self.dt, 1)  # compile before time starts
+
+        qos = QoSProfile(depth=10)
+        self.pub_odom = self.create_publisher(Odometry, "odometry", qos)
+        self.pub_clock = self.create_publisher(ClockMsg, "/clock", QoSProfile(depth=10)) if self.publish_clock else None
+        self.create_subscription(Wrench, "desired_wrench", self._on_wrench, qos)
+        self._last_warn = -1e9
+        self.rejected = 0
+        self.steps = 0  # odometry periods simulated
+        self._wall0 = None
+        self.slowed = 0
+        self.wait_for_controller = bool(self.get_parameter("wait_for_controller").value)
+        self.wrench_topic = self.resolve_topic_name("desired_wrench")
+        # Pace on the steady wall clock: simulated time is ours to make.
+        period = 1.0 / (self.rate * self.rtf)
+        self.timer = self.create_timer(min(period, 0.02), self._on_timer, clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self.get_logger().info(
+            f"simulating {self.vehicle.name} at {self.rate:g} Hz odometry, x{self.rtf:g} real time, "
+            f"frames {self.convention}")
+
+    def _on_wrench(self, msg: Wrench) -> None:
+        tau = convert.wrench_to_tau(msg, self.convention)
+        if not np.all(np.isfinite(tau)):
+            self.rejected += 1
+            now = time.monotonic()
+            if now - self._last_warn >= WARN_PERIOD:
+                self._last_warn = now
+                self.get_logger().warning(
+                    f"refused a wrench with NaN or infinite values ({self.rejected} so far); keeping the previous one")
+            return
+        self.tau = saturate(tau, self.limits)[0] if self.limits.active else tau
+
+    @property
+    def sim_time(self) -> float:
+        return self.steps / self.rate
+
+    def _on_timer(self) -> None:
+        now = time.monotonic()
+        if self._wall0 is None:
+            # Time starts once a controller is there: a vehicle left without a
+            # wrench would drift before anyone could catch it.
+            if self.wait_for_controller and self.count_publishers(self.wrench_topic) == 0:
+                return
+            self._wall0 = now
+        due = int((now - self._wall0) * self.rtf * self.rate) - self.steps
+        if due > MAX_LAG_STEPS:
+            # Behind: slow simulated time down rather than integrate many
+            # periods without reading the wrenches sent in between.
+            self._wall0 += (due - 1) / (self.rtf * self.rate)
+            due = 1
+            self.slowed += 1
+            if self.slowed == 1 or self.slowed % 500 == 0:
+                self.get_logger().warning(
+                    f"cannot keep x{self.rtf:g} real time; simulated time runs slower ({self.slowed} slips)")
+        for _ in range(max(0, due)):
+            self.s = kernel.rk4_hold(self.s, self.tau, self.P, self.dt, self.substeps, self.current)
+            self.steps += 1
+            self._publish()
+
+    def _stamp(self) -> TimeMsg:
+        sec, frac = divmod(self.sim_time, 1.0)
+        return TimeMsg(sec=int(sec), nanosec=int(round(frac * 1e9)) % 1_000_000_000)
+
+    def _publish(self) -> None:
+        stamp = self._stamp()
+        if self.pub_clock is not None:
+            self.pub_clock.publish(ClockMsg(clock=stamp))
+        s = self.noise.apply(self.s, self.rng) if self.noise.active else self.s
+        x, q, nu = s[0:3], s[3:7], s[7:13]
+        if self.convention == "enu":
+            x, q = frames.pose_ned_to_enu(x, q)
+            nu = frames.twist_frd_to_flu(nu)
+        msg = Odometry()
+        msg.header.stamp = stamp
+        msg.header.frame_id = self.world_frame
+        msg.child_frame_id = self.body_frame
+        convert.fill_pose(msg.pose.pose, x, q, "ned")  # already converted
+        t = msg.twist.twist
+        t.linear.x, t.linear.y, t.linear.z, t.angular.x, t.angular.y, t.angular.z = np.asarray(nu).tolist()
+        self.pub_odom.publish(msg)
+
+
+def main(args: list[str] | None = None) -> int:
+    """Entry point for ``uuvctl simulator`` and ``ros2 run uuvctl simulator``."""
+    return run(SimulatorNode, args, "simulator")
+
+
+if __name__ == "__main__":
+    sys.exit(main())
