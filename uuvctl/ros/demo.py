@@ -98,11 +98,12 @@ class Demo:
         )
         self.procs.append((f"{verb} {ns}", proc))
 
-    def start_nodes(self) -> None:
+    def start_nodes(self, sim_extra=lambda ns: {}) -> None:
         sim_time = not self.fleet  # one /clock; a fleet runs on wall time
         for v in self.vehicles:
             self._start("simulator", v.ns, {
-                "real_time_factor": self.rtf if sim_time else 1.0, "publish_clock": sim_time, "rate": 50.0})
+                "real_time_factor": self.rtf if sim_time else 1.0, "publish_clock": sim_time, "rate": 50.0,
+                **sim_extra(v.ns)})
             self._start("controller", v.ns, {
                 "use_sim_time": sim_time, "enable_controller": True, "setpoint_from_topic": True,
                 "odometry_timeout": 0.5, "joy_timeout": 0.5, **STEP_GAINS})

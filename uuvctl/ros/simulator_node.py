@@ -13,6 +13,7 @@ throttled warning is logged.
 
 from __future__ import annotations
 
+import collections
 import math
 import sys
 import time
@@ -57,6 +58,8 @@ PARAMETERS = {
     "current": ([0.0, 0.0, 0.0], "constant water current in the world frame [m/s]"),
     "seed": (0, "random seed of the noise"),
     "wait_for_controller": (True, "hold simulated time at 0 until desired_wrench has a publisher"),
+    "stats_file": ("", "if set, write the controller's response times (odometry -> wrench) here as JSON on exit"),
+    "stats_delay": (0.0, "wall seconds after time starts before response times are collected"),
 }
 WARN_PERIOD = 2.0
 MAX_LAG_STEPS = 2  # odometry periods the simulator may fall behind before it slows time
@@ -125,8 +128,13 @@ class SimulatorNode(Node):
         self.create_subscription(Wrench, "desired_wrench", self._on_wrench, qos)
         self._last_warn = -1e9
         self.rejected = 0
+        self.responses: list[float] = []  # wall seconds from an odometry to the next wrench
+        self.unanswered = 0
+        self.sent_measured = 0
+        self._pending: collections.deque = collections.deque()
+        self.stats_delay = _number(self, "stats_delay")
         self.steps = 0  # odometry periods simulated
-        self._wall0 = None
+        self._wall0 = self._first_wrench = None
         self.slowed = 0
         self.wait_for_controller = bool(self.get_parameter("wait_for_controller").value)
         self.wrench_topic = self.resolve_topic_name("desired_wrench")
@@ -148,6 +156,10 @@ class SimulatorNode(Node):
                     f"refused a wrench with NaN or infinite values ({self.rejected} so far); keeping the previous one")
             return
         self.tau = saturate(tau, self.limits)[0] if self.limits.active else tau
+        if self._first_wrench is None:
+            self._first_wrench = time.monotonic()
+        if self._pending:  # answers the oldest odometry still waiting, as the vehicle sees it
+            self.responses.append(time.monotonic() - self._pending.popleft())
 
     @property
     def sim_time(self) -> float:
@@ -197,6 +209,32 @@ class SimulatorNode(Node):
         t = msg.twist.twist
         t.linear.x, t.linear.y, t.linear.z, t.angular.x, t.angular.y, t.angular.z = np.asarray(nu).tolist()
         self.pub_odom.publish(msg)
+        now = time.monotonic()
+        if self._first_wrench is None or now - self._first_wrench < self.stats_delay:
+            return  # timing starts once the controller answers, after the delay
+        while self._pending and now - self._pending[0] > 1.0 / self.rate:
+            self._pending.popleft()  # not answered within an odometry period
+            self.unanswered += 1
+        self.sent_measured += 1
+        self._pending.append(now)
+
+    def response_stats(self) -> dict:
+        lat = np.array(self.responses) * 1e3
+        return {
+            "odometry_sent": self.sent_measured, "answered": int(lat.size), "unanswered": self.unanswered,
+            "p50_ms": float(np.percentile(lat, 50)) if lat.size else None,
+            "p99_ms": float(np.percentile(lat, 99)) if lat.size else None,
+            "max_ms": float(lat.max()) if lat.size else None, "slips": self.slowed,
+        }
+
+    def destroy_node(self):
+        path = str(self.get_parameter("stats_file").value)
+        if path:
+            import json
+
+            with open(path, "w") as fh:
+                json.dump(self.response_stats(), fh)
+        return super().destroy_node()
 
 
 def main(args: list[str] | None = None) -> int:

@@ -1,0 +1,93 @@
+"""How many simulator + controller pairs fit on this machine while every
+controller still meets its 40 Hz deadline.
+
+    python bench/bench_fleet.py [--max 32] [--seconds 15] [--json bench/results/fleet.json]
+
+For N = 1, 2, 4, 8, 12, ... the pairs run as separate processes in namespaces
+/rov1 ... /rovN on wall-clock time, as ``uuvctl demo --vehicles N`` runs them,
+each simulator publishing odometry at 50 Hz. Each simulator times, as the
+vehicle sees it, how long its controller takes to answer each odometry with a
+wrench (no monitor process competes for the CPU). A controller meets its
+deadline when 99 % of its answers come within 25 ms (1/40 Hz), at most 1 %
+of odometry goes unanswered before the next one, and the simulator kept
+real time. The largest N at which every controller meets it is the figure.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import random
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+from uuvctl.ros.demo import Demo  # noqa: E402
+
+DEADLINE_MS = 1000.0 / 40.0
+
+
+def measure(n: int, seconds: float) -> dict:
+    out = Path(tempfile.mkdtemp(prefix=f"uuvctl-fleet{n}-"))
+    demo = Demo(out, 1.0, max(n, 2), progress=lambda *_: None)
+    demo.vehicles = demo.vehicles[:n]
+    demo.fleet = True
+    # Start-up (imports, compilation from cache, discovery) loads the CPUs:
+    # each simulator starts timing SETTLE s after its controller first answers.
+    settle = 5.0
+    demo.start_nodes(sim_extra=lambda ns: {"stats_file": str(out / f"stats{ns.replace('/', '_')}.json"),
+                                           "stats_delay": settle + 0.5 * n})
+    try:
+        logs = [out / "logs" / f"controller{v.ns.replace('/', '_')}.log" for v in demo.vehicles]
+        end = time.monotonic() + 180
+        while time.monotonic() < end and not all(
+                p.exists() and "closed loop on" in p.read_text() for p in logs):
+            demo.check_processes()
+            time.sleep(0.5)
+        time.sleep(settle + 0.5 * n + seconds + 1.0)
+        demo.check_processes()
+    finally:
+        demo.stop_nodes()
+    per = {}
+    for v in demo.vehicles:
+        st = json.loads((out / f"stats{v.ns.replace('/', '_')}.json").read_text())
+        st["meets_deadline"] = bool(
+            st["p99_ms"] is not None and st["p99_ms"] <= DEADLINE_MS and st["odometry_sent"] > 0
+            and st["unanswered"] <= 0.01 * st["odometry_sent"])
+        per[v.ns] = st
+    return {"n": n, "all_meet_deadline": all(p["meets_deadline"] for p in per.values()),
+            "worst_p99_ms": max(p["p99_ms"] or float("inf") for p in per.values()), "vehicles": per}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--max", type=int, default=32)
+    ap.add_argument("--seconds", type=float, default=15.0)
+    ap.add_argument("--json", type=Path, default=Path(__file__).parent / "results" / "fleet.json")
+    args = ap.parse_args()
+    os.environ.setdefault("ROS_DOMAIN_ID", str(random.randint(1, 100)))
+    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    rows, best, n = [], 0, 1
+    while n <= args.max:
+        r = measure(n, args.seconds)
+        rows.append(r)
+        worst = max(r["vehicles"].values(), key=lambda p: p["p99_ms"] or float("inf"))
+        print(f"N = {n:3d}: worst p99 {r['worst_p99_ms']:7.2f} ms, unanswered {worst['unanswered']}, "
+              f"slips {worst['slips']}: {'all meet the 25 ms deadline' if r['all_meet_deadline'] else 'deadline missed'}",
+              flush=True)
+        if not r["all_meet_deadline"]:
+            break
+        best = n
+        n = n * 2 if n < 8 else n + 2
+    print(f"largest N meeting the 40 Hz deadline: {best} (cpus: {os.cpu_count()})")
+    args.json.parent.mkdir(parents=True, exist_ok=True)
+    args.json.write_text(json.dumps({"benchmark": "fleet deadline", "deadline_ms": DEADLINE_MS,
+                                     "largest_n": best, "rows": rows, "cpus": os.cpu_count()}, indent=2) + "\n")
+    print(f"wrote {args.json}")
+
+
+if __name__ == "__main__":
+    main()
