@@ -192,7 +192,11 @@ class ControllerNode(Node):
             cfg.operator, self.controller, self._state if state_fresh else None, action, edges,
             self._topic_setpoint, dt,
         )
-        self.pub_wrench.publish(convert.tau_to_wrench(res.tau, cfg.frame_convention, self._wrench))
+        tau = res.tau
+        if not np.all(np.isfinite(tau)):  # last line of defence: never command garbage thrust
+            self._warn("tau-bad", f"computed a non-finite wrench {tau}; publishing zero")
+            tau = np.zeros(6)
+        self.pub_wrench.publish(convert.tau_to_wrench(tau, cfg.frame_convention, self._wrench))
 
         if "stale" in res.events:
             self.get_logger().warning(

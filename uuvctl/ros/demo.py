@@ -403,7 +403,7 @@ def summary_markdown(analyses: list[dict], rtf: float) -> str:
               "| vehicle | goal (N, E, D) [m] | final (N, E, D) [m] | final position error [m] |", "|---|---|---|---|"]
     for a in analyses:
         p = a["path"]
-        lines.append(f"| {a['vehicle']} | {', '.join(f'{c:.2f}' for c in p['goal_m'])} | "
+        lines.append(f"| {a['vehicle']} | {', '.join(f'{c:.3f}' for c in p['goal_m'])} | "
                      f"{', '.join(f'{c:.3f}' for c in p['final_m'])} | {p['final_error_m']:.4f} |")
     lines += ["", f"## Joystick: yaw stick {JOY_STICK} for {JOY_TIME:g} s, then release", "",
               "| vehicle | turned [deg] | yaw at release [deg] | largest deviation in the 5 s after release [deg] "

@@ -1,0 +1,100 @@
+"""Garbage in, never garbage out: arbitrary Odometry, Joy and Pose contents go
+through the controller node's real message handlers, and every wrench it
+publishes is finite."""
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+anything = st.one_of(
+    st.floats(allow_nan=True, allow_infinity=True),
+    st.floats(-2.0, 2.0),
+    st.sampled_from([0.0, -0.0, 1e308, -1e308, 5e-324, 1.0, -1.0]),
+)
+
+
+@pytest.fixture(scope="module")
+def node(ros_node):
+    from rclpy.parameter import Parameter
+
+    from uuvctl.ros.controller_node import ControllerNode
+
+    n = ControllerNode(parameter_overrides=[
+        Parameter("enable_controller", value=True), Parameter("linear_control_z", value=True),
+        Parameter("linear_control_xy", value=True), Parameter("gains.position", value=10.0),
+        Parameter("odometry_timeout", value=1e6), Parameter("joy_timeout", value=1e6),
+    ])
+    n.published = []
+    original = n.pub_wrench.publish
+
+    def capture(msg):
+        n.published.append((msg.force.x, msg.force.y, msg.force.z, msg.torque.x, msg.torque.y, msg.torque.z))
+        original(msg)
+
+    n.pub_wrench.publish = capture
+    yield n
+    n.destroy_node()
+
+
+def odometry(values):
+    from nav_msgs.msg import Odometry
+
+    m = Odometry()
+    p, o, t = m.pose.pose.position, m.pose.pose.orientation, m.twist.twist
+    (p.x, p.y, p.z, o.w, o.x, o.y, o.z, t.linear.x, t.linear.y, t.linear.z,
+     t.angular.x, t.angular.y, t.angular.z) = values
+    return m
+
+
+message = st.one_of(
+    st.tuples(st.just("odometry"), st.tuples(*([anything] * 13))),
+    st.tuples(st.just("joy"), st.tuples(st.lists(anything, max_size=10), st.lists(st.integers(-3, 3), max_size=14))),
+    st.tuples(st.just("setpoint"), st.tuples(*([anything] * 7))),
+)
+
+
+@settings(max_examples=2000, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture,
+                                                                 HealthCheck.too_slow])
+@given(msgs=st.lists(message, min_size=1, max_size=3))
+def test_published_wrench_is_always_finite(node, msgs):
+    from geometry_msgs.msg import Pose
+    from sensor_msgs.msg import Joy
+
+    node.published.clear()
+    for kind, values in msgs:
+        if kind == "odometry":
+            node._on_odometry(odometry(values))
+        elif kind == "joy":
+            j = Joy()
+            j.axes = [float(a) for a in values[0]]
+            j.buttons = list(values[1])
+            node._on_joy(j)
+        else:
+            p = Pose()
+            p.position.x, p.position.y, p.position.z, p.orientation.w, p.orientation.x, p.orientation.y, \
+                p.orientation.z = values
+            node._on_setpoint(p)
+    node.tick()
+    assert node.published
+    for w in node.published:
+        assert all(math.isfinite(v) for v in w), w
+
+
+def test_zero_and_nan_quaternions_are_rejected_and_the_last_good_state_stays(node):
+    node.published.clear()
+    good = (1.0, 2.0, 3.0, 1.0, 0.0, 0.0, 0.0, 0.1, 0.0, 0.0, 0.0, 0.0, 0.2)
+    node._on_odometry(odometry(good))
+    ref = node.published[-1]
+    for bad in ((1.0, 2.0, 3.0, 0.0, 0.0, 0.0, 0.0) + good[7:],
+                (1.0, 2.0, 3.0, float("nan"), 0.0, 0.0, 0.0) + good[7:],
+                (1.0, 2.0, 3.0, 1.0, 0.0, 0.0, 0.0, float("inf")) + good[8:],
+                (2e4, 2.0, 3.0, 1.0, 0.0, 0.0, 0.0) + good[7:],
+                (1.0, 2.0, 3.0, 1.0, 0.0, 0.0, 0.0, 25.0) + good[8:]):
+        node._on_odometry(odometry(bad))
+        np.testing.assert_allclose(node.published[-1], ref)  # answered from the last good state
+    # A quaternion of norm 1.5 is normalised, not rejected.
+    node._on_odometry(odometry(good[:3] + (1.5, 0.0, 0.0, 0.0) + good[7:]))
+    np.testing.assert_allclose(node.published[-1], ref, atol=1e-9)
