@@ -32,9 +32,12 @@ setup(
         "numba>=0.58",
         "PyYAML>=6.0",
         "matplotlib>=3.7",
+        "XlsxWriter>=3.0",  # real .xlsx logs (thesis 3.1.4)
+        "openpyxl>=3.1",  # reading .xlsx logs back (plot, compare)
+        "rosbags>=0.10",  # rosbag2 MCAP bags, pure Python
     ],
     extras_require={
-        "test": ["pytest>=7", "hypothesis>=6"],
+        "test": ["pytest>=7", "hypothesis>=6", "mcap>=1.1", "mcap-ros2-support>=0.5"],
         # The ROS 2 Jazzy Python runtime from PyPI (real rclpy over Fast DDS).
         # Under a sourced system ROS 2 these come from the ROS install instead.
         "ros": [f"ros-jazzy-{name}" for name in (

@@ -90,8 +90,11 @@ def test_setpoint_capture_on_release_holds_the_release_yaw(controller):
     tau = h.wrench_after(h.odometry_msg(q=q))
     np.testing.assert_allclose(tau, expected, atol=1e-6)
     assert tau[5] > 0  # turn right, back towards 30 deg
-    sp = h.last_status()["setpoint"]["orientation_wxyz"]
-    assert math.degrees(quat.to_euler(np.array(sp))[2]) == pytest.approx(30.0, abs=0.01)
+    def held_yaw():
+        sp = h.last_status().get("setpoint", {}).get("orientation_wxyz", [1, 0, 0, 0])
+        return math.degrees(quat.to_euler(np.array(sp))[2])
+
+    assert h.wait_for(lambda: abs(held_yaw() - 30.0) < 0.01, 3.0), held_yaw()
 
 
 def test_A_resets_attitude_and_B_toggles_logging_on_the_edge(controller):

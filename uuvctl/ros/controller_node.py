@@ -16,6 +16,7 @@ callback between ticks, never inside one.
 from __future__ import annotations
 
 import json
+import math
 import sys
 import time
 
@@ -33,6 +34,7 @@ from ..core.config import PARAMETERS, ConfigError, ControllerConfig, build_confi
 from ..core.operator import Operator
 from ..core.teleop import DOF_NAMES
 from ..core.validate import InputError
+from ..io.recorder import Recorder
 from . import convert
 from .runtime import run
 
@@ -83,6 +85,8 @@ class ControllerNode(Node):
         self.create_subscription(Odometry, "odometry", self._on_odometry, qos, event_callbacks=sub_ev)
         self.create_subscription(Joy, "joy", self._on_joy, qos_profile_sensor_data, event_callbacks=sub_ev)
         self.create_subscription(Pose, "setpoint", self._on_setpoint, qos, event_callbacks=sub_ev)
+        self.recorder = None
+        self._sync_recorder(None)
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.timer = self.create_timer(1.0 / self.config.rate, self._on_timer)
         self.get_logger().info(
@@ -120,9 +124,33 @@ class ControllerNode(Node):
         self._apply(config)
         return SetParametersResult(successful=True)
 
+    def _sync_recorder(self, old: ControllerConfig | None) -> None:
+        """Start, stop or move the recorder to follow logging.enabled/directory."""
+        cfg = self.config
+        want = cfg.values["logging.enabled"]
+        same_dir = old is not None and old.values["logging.directory"] == cfg.values["logging.directory"]
+        if self.recorder is not None and (not want or not same_dir):
+            self._close_recorder()
+        if want and self.recorder is None:
+            self.recorder = Recorder(cfg.values["logging.directory"], dict(cfg.values),
+                                     report=lambda m: self.get_logger().warning(m))
+            if self.recorder.active:
+                self.get_logger().info(f"recording to {self.recorder.session_dir}")
+
+    def _close_recorder(self) -> None:
+        for wb in self.recorder.close():
+            self.get_logger().info(f"wrote {wb}")
+        self.recorder = None
+
+    def destroy_node(self):
+        if self.recorder is not None:
+            self._close_recorder()
+        return super().destroy_node()
+
     def _apply(self, config: ControllerConfig) -> None:
         old = self.config
         self.config = config
+        self._sync_recorder(old)
         self.controller = config.make_controller()
         if (config.pad, config.deadzone) != (old.pad, old.deadzone):
             self.decoder = config.make_decoder()
@@ -205,6 +233,12 @@ class ControllerNode(Node):
             self.get_logger().info("closed loop on: holding the current pose")
         if "toggle_logging" in res.events:
             self._logging_interval = not self._logging_interval
+            if self.recorder is not None:
+                done = self.recorder.toggle_interval()
+                if done is not None:
+                    self.get_logger().info(f"wrote {done}")
+        if self.recorder is not None and self._state is not None:
+            self._record(now, tau, res)
         # Status topics at most at the control rate: a 1 kHz estimator must not
         # pay for them on every message.
         if res.events or now - self._last_aux >= 1.0 / cfg.rate:
@@ -215,6 +249,18 @@ class ControllerNode(Node):
                     convert.pose_stamped(stamp, self._frame_id, res.x_d, res.q_d, cfg.frame_convention))
             self.pub_error.publish(Float64MultiArray(data=res.z.tolist()))
             self._publish_status(res, state_fresh, joy_fresh, now)
+
+    def _record(self, now: float, tau, res) -> None:
+        """One row of table 3.1 (internal NED/FRD), from the first state on."""
+        x, q, nu = self._state
+        nan4, nan3 = [math.nan] * 4, [math.nan] * 3
+        values = [time.time(), now, *tau, *res.z, *q,
+                  *(res.q_d if res.q_d is not None else nan4), *x,
+                  *(res.x_d if res.x_d is not None else nan3), *nu]
+        mode = self.config.mode.name if self.config.operator.enabled else "teleoperation"
+        if self.config.operator.enabled and not res.closed_loop:
+            mode += " (stale state)"
+        self.recorder.record(values, mode, res.override, self._joy_axes)
 
     def _publish_status(self, res, state_fresh: bool, joy_fresh: bool, now: float) -> None:
         cfg = self.config

@@ -1,0 +1,116 @@
+"""The controller's recorder against the simulator over real ROS 2: the
+workbooks hold exactly what was published, and a kill -9 loses at most the
+last tick."""
+
+import signal
+import time
+
+import numpy as np
+import openpyxl
+import pytest
+
+from ros_harness import NodeProcess, wrench_array
+
+B = 1
+
+
+def workbook_rows(path):
+    ws = openpyxl.load_workbook(path, read_only=True).active
+    rows = list(ws.iter_rows(values_only=True))
+    return list(rows[0]), rows[1:]
+
+
+def col(header, name):
+    return next(i for i, h in enumerate(header) if h.startswith(name + " "))
+
+
+def matching_run(tau, published, start):
+    """How many rows of ``tau`` equal ``published[start:]`` element by element."""
+    m = min(len(tau), len(published) - start)
+    same = np.all(np.abs(tau[:m] - published[start:start + m]) < 1e-9, axis=1)
+    return int(np.argmin(same)) if not same.all() else m
+
+
+def start_pair(controller, tmp_path, logdir, extra_params=None):
+    params = {"enable_controller": True, "setpoint_from_topic": True, "logging.enabled": True, "logging.directory": str(logdir),
+              "joy_timeout": 5.0, **(extra_params or {})}
+    proc, h = controller(params)
+    sim = NodeProcess("simulator", tmp_path, h.ns, {"publish_clock": False, "initial_rpy_deg": [0.0, 0.0, 20.0]})
+    h.send_setpoint([0.0, 0.0, 0.0], [np.cos(0.5), 0.0, 0.0, np.sin(0.5)])  # a 60 deg turn: wrenches that vary
+    assert h.wait_for(lambda: len(h.errors) > 0 and h.last_status().get("closed_loop"), 30), proc.log() + sim.log()
+    return proc, h, sim
+
+
+def test_workbooks_hold_the_published_wrench(controller, tmp_path):
+    logdir = tmp_path / "logs"
+    proc, h, sim = start_pair(controller, tmp_path, logdir)
+    try:
+        h.spin(0.5)
+        h.send_joy(buttons={B: 1})  # B: start an interval
+        h.spin(0.05)
+        h.send_joy()
+        h.spin(1.5)
+        h.send_joy(buttons={B: 1})  # B again: end it
+        h.spin(0.05)
+        h.send_joy()
+        h.spin(0.5)
+        published = np.array([wrench_array(w) for w in h.wrenches])
+    finally:
+        sim.stop()
+        assert proc.stop() == 0
+    sessions = list(logdir.iterdir())
+    assert len(sessions) == 1
+    d = sessions[0]
+    assert {p.name for p in d.iterdir()} >= {"session.xlsx", "interval_1.xlsx", "session.meta.json"}
+    for name in ("session.xlsx", "interval_1.xlsx"):
+        header, rows = workbook_rows(d / name)
+        assert header[:8] == ["wall_time [s (Unix)]", "ros_time [s]", "tau_X [N]", "tau_Y [N]", "tau_Z [N]",
+                              "tau_K [N m]", "tau_M [N m]", "tau_N [N m]"]
+        assert "mode [-]" in header and "override_yaw [0/1]" in header and "q_eta [-]" in header
+        data = np.array([r[:col(header, "mode")] for r in rows], dtype=float)
+        t = data[:, col(header, "ros_time")]
+        assert np.all(np.diff(t) > 0), f"{name}: time not monotonic"
+        q = data[:, col(header, "q_eta"):col(header, "q_eta") + 4]
+        np.testing.assert_allclose(np.linalg.norm(q, axis=1), 1.0, atol=1e-6)
+        tau = data[:, 2:8]
+        # The logged wrenches are, in order, a run of what arrived on desired_wrench
+        # (the session goes on a little after the test stopped listening).
+        overlap = max(matching_run(tau, published, s) for s in range(len(published)))
+        assert overlap >= min(len(tau), len(published)) - 60, (name, overlap, len(tau), len(published))
+        if name.startswith("interval"):
+            assert overlap == len(tau), f"{name}: only {overlap} of {len(tau)} rows match the published wrenches"
+        if name.startswith("interval"):
+            # ~1.6 s between the presses; a tick per odometry (50 Hz) plus the odd
+            # timer tick when an odometry message is late.
+            assert 60 <= len(rows) <= 110, len(rows)
+            assert 45 <= len(rows) / (t[-1] - t[0]) <= 65
+
+
+def test_kill_9_mid_interval_loses_at_most_the_last_tick(controller, tmp_path):
+    logdir = tmp_path / "logs"
+    proc, h, sim = start_pair(controller, tmp_path, logdir)
+    try:
+        h.send_joy(buttons={B: 1})
+        h.spin(0.05)
+        h.send_joy()
+        assert h.wait_for(lambda: h.last_status().get("logging_interval") is True, 5)
+        h.wrenches.clear()
+        h.spin(1.0)
+        proc.proc.send_signal(signal.SIGKILL)
+        proc.proc.wait(timeout=10)
+        h.spin(0.3)
+        received = np.array([wrench_array(w) for w in h.wrenches])
+    finally:
+        sim.stop()
+    d = next(logdir.iterdir())
+    assert not (d / "interval_1.xlsx").exists() and (d / "interval_1.journal.csv").exists()
+    # Restart: the journals left behind become workbooks, and this is reported.
+    proc2, h2 = controller({"logging.enabled": True, "logging.directory": str(logdir)})
+    assert h2.wait_for(lambda: "recovered" in proc2.log(), 10), proc2.log()
+    header, rows = workbook_rows(d / "interval_1.xlsx")
+    tau = np.array([r[2:8] for r in rows], dtype=float)
+    # Every wrench published during the interval is in the log, but at most the last one.
+    matched = [np.any(np.all(np.abs(tau - w) < 1e-9, axis=1)) for w in received]
+    assert len(received) > 30
+    assert all(matched[:-1]), f"{matched.count(False)} published ticks missing"
+    assert (d / "session.xlsx").exists()
