@@ -35,6 +35,7 @@ def measure(n: int, seconds: float) -> dict:
     demo = Demo(out, 1.0, max(n, 2), progress=lambda *_: None)
     demo.vehicles = demo.vehicles[:n]
     demo.fleet = True
+    demo.record_bag = False
     # Start-up (imports, compilation from cache, discovery) loads the CPUs:
     # each simulator starts timing SETTLE s after its controller first answers.
     settle = 5.0

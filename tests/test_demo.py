@@ -56,6 +56,8 @@ def test_demo_shows_progress_and_writes_everything(demo_run):
         assert (out / name).stat().st_size > 1000, name
     for topic in ("odometry", "desired_wrench", "setpoint", "controller_setpoint", "joy"):
         assert (out / "logs" / f"rov1_{topic}.csv").exists()
+    bag = list((out / "bag").glob("*.mcap"))
+    assert len(bag) == 1 and bag[0].stat().st_size > 100_000
 
 
 def test_every_step_settles_within_2_degrees(demo_run):

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import importlib
 import json
 import math
 import sys
@@ -88,6 +89,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     sub.add_parser("demo", help="the closed-loop demo on the simulated BlueROV2 Heavy (see uuvctl demo -h)",
                    add_help=False)
+    sub.add_parser("record", help="record topics to a rosbag2 MCAP bag (see uuvctl record -h)", add_help=False)
 
     veh = sub.add_parser("vehicles", help="list the shipped vehicle profiles")
     veh.set_defaults(func=cmd_vehicles)
@@ -246,13 +248,10 @@ ROS_VERBS = {
 
 def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
-    if argv and argv[0] == "demo":
-        from .ros.demo import main as demo_main
-
-        return demo_main(argv[1:])
+    if argv and argv[0] in ("demo", "record"):
+        module = importlib.import_module(f"uuvctl.ros.{argv[0]}")
+        return module.main(argv[1:])
     if argv and argv[0] in ROS_VERBS:
-        import importlib
-
         try:
             module = importlib.import_module(ROS_VERBS[argv[0]][0])
         except ImportError as exc:

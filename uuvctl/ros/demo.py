@@ -83,6 +83,7 @@ class Demo:
         self.procs: list[tuple[str, subprocess.Popen]] = []
         self.vehicles = [Vehicle(f"/rov{i + 1}") for i in range(n_vehicles)]
         self.results: dict = {}
+        self.record_bag = True
 
     # -- processes --------------------------------------------------------------
     def _start(self, verb: str, ns: str, params: dict) -> None:
@@ -107,6 +108,13 @@ class Demo:
             self._start("controller", v.ns, {
                 "use_sim_time": sim_time, "enable_controller": True, "setpoint_from_topic": True,
                 "odometry_timeout": 0.5, "joy_timeout": 0.5, **STEP_GAINS})
+        if self.record_bag:
+            # A rosbag2 (MCAP) of the first vehicle's topics, as `uuvctl record` writes it.
+            log = open(self.out / "logs" / "record.log", "w")
+            self.procs.append(("recorder", subprocess.Popen(
+                [sys.executable, "-m", "uuvctl.cli", "record", "--out", str(self.out / "bag"), "--ros-args",
+                 "-r", f"__ns:={self.vehicles[0].ns}", "-p", f"use_sim_time:={'true' if sim_time else 'false'}"],
+                stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL)))
 
     def check_processes(self) -> None:
         for name, proc in self.procs:
@@ -412,7 +420,8 @@ def summary_markdown(analyses: list[dict], rtf: float) -> str:
         j = a["joystick"]
         lines.append(f"| {a['vehicle']} | {j['turned_deg']:.1f} | {j['yaw_at_release_deg']:.2f} | "
                      f"{j['max_deviation_after_release_deg']:.3f} | {j['final_deviation_deg']:.3f} |")
-    lines += ["", "Recorded topics: `logs/` (CSV per topic and vehicle); node logs beside them.", ""]
+    lines += ["", "Recorded topics: `bag/` (rosbag2, MCAP, first vehicle: `ros2 bag play bag`, Foxglove, "
+              "PlotJuggler) and `logs/` (CSV per topic and vehicle); node logs beside them.", ""]
     return "\n".join(lines)
 
 

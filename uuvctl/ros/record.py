@@ -1,0 +1,134 @@
+"""``uuvctl record [topics...]``: a rosbag2 bag in MCAP format of the
+controller's inputs and outputs, written with the rosbags library (pure
+Python, no ROS install needed). ``ros2 bag play``, Foxglove and PlotJuggler
+open it.
+
+Messages are stored as the serialized CDR that arrived (no decode and
+re-encode), stamped with the node's receive time (simulated time with
+``use_sim_time``). Topic names are relative, so ``--ros-args -r
+__ns:=/rov1`` records ``/rov1/...``. SIGINT or SIGTERM closes the bag.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+import time
+from pathlib import Path
+
+DEFAULT_TOPICS = (
+    "odometry", "joy", "setpoint", "desired_wrench",
+    "controller/setpoint", "controller/error", "controller/status",
+)
+KNOWN_TYPES = {
+    "odometry": "nav_msgs/msg/Odometry",
+    "joy": "sensor_msgs/msg/Joy",
+    "setpoint": "geometry_msgs/msg/Pose",
+    "desired_wrench": "geometry_msgs/msg/Wrench",
+    "controller/setpoint": "geometry_msgs/msg/PoseStamped",
+    "controller/error": "std_msgs/msg/Float64MultiArray",
+    "controller/status": "std_msgs/msg/String",
+    "/clock": "rosgraph_msgs/msg/Clock",
+}
+
+
+def message_class(type_name: str):
+    package, _, name = type_name.split("/")
+    return getattr(importlib.import_module(f"{package}.msg"), name)
+
+
+class BagRecorder:
+    def __init__(self, node, out: Path, topics, discover_s: float = 2.0):
+        from rclpy.qos import QoSProfile
+        from rosbags.rosbag2 import StoragePlugin, Writer
+        from rosbags.typesys import Stores, get_typestore
+
+        self.node = node
+        self.typestore = get_typestore(Stores.ROS2_JAZZY)
+        self.writer = Writer(out, version=9, storage_plugin=StoragePlugin.MCAP)
+        self.writer.open()
+        self.counts: dict[str, int] = {}
+        qos = QoSProfile(depth=200)
+        resolved = {t: node.resolve_topic_name(t) for t in topics}
+        end = time.monotonic() + discover_s
+        types = {}
+        while True:
+            graph = dict(node.get_topic_names_and_types())
+            for short, full in resolved.items():
+                if full in graph and graph[full]:
+                    types[short] = graph[full][0]
+                elif short in KNOWN_TYPES or full in KNOWN_TYPES:
+                    types.setdefault(short, KNOWN_TYPES.get(short) or KNOWN_TYPES[full])
+            if len(types) == len(resolved) or time.monotonic() > end:
+                break
+            import rclpy
+
+            rclpy.spin_once(node, timeout_sec=0.1)
+        missing = sorted(set(resolved) - set(types))
+        if missing:
+            raise ValueError(f"unknown type for topic(s) {', '.join(missing)}: not published and not a "
+                             f"uuvctl topic; start the publisher first")
+        for short, type_name in types.items():
+            full = resolved[short]
+            conn = self.writer.add_connection(full, type_name, typestore=self.typestore)
+            self.counts[full] = 0
+            node.create_subscription(message_class(type_name), full,
+                                     lambda data, conn=conn, full=full: self._write(conn, full, data),
+                                     self._qos_for(full, qos), raw=True)
+
+    def _qos_for(self, topic: str, reliable):
+        """Best effort where a publisher offers only that (as `joy` does), so
+        that no publisher is incompatible; reliable otherwise."""
+        from rclpy.qos import QoSProfile, ReliabilityPolicy
+
+        infos = self.node.get_publishers_info_by_topic(topic)
+        if topic.endswith("/joy") or any(i.qos_profile.reliability == ReliabilityPolicy.BEST_EFFORT for i in infos):
+            return QoSProfile(depth=reliable.depth, reliability=ReliabilityPolicy.BEST_EFFORT)
+        return reliable
+
+    def _write(self, conn, topic: str, data: bytes) -> None:
+        self.writer.write(conn, self.node.get_clock().now().nanoseconds, data)
+        self.counts[topic] += 1
+
+    def close(self) -> None:
+        self.writer.close()
+
+
+def main(argv: list[str] | None = None) -> int:
+    import rclpy
+
+    from .runtime import spin
+
+    argv = list(sys.argv[1:] if argv is None else argv)
+    ros_args = argv[argv.index("--ros-args"):] if "--ros-args" in argv else []
+    own = argv[: len(argv) - len(ros_args)]
+    ap = argparse.ArgumentParser(prog="uuvctl record", description=__doc__.split("\n\n")[0])
+    ap.add_argument("topics", nargs="*", help=f"topics to record [{' '.join(DEFAULT_TOPICS)}]")
+    ap.add_argument("--out", type=Path, help="bag directory to create [bags/<timestamp>]")
+    ap.add_argument("--duration", type=float, help="stop after this many seconds (wall clock)")
+    args = ap.parse_args(own)
+    out = args.out or Path("bags") / time.strftime("%Y%m%d-%H%M%S")
+    if out.exists():
+        ap.error(f"--out: {out} exists; a bag needs a new directory")
+    out.parent.mkdir(parents=True, exist_ok=True)
+    rclpy.init(args=["uuvctl record"] + ros_args)
+    rec = None
+    try:
+        node = rclpy.create_node("recorder")
+        try:
+            rec = BagRecorder(node, out, args.topics or list(DEFAULT_TOPICS))
+        except ValueError as exc:
+            print(f"uuvctl record: {exc}", file=sys.stderr)
+            return 2
+        print(f"recording {', '.join(rec.counts)} to {out}", flush=True)
+        if args.duration:
+            node.create_timer(args.duration, lambda: rclpy.try_shutdown())
+        spin(node)
+    finally:
+        if rec is not None:
+            rec.close()
+            print("recorded " + ", ".join(f"{t}: {n}" for t, n in rec.counts.items()), flush=True)
+        if rclpy.ok():
+            rclpy.shutdown()
+    return 0
