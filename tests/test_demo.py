@@ -188,3 +188,15 @@ def test_simulator_refuses_a_bad_wrench(ros_node, tmp_path):
         # The previous wrench still acts: the yaw rate stays at its steady value.
         assert last.twist.twist.angular.z == pytest.approx(r_ss, abs=1e-3)
         assert "refused a wrench" in sim.log()
+
+
+@pytest.mark.parametrize("which", ["demo", "bag"])
+def test_plot_reads_the_demo_output_and_its_bag(demo_run, which, tmp_path):
+    from uuvctl.cli import main
+
+    out, _, _ = demo_run
+    src = out if which == "demo" else out / "bag"
+    assert main(["plot", str(src), "--out", str(tmp_path / which)]) == 0
+    for name in ("quaternion.png", "position.png", "tau.png"):
+        data = (tmp_path / which / name).read_bytes()
+        assert data[:4] == b"\x89PNG" and len(data) > 20_000, name

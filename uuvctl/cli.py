@@ -91,6 +91,22 @@ def build_parser() -> argparse.ArgumentParser:
                    add_help=False)
     sub.add_parser("record", help="record topics to a rosbag2 MCAP bag (see uuvctl record -h)", add_help=False)
 
+    plot = sub.add_parser("plot", help="thesis-style figures of a log (.xlsx, journal, bag or demo output)")
+    plot.add_argument("log", type=Path)
+    plot.add_argument("--out", type=Path, help="output directory [beside the log]")
+    plot.add_argument("--pdf", action="store_true", help="write PDF instead of PNG")
+    plot.set_defaults(func=cmd_plot)
+
+    cmp_ = sub.add_parser("compare", help="replay a logged step in the simulator and compare (thesis 4.3)")
+    cmp_.add_argument("log", type=Path)
+    cmp_.add_argument("--vehicle", default="bluerov2_heavy", help="profile to simulate [%(default)s]")
+    cmp_.add_argument("--kx", type=_gain, help="Kx [from the log's session.meta.json]")
+    cmp_.add_argument("--c", type=_gain, help="c [from the log]")
+    cmp_.add_argument("--kd", type=_gain, help="Kd [from the log]")
+    cmp_.add_argument("--out", type=Path, help="output directory [beside the log]")
+    cmp_.add_argument("--pdf", action="store_true", help="write PDF instead of PNG")
+    cmp_.set_defaults(func=cmd_compare)
+
     veh = sub.add_parser("vehicles", help="list the shipped vehicle profiles")
     veh.set_defaults(func=cmd_vehicles)
     return parser
@@ -228,6 +244,54 @@ def _write_summary(out: Path, scenario: str, results, vehicle_name: str, gains_d
         [(plots.metrics_title(r.step.name, doc), r.trajectory.t, r.trajectory.q, r.step.q_d)
          for r, doc in results],
     )
+
+
+def _load_log(args, parser):
+    from .io.logs import load_log
+
+    try:
+        return load_log(args.log)
+    except (OSError, ValueError) as exc:
+        parser.error(str(exc))
+
+
+def _out_for(args, suffix: str) -> Path:
+    if args.out:
+        return args.out
+    base = args.log if args.log.is_dir() else args.log.parent
+    return base / f"{args.log.stem if not args.log.is_dir() else 'log'}_{suffix}"
+
+
+def cmd_plot(args, parser) -> int:
+    from .io.report import plot_log
+
+    log = _load_log(args, parser)
+    for path in plot_log(log, _out_for(args, "plots"), "pdf" if args.pdf else "png"):
+        print(f"wrote {path}")
+    return 0
+
+
+def cmd_compare(args, parser) -> int:
+    from .io.report import compare_log
+    from .model.vehicle import ProfileError, load_vehicle
+
+    try:
+        vehicle = load_vehicle(args.vehicle)
+    except ProfileError as exc:
+        parser.error(f"--vehicle: {exc}")
+    log = _load_log(args, parser)
+    gains = {k: v for k, v in (("Kx", args.kx), ("c", args.c), ("Kd", args.kd)) if v is not None}
+    out = _out_for(args, "compare")
+    try:
+        doc = compare_log(log, vehicle, out, gains, "pdf" if args.pdf else "png")
+    except ValueError as exc:
+        parser.error(str(exc))
+    d = doc["difference_simulated_minus_measured"]
+    print(f"simulated minus measured: rise {_fmt(d['rise_time_s'], '+.3f')} s, overshoot "
+          f"{_fmt(d['overshoot_pct'], '+.2f')} %, settling {_fmt(d['settling_time_s'], '+.3f')} s, "
+          f"steady-state error {_fmt(d['steady_state_error_deg'], '+.3f')} deg")
+    print(f"wrote {out / 'compare.json'}")
+    return 0
 
 
 def cmd_vehicles(args, parser) -> int:

@@ -1,0 +1,92 @@
+"""`uuvctl plot` and `uuvctl compare` on logs in every supported format."""
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from uuvctl.cli import main
+from uuvctl.core import quaternion as quat
+from uuvctl.core.control import Gains
+from uuvctl.io.recorder import Recorder
+from uuvctl.model.vehicle import load_vehicle
+from uuvctl.sim.dynamics import pack
+from uuvctl.sim.simulator import Simulator, pd_controller
+
+ROV = load_vehicle("bluerov2_heavy")
+
+
+def simulated_log(tmp_path, yaw_deg=70.0, seconds=6.0):
+    """A B-interval logged from a simulated yaw step (40 Hz control), written
+    by the controller's recorder: the kind of log a simulated run leaves."""
+    q_d = quat.from_euler(0, 0, math.radians(yaw_deg))
+    gains = Gains(0.0, 20.0, 5.0)
+    ctl = pd_controller(ROV, gains, np.zeros(3), q_d)
+    rows = []
+
+    def logging_controller(t, s):
+        tau = ctl(t, s)
+        rows.append((t, tau, s.copy()))
+        return tau
+
+    Simulator(ROV).run(logging_controller, pack(np.zeros(3), [1, 0, 0, 0], np.zeros(6)), seconds,
+                       record_every_step=False)
+    rec = Recorder(tmp_path, {"gains.position": 0.0, "gains.attitude": 20.0, "gains.damping": 5.0,
+                              "linear_control_z": False, "linear_control_xy": False}, session="sim")
+    rec.toggle_interval()
+    level = np.array([1.0, 0, 0, 0])
+    for k, (t, tau, s) in enumerate(rows):
+        qd = level if k < 8 else q_d  # the step arrives a few ticks into the interval
+        rec.record([1e9 + t, t, *tau, *np.zeros(6), *s[3:7], *qd, *s[:3], *np.zeros(3), *s[7:]], "attitude",
+                   [False] * 6, [0.0] * 8)
+    rec.close()
+    return tmp_path / "sim"
+
+
+def test_plot_writes_the_three_figures_for_xlsx_and_journal(tmp_path):
+    d = simulated_log(tmp_path)
+    assert main(["plot", str(d / "interval_1.xlsx"), "--out", str(tmp_path / "p1")]) == 0
+    for name in ("quaternion.png", "position.png", "tau.png"):
+        data = (tmp_path / "p1" / name).read_bytes()
+        assert data[:4] == b"\x89PNG" and len(data) > 15_000, name
+    journal = d / "j.journal.csv"
+    import shutil
+
+    rec = Recorder(tmp_path / "j", {}, session="s")
+    for i in range(50):
+        q = quat.from_euler(0, 0, 0.02 * i)
+        rec.record([i, 0.02 * i, *([0.0] * 12), *q, 1, 0, 0, 0, 0, 0, 0, 0, 0, 0, *([0.0] * 6)], "attitude",
+                   [False] * 6, [])
+    shutil.copy(tmp_path / "j" / "s" / "session.journal.csv", journal)
+    assert main(["plot", str(journal), "--pdf", "--out", str(tmp_path / "p2")]) == 0
+    pdf = (tmp_path / "p2" / "quaternion.pdf").read_bytes()
+    assert pdf[:5] == b"%PDF-" and len(pdf) > 5_000
+
+
+def test_compare_with_the_same_simulator_is_near_zero(tmp_path):
+    d = simulated_log(tmp_path)
+    out = tmp_path / "cmp"
+    assert main(["compare", str(d / "interval_1.xlsx"), "--vehicle", "bluerov2_heavy", "--out", str(out)]) == 0
+    doc = json.loads((out / "compare.json").read_text())
+    assert doc["gains"] == {"Kx": 0.0, "c": 20.0, "Kd": 5.0}
+    diff = doc["difference_simulated_minus_measured"]
+    assert abs(diff["rise_time_s"]) < 0.03 and abs(diff["settling_time_s"]) < 0.03
+    assert abs(diff["overshoot_pct"]) < 0.1 and abs(diff["steady_state_error_deg"]) < 0.05
+    assert doc["attitude_gap_deg"]["max"] < 0.01
+    assert (out / "compare.png").stat().st_size > 20_000
+    # Another vehicle is measurably different: the comparison is not trivially zero.
+    other = tmp_path / "cmp_vb"
+    assert main(["compare", str(d / "interval_1.xlsx"), "--vehicle", "bluerov2_heavy_vonbenzon",
+                 "--out", str(other)]) == 0
+    doc_vb = json.loads((other / "compare.json").read_text())
+    assert doc_vb["attitude_gap_deg"]["max"] > 0.5
+
+
+def test_plot_and_compare_refuse_what_they_cannot_read(tmp_path, capsys):
+    bogus = tmp_path / "notes.txt"
+    bogus.write_text("hello")
+    for cmd in (["plot", str(bogus)], ["compare", str(bogus)], ["plot", str(tmp_path / "absent.xlsx")]):
+        with pytest.raises(SystemExit) as info:
+            main(cmd)
+        assert info.value.code == 2

@@ -1,0 +1,149 @@
+"""Reading logs back for ``uuvctl plot`` and ``uuvctl compare``: the
+controller's workbooks (.xlsx) and journals, rosbag2 bags, and demo output
+directories, all into one :class:`Log`."""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import json
+from pathlib import Path
+
+import numpy as np
+
+from .recorder import COLUMNS, JOURNAL_SUFFIX, N_NUMERIC, read_journal
+
+
+@dataclasses.dataclass
+class Log:
+    t: np.ndarray  # s
+    x: np.ndarray  # (K, 3) NED
+    q: np.ndarray  # (K, 4)
+    nu: np.ndarray  # (K, 6)
+    x_d: np.ndarray  # (K, 3), NaN where unknown
+    q_d: np.ndarray  # (K, 4)
+    tau: np.ndarray  # (K, 6)
+    source: str
+    meta: dict = dataclasses.field(default_factory=dict)
+
+    def last_step(self) -> "Log":
+        """From the last change of the attitude setpoint on: one step response."""
+        dq = np.abs(np.abs(np.sum(self.q_d[1:] * self.q_d[:-1], axis=1)) - 1.0)
+        changes = np.flatnonzero(np.nan_to_num(dq, nan=0.0) > 1e-6) + 1
+        start = int(changes[-1]) if changes.size else 0
+        return dataclasses.replace(self, **{f.name: getattr(self, f.name)[start:]
+                                            for f in dataclasses.fields(self) if f.name not in ("source", "meta")})
+
+
+_NAMES = [c for c, _ in COLUMNS]
+
+
+def _from_table(values: np.ndarray, source: str, meta: dict) -> Log:
+    """``values``: (K, N_NUMERIC) in :data:`COLUMNS` order."""
+    idx = {n: i for i, n in enumerate(_NAMES[:N_NUMERIC])}
+
+    def block(first: str, n: int) -> np.ndarray:
+        return values[:, idx[first]:idx[first] + n]
+
+    return Log(t=values[:, idx["ros_time"]], x=block("x_n", 3), q=block("q_eta", 4), nu=block("nu_u", 6),
+               x_d=block("xd_n", 3), q_d=block("qd_eta", 4), tau=block("tau_X", 6), source=source, meta=meta)
+
+
+def _meta_near(path: Path) -> dict:
+    meta = path.parent / "session.meta.json"
+    return json.loads(meta.read_text()) if meta.exists() else {}
+
+
+def load_xlsx(path: Path) -> Log:
+    import openpyxl
+
+    ws = openpyxl.load_workbook(path, read_only=True).active
+    rows = ws.iter_rows(values_only=True)
+    header = [str(h).split(" [")[0] for h in next(rows)]
+    if header[:N_NUMERIC] != _NAMES[:N_NUMERIC]:
+        raise ValueError(f"{path}: not a uuvctl log workbook (unexpected header)")
+    data = np.array([[np.nan if v is None else v for v in r[:N_NUMERIC]] for r in rows], dtype=float)
+    return _from_table(data.reshape(-1, N_NUMERIC), str(path), _meta_near(path))
+
+
+def load_journal(path: Path) -> Log:
+    rows, _ = read_journal(path)
+    data = np.array([r[:N_NUMERIC] for r in rows], dtype=float).reshape(-1, N_NUMERIC)
+    return _from_table(data, str(path), _meta_near(path))
+
+
+def _hold(t_src: np.ndarray, v_src: np.ndarray, t: np.ndarray, width: int) -> np.ndarray:
+    """Last value of (t_src, v_src) at each t (zero-order hold); NaN before the first."""
+    out = np.full((len(t), width), np.nan)
+    if len(t_src):
+        i = np.searchsorted(t_src, t, side="right") - 1
+        ok = i >= 0
+        out[ok] = v_src[i[ok]]
+    return out
+
+
+def load_bag(path: Path, ns: str | None = None) -> Log:
+    from rosbags.highlevel import AnyReader
+    from rosbags.typesys import Stores, get_typestore
+
+    odom, held, wrench = [], [], []
+    with AnyReader([path], default_typestore=get_typestore(Stores.ROS2_JAZZY)) as reader:
+        for conn, stamp, raw in reader.messages():
+            topic = conn.topic
+            if ns and not topic.startswith(ns):
+                continue
+            if topic.endswith("/odometry") or topic == "odometry":
+                m = reader.deserialize(raw, conn.msgtype)
+                p, o, tw = m.pose.pose.position, m.pose.pose.orientation, m.twist.twist
+                odom.append([stamp * 1e-9, p.x, p.y, p.z, o.w, o.x, o.y, o.z, tw.linear.x, tw.linear.y,
+                             tw.linear.z, tw.angular.x, tw.angular.y, tw.angular.z])
+            elif topic.endswith("controller/setpoint"):
+                m = reader.deserialize(raw, conn.msgtype)
+                p, o = m.pose.position, m.pose.orientation
+                held.append([stamp * 1e-9, p.x, p.y, p.z, o.w, o.x, o.y, o.z])
+            elif topic.endswith("desired_wrench"):
+                m = reader.deserialize(raw, conn.msgtype)
+                wrench.append([stamp * 1e-9, m.force.x, m.force.y, m.force.z, m.torque.x, m.torque.y, m.torque.z])
+    if not odom:
+        raise ValueError(f"{path}: the bag has no odometry")
+    return _assemble_topics(np.array(odom), np.array(held).reshape(-1, 8), np.array(wrench).reshape(-1, 7), str(path))
+
+
+def _assemble_topics(odom: np.ndarray, held: np.ndarray, wrench: np.ndarray, source: str) -> Log:
+    t = odom[:, 0]
+    sp = _hold(held[:, 0], held[:, 1:], t, 7)
+    return Log(t=t, x=odom[:, 1:4], q=odom[:, 4:8], nu=odom[:, 8:14], x_d=sp[:, :3], q_d=sp[:, 3:],
+               tau=_hold(wrench[:, 0], wrench[:, 1:], t, 6), source=source)
+
+
+def _read_csv(path: Path, width: int) -> np.ndarray:
+    with open(path) as fh:
+        rows = list(csv.reader(fh))[1:]
+    return np.array(rows, dtype=float).reshape(-1, width)
+
+
+def load_demo(path: Path, vehicle: str = "rov1") -> Log:
+    logs = path / "logs"
+    return _assemble_topics(_read_csv(logs / f"{vehicle}_odometry.csv", 14),
+                            _read_csv(logs / f"{vehicle}_controller_setpoint.csv", 8),
+                            _read_csv(logs / f"{vehicle}_desired_wrench.csv", 7), str(path))
+
+
+def load_log(path: str | Path) -> Log:
+    """Any supported log, by what ``path`` is."""
+    path = Path(path)
+    if not path.exists():
+        raise FileNotFoundError(f"no such log: {path}")
+    if path.is_dir():
+        if (path / "logs").is_dir() and (path / "summary.json").exists():
+            return load_demo(path)
+        if (path / "metadata.yaml").exists():
+            return load_bag(path)
+        raise ValueError(f"{path}: neither a demo output directory nor a rosbag2 bag")
+    if path.suffix == ".xlsx":
+        return load_xlsx(path)
+    if path.name.endswith(JOURNAL_SUFFIX):
+        return load_journal(path)
+    if path.suffix == ".mcap":
+        return load_bag(path.parent)
+    raise ValueError(f"{path}: unknown log format (use .xlsx, {JOURNAL_SUFFIX}, a bag or a demo directory)")

@@ -1,0 +1,124 @@
+"""``uuvctl plot`` and ``uuvctl compare`` (the realism test of thesis 4.3)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from ..core import quaternion as quat
+from ..core.control import Gains, Mode
+from ..model.vehicle import Vehicle
+from ..sim import metrics as met
+from ..sim.dynamics import pack
+from ..sim.simulator import Simulator, pd_controller
+from . import plots
+from .logs import Log
+
+
+def step_figures(log: Log) -> dict:
+    """Attitude step metrics of the log's last step (JSON-ready, degrees)."""
+    step = log.last_step()
+    ok = np.all(np.isfinite(step.q), axis=1) & np.all(np.isfinite(step.q_d), axis=1)
+    if ok.sum() < 3:
+        return {}
+    try:
+        return met.attitude_metrics(step.t[ok], step.q[ok], step.q_d[ok][-1]).as_dict(True)
+    except ValueError:  # the vehicle sits on the setpoint: no step to measure
+        return {}
+
+
+def plot_log(log: Log, out: Path, fmt: str = "png") -> list[Path]:
+    """The thesis' figures for one log: quaternions (figs. 4.1-4.6), position
+    in 2D and 3D (fig. 4.7) and tau against time."""
+    import matplotlib.pyplot as plt
+
+    out.mkdir(parents=True, exist_ok=True)
+    t = log.t - log.t[0]
+    figures = step_figures(log)
+    title = plots.metrics_title(Path(log.source).name + " (last step)", figures) if figures else Path(log.source).name
+    written = []
+    path = out / f"quaternion.{fmt}"
+    plots.save_quaternion_response(path, t, log.q, log.q_d, title)
+    written.append(path)
+    path = out / f"position.{fmt}"
+    plots.save_path(path, log.x, log.x_d if np.isfinite(log.x_d).any() else None, Path(log.source).name)
+    written.append(path)
+    fig, axes = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
+    for i, name in enumerate("XYZ"):
+        axes[0].plot(t, log.tau[:, i], label=name)
+    for i, name in enumerate("KMN"):
+        axes[1].plot(t, log.tau[:, 3 + i], label=name)
+    axes[0].set_ylabel("force [N]")
+    axes[1].set_ylabel("torque [N m]")
+    axes[1].set_xlabel("time [s]")
+    for ax in axes:
+        ax.grid(True, alpha=0.3)
+        ax.legend(ncol=3, fontsize=8)
+    axes[0].set_title(f"tau, {Path(log.source).name}", fontsize=9)
+    fig.tight_layout()
+    path = out / f"tau.{fmt}"
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    written.append(path)
+    return written
+
+
+def _meta_gains(meta: dict) -> dict:
+    return {"Kx": meta.get("gains.position", 0.0), "c": meta.get("gains.attitude", 20.0),
+            "Kd": meta.get("gains.damping", 5.0)}
+
+
+def compare_log(log: Log, vehicle: Vehicle, out: Path, gains: dict | None = None, fmt: str = "png") -> dict:
+    """Replay the log's last step through the simulator with ``vehicle``:
+    same initial state, setpoint and gains; overlay and difference the metrics."""
+    import matplotlib.pyplot as plt
+
+    step = log.last_step()
+    ok = np.all(np.isfinite(step.q), axis=1) & np.all(np.isfinite(step.nu), axis=1)
+    if ok.sum() < 10:
+        raise ValueError("the log has too few rows with a state to compare")
+    t, x, q, nu = step.t[ok], step.x[ok], step.q[ok], step.nu[ok]
+    q_d = step.q_d[ok][-1]
+    x_d = step.x_d[ok][-1] if np.all(np.isfinite(step.x_d[ok][-1])) else x[0]
+    g = dict(_meta_gains(log.meta), **(gains or {}))
+    mode = Mode(control_z=bool(log.meta.get("linear_control_z", False)),
+                control_xy=bool(log.meta.get("linear_control_xy", False)))
+    period_ms = max(1, int(round(float(np.median(np.diff(t))) * 1000)))
+    rate = 1000.0 / period_ms
+    sim = Simulator(vehicle, dt=1e-3, control_rate=rate)
+    ctl = pd_controller(vehicle, Gains(g["Kx"], g["c"], g["Kd"]), x_d, q_d, mode, control_rate=rate)
+    duration = max(period_ms / 1000.0, round((t[-1] - t[0]) * rate) / rate)
+    traj = sim.run(ctl, pack(x[0], quat.normalize(q[0]), nu[0]), duration, record_every_step=False)
+    measured = met.attitude_metrics(t, q, q_d).as_dict(True)
+    simulated = met.attitude_metrics(traj.t, traj.q, q_d).as_dict(True)
+    diff = {k: (None if measured[k] is None or simulated[k] is None else simulated[k] - measured[k])
+            for k in measured}
+    # Pointwise: the rotation between measured and simulated attitude on the log's times.
+    sim_q = traj.q[np.clip(np.searchsorted(traj.t, t - t[0] - 1e-9), 0, len(traj.t) - 1)]
+    gap = np.degrees(quat.error_angle(q, sim_q))
+    doc = {"log": log.source, "vehicle": vehicle.name, "gains": g, "mode": mode.name,
+           "control_rate_hz": rate, "measured": measured, "simulated": simulated,
+           "difference_simulated_minus_measured": diff,
+           "attitude_gap_deg": {"mean": float(gap.mean()), "max": float(gap.max())}}
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "compare.json").write_text(json.dumps(doc, indent=2) + "\n")
+    fig, ax = plt.subplots(figsize=(9, 4.8))
+    for i in range(4):
+        ax.plot(t - t[0], q[:, i], color=plots.COLOURS[i], label=f"{plots.COMPONENTS[i]} measured")
+        ax.plot(traj.t, traj.q[:, i], color=plots.COLOURS[i], linestyle=":", linewidth=2.0,
+                label=f"{plots.COMPONENTS[i]} simulated")
+        ax.axhline(q_d[i], color=plots.COLOURS[i], linestyle="--", linewidth=0.8)
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel("quaternion")
+    ax.set_ylim(-1.05, 1.05)
+    ax.grid(True, alpha=0.3)
+    ax.legend(ncol=4, fontsize=7, loc="lower right")
+    fmt_d = lambda v: "n/a" if v is None else f"{v:+.2f}"  # noqa: E731
+    ax.set_title(f"measured vs simulated ({vehicle.name}): rise {fmt_d(diff['rise_time_s'])} s, settling "
+                 f"{fmt_d(diff['settling_time_s'])} s, overshoot {fmt_d(diff['overshoot_pct'])} %", fontsize=9)
+    fig.tight_layout()
+    fig.savefig(out / f"compare.{fmt}", dpi=110)
+    plt.close(fig)
+    return doc
