@@ -24,6 +24,8 @@ import time
 from pathlib import Path
 from typing import Callable, Iterable
 
+import numpy as np
+
 from ..core.teleop import DOF_NAMES
 
 # (column, unit) of the fixed part of a row; joystick axes follow.
@@ -45,9 +47,12 @@ JOURNAL_SUFFIX = ".journal.csv"
 AXES_FIELD = "axes"  # journal field holding the joystick axes, ';'-separated
 
 
-def _row_fields(values: Iterable[float], mode: str, override: Iterable[bool], axes: Iterable[float]) -> list:
-    return ([repr(float(v)) for v in values] + [mode] + [str(int(bool(o))) for o in override]
-            + [";".join(repr(float(a)) for a in axes)])
+def _row_line(values: Iterable[float], mode: str, override: Iterable[bool], axes: Iterable[float]) -> str:
+    """One journal line. Built by hand rather than with csv.writer: this runs on
+    every control tick, and no field can hold a comma (mode names are fixed)."""
+    numbers = ",".join(map(repr, np.asarray(values, dtype=float).tolist()))
+    flags = ",".join("1" if o else "0" for o in override)
+    return f"{numbers},{mode},{flags},{';'.join(map(repr, [float(a) for a in axes]))}\n"
 
 
 class Journal:
@@ -56,14 +61,12 @@ class Journal:
     def __init__(self, path: Path):
         self.path = path
         new = not path.exists()
-        self._fh = open(path, "a", newline="", buffering=1)
-        self._writer = csv.writer(self._fh)
+        self._fh = open(path, "a", newline="")
         if new:
-            self._writer.writerow([c for c, _ in COLUMNS] + [AXES_FIELD])
-            self._fh.flush()
+            self.write(",".join([c for c, _ in COLUMNS] + [AXES_FIELD]) + "\n")
 
-    def write(self, fields: list) -> None:
-        self._writer.writerow(fields)
+    def write(self, line: str) -> None:
+        self._fh.write(line)
         self._fh.flush()  # in the OS now: survives a crash of this process
 
     def close(self) -> None:
@@ -169,11 +172,11 @@ class Recorder:
         """One tick: the numeric fields in :data:`COLUMNS` order up to ``mode``."""
         if self.failed is not None:
             return
-        fields = _row_fields(values, mode, override, axes)
+        line = _row_line(values, mode, override, axes)
         try:
-            self.session.write(fields)
+            self.session.write(line)
             if self.interval is not None:
-                self.interval.write(fields)
+                self.interval.write(line)
             self.rows += 1
         except OSError as exc:
             self._fail(exc)
