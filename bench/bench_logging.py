@@ -69,7 +69,7 @@ def main() -> None:
         for _, p in procs.values():
             p.send_signal(signal.SIGINT)
         for _, p in procs.values():
-            p.wait(timeout=10)
+            p.wait(timeout=300)  # the logging node builds its session workbook on the way out
     ratios = {}
     for rate in (100.0, 1000.0):
         off = next(r for r in rows if r["node"] == "logging off" and r["rate_hz"] == rate)

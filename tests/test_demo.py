@@ -58,6 +58,8 @@ def test_demo_shows_progress_and_writes_everything(demo_run):
         assert (out / "logs" / f"rov1_{topic}.csv").exists()
     bag = list((out / "bag").glob("*.mcap"))
     assert len(bag) == 1 and bag[0].stat().st_size > 100_000
+    session = next((out / "controller_logs" / "rov1").iterdir())
+    assert {p.name for p in session.iterdir()} >= {"session.xlsx"} | {f"interval_{i}.xlsx" for i in range(1, 5)}
 
 
 def test_every_step_settles_within_2_degrees(demo_run):
@@ -200,3 +202,21 @@ def test_plot_reads_the_demo_output_and_its_bag(demo_run, which, tmp_path):
     for name in ("quaternion.png", "position.png", "tau.png"):
         data = (tmp_path / which / name).read_bytes()
         assert data[:4] == b"\x89PNG" and len(data) > 20_000, name
+
+
+def test_compare_a_demo_step_with_the_same_model(demo_run, tmp_path):
+    """The controller's interval workbook of the yaw 90 step, replayed in the
+    core simulator with the same profile: the same response within the
+    timing of the ROS loop."""
+    import json
+
+    from uuvctl.cli import main
+
+    out, _, _ = demo_run
+    session = next((out / "controller_logs" / "rov1").iterdir())
+    assert main(["compare", str(session / "interval_1.xlsx"), "--out", str(tmp_path / "cmp")]) == 0
+    doc = json.loads((tmp_path / "cmp" / "compare.json").read_text())
+    assert doc["measured"]["step_size_deg"] == pytest.approx(90.0, abs=1.0)
+    d = doc["difference_simulated_minus_measured"]
+    assert abs(d["rise_time_s"]) < 0.1 and abs(d["settling_time_s"]) < 0.15 and abs(d["overshoot_pct"]) < 1.0
+    assert doc["attitude_gap_deg"]["max"] < 3.0

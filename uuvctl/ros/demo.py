@@ -39,7 +39,7 @@ STEPS = (("yaw 90", (0, 0, 90)), ("yaw 180", (0, 0, 180)), ("roll 90", (90, 0, 0
 STEP_TIME = 10.0  # s of simulated time per step (figs. 4.1-4.6 span about 10 s)
 LEVEL_TIME = 6.0  # s back to level between steps
 PATH_DEPTH, PATH_LENGTH, PATH_SPEED = 0.4, 10.0, 0.5  # m, m, m/s
-JOY_STICK = 0.08  # right stick deflection for the yaw segment: a slow, careful turn of about 35 deg/s
+JOY_STICK = 0.08  # right stick deflection for the yaw segment: a slow, careful turn of about 30 deg/s
 JOY_TIME, HOLD_TIME = 2.0, 6.0
 WATCHDOG = 5.0  # s of wall time without odometry or wrench before giving up
 
@@ -104,10 +104,13 @@ class Demo:
         for v in self.vehicles:
             self._start("simulator", v.ns, {
                 "real_time_factor": self.rtf if sim_time else 1.0, "publish_clock": sim_time, "rate": 50.0,
-                **sim_extra(v.ns)})
+                # On simulated time the loop runs in lock step, so the results do
+                # not depend on how busy the machine is; a fleet runs on the wall clock.
+                "lockstep": sim_time, **sim_extra(v.ns)})
             self._start("controller", v.ns, {
                 "use_sim_time": sim_time, "enable_controller": True, "setpoint_from_topic": True,
-                "odometry_timeout": 0.5, "joy_timeout": 0.5, **STEP_GAINS})
+                "odometry_timeout": 0.5, "joy_timeout": 0.5, **STEP_GAINS,
+                "logging.enabled": True, "logging.directory": str(self.out / "controller_logs" / v.ns.strip("/"))})
         if self.record_bag:
             # A rosbag2 (MCAP) of the first vehicle's topics, as `uuvctl record` writes it.
             log = open(self.out / "logs" / "record.log", "w")
@@ -219,12 +222,12 @@ class Demo:
         self.pubs[v.ns][0].publish(m)
         v.setpoints.append((self.now(), np.array(x_d, dtype=float), np.array(q_d, dtype=float)))
 
-    def publish_joy(self, v: Vehicle, axes: list[float]) -> None:
+    def publish_joy(self, v: Vehicle, axes: list[float], buttons: list[int] | None = None) -> None:
         from sensor_msgs.msg import Joy
 
         m = Joy()
         m.header.stamp = self.node.get_clock().now().to_msg()
-        m.axes, m.buttons = [float(a) for a in axes], [0] * 11
+        m.axes, m.buttons = [float(a) for a in axes], buttons or [0] * 11
         self.pubs[v.ns][1].publish(m)
         v.joy.append((self.now(), list(axes)))
 
@@ -258,13 +261,22 @@ class Demo:
                 self.publish_setpoint(v, x_d(v) if callable(x_d) else x_d, q_d)
         return self.run_for(seconds, each)
 
+    def press_b(self) -> None:
+        """The pilot's B: start or end a logging interval (thesis 3.1.4)."""
+        for buttons in ([0, 1] + [0] * 9, [0] * 11):
+            for v in self.vehicles:
+                self.publish_joy(v, [0.0] * 8, buttons)
+            self.spin_wall(0.02)
+
     def scenario(self) -> None:
         level = np.array([1.0, 0, 0, 0])
         steps = {}
         for name, rpy in STEPS:
             self.progress(f"[demo] step {name} (c = 20, Kd = 5, Kx = 0) ...")
             q_d = quat.from_euler(*np.radians(rpy))
+            self.press_b()  # one interval workbook per step, as the thesis' pilots did
             steps[name] = (self.hold(lambda v: v.state()[1], q_d, STEP_TIME), q_d)
+            self.press_b()
             self.hold(lambda v: v.state()[1], level, LEVEL_TIME)
         self.results["steps"] = steps
 
@@ -421,7 +433,9 @@ def summary_markdown(analyses: list[dict], rtf: float) -> str:
         lines.append(f"| {a['vehicle']} | {j['turned_deg']:.1f} | {j['yaw_at_release_deg']:.2f} | "
                      f"{j['max_deviation_after_release_deg']:.3f} | {j['final_deviation_deg']:.3f} |")
     lines += ["", "Recorded topics: `bag/` (rosbag2, MCAP, first vehicle: `ros2 bag play bag`, Foxglove, "
-              "PlotJuggler) and `logs/` (CSV per topic and vehicle); node logs beside them.", ""]
+              "PlotJuggler) and `logs/` (CSV per topic and vehicle); node logs beside them. The controller's own "
+              "log is in `controller_logs/`: `session.xlsx` and one `interval_<n>.xlsx` per step (B pressed at "
+              "its start and end); try `uuvctl compare` on one.", ""]
     return "\n".join(lines)
 
 

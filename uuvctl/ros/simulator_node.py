@@ -60,6 +60,9 @@ PARAMETERS = {
     "wait_for_controller": (True, "hold simulated time at 0 until desired_wrench has a publisher"),
     "stats_file": ("", "if set, write the controller's response times (odometry -> wrench) here as JSON on exit"),
     "stats_delay": (0.0, "wall seconds after time starts before response times are collected"),
+    "lockstep": (False, "wait for the wrench answering each odometry before simulating on (deterministic "
+                        "closed loop whatever the CPU load; real_time_factor becomes an upper bound)"),
+    "lockstep_timeout": (0.5, "wall seconds to wait for that wrench before going on with the last one"),
 }
 WARN_PERIOD = 2.0
 MAX_LAG_STEPS = 2  # odometry periods the simulator may fall behind before it slows time
@@ -133,6 +136,11 @@ class SimulatorNode(Node):
         self.sent_measured = 0
         self._pending: collections.deque = collections.deque()
         self.stats_delay = _number(self, "stats_delay")
+        self.lockstep = bool(self.get_parameter("lockstep").value)
+        self.lockstep_timeout = _number(self, "lockstep_timeout", 0.0, lo_open=True)
+        self._answered = True
+        self._sent_at = 0.0
+        self.lockstep_misses = 0
         self.steps = 0  # odometry periods simulated
         self._wall0 = self._first_wrench = None
         self.slowed = 0
@@ -156,6 +164,9 @@ class SimulatorNode(Node):
                     f"refused a wrench with NaN or infinite values ({self.rejected} so far); keeping the previous one")
             return
         self.tau = saturate(tau, self.limits)[0] if self.limits.active else tau
+        self._answered = True
+        if self.lockstep:
+            self._on_timer()  # go on at once, rather than at the next timer tick
         if self._first_wrench is None:
             self._first_wrench = time.monotonic()
         if self._pending:  # answers the oldest odometry still waiting, as the vehicle sees it
@@ -184,9 +195,20 @@ class SimulatorNode(Node):
                 self.get_logger().warning(
                     f"cannot keep x{self.rtf:g} real time; simulated time runs slower ({self.slowed} slips)")
         for _ in range(max(0, due)):
+            if self.lockstep and not self._answered:
+                if now - self._sent_at < self.lockstep_timeout:
+                    # Hold simulated time until the controller has answered.
+                    self._wall0 = now - self.steps / (self.rtf * self.rate)
+                    return
+                self.lockstep_misses += 1
+                if self.lockstep_misses == 1 or self.lockstep_misses % 100 == 0:
+                    self.get_logger().warning(
+                        f"no wrench within {self.lockstep_timeout:g} s of an odometry "
+                        f"({self.lockstep_misses} times); going on with the last one")
             self.s = kernel.rk4_hold(self.s, self.tau, self.P, self.dt, self.substeps, self.current)
             self.steps += 1
             self._publish()
+            self._answered, self._sent_at = False, now
 
     def _stamp(self) -> TimeMsg:
         sec, frac = divmod(self.sim_time, 1.0)
