@@ -82,7 +82,7 @@ def test_path_ends_within_10_cm_recomputed_from_the_odometry(demo_run):
     # (the path segment's end) against the goal in the summary.
     _, odom = read_csv(out / "logs" / "rov1_odometry.csv")
     _, joy = read_csv(out / "logs" / "rov1_joy.csv")
-    t_end = joy[0, 0]
+    t_end = joy[np.flatnonzero(joy[:, 4] != 0)[0], 0]  # the yaw stick moves: the path segment is over
     x_end = odom[odom[:, 0] <= t_end][-1, 1:4]
     assert goal[2] == pytest.approx(0.4) and np.linalg.norm(x_end - goal) < 0.1
     # and the surge really was 10 m from where the path began
@@ -107,7 +107,8 @@ def test_joystick_release_holds_the_yaw_for_5_s(demo_run):
     dev = np.degrees(np.angle(np.exp(1j * (yaw_of(odom[sel, 4:8]) - yaw_held[-1]))))
     assert np.abs(dev).max() < 2.0
     # The stick really turned the vehicle first.
-    before = odom[(odom[:, 0] >= joy[0, 0]) & (odom[:, 0] <= t_release)]
+    t_push = joy[np.flatnonzero(moving)[0], 0]
+    before = odom[(odom[:, 0] >= t_push) & (odom[:, 0] <= t_release)]
     assert abs(np.degrees(yaw_of(before[[0, -1], 4:8])[1] - yaw_of(before[[0, -1], 4:8])[0])) > 30
 
 

@@ -96,7 +96,8 @@ def test_euler_zyx_matches_scipy_and_round_trips(roll, pitch, yaw):
     q = quat.from_euler(roll, pitch, yaw)
     ref = Rotation.from_euler("ZYX", [yaw, pitch, roll]).as_matrix()
     np.testing.assert_allclose(quat.R(q), ref, atol=1e-12)
-    np.testing.assert_allclose(quat.to_euler(q), [roll, pitch, yaw], atol=1e-9)
+    wrapped = np.angle(np.exp(1j * (quat.to_euler(q) - [roll, pitch, yaw])))  # yaw = +-pi are one angle
+    np.testing.assert_allclose(wrapped, 0.0, atol=1e-9)
 
 
 def test_euler_round_trip_at_gimbal_lock_keeps_attitude():
