@@ -97,6 +97,23 @@ def summarise(name: str, rate: float, blocks: list[dict]) -> dict:
     }
 
 
+def interleaved(node, targets: dict, rate: float, seconds: float, blocks: int) -> list[dict]:
+    """Measure each target (name -> (namespace, decode)) for ``seconds`` at
+    ``rate``, in ``blocks`` alternating blocks so that slow drifts of the
+    machine hit all alike; one summary row per target, printed as it comes."""
+    got = {name: [] for name in targets}
+    for _ in range(blocks):
+        for name, (ns, decode) in targets.items():
+            got[name].append(measure(node, ns, rate, seconds / blocks, decode))
+    rows = []
+    for name in targets:
+        r = summarise(name, rate, got[name])
+        rows.append(r)
+        print(f"{name:12s} {rate:6.0f} Hz  sent {r['sent']:6d}  dropped {r['dropped']:4d}  "
+              f"p50 {r['p50_us']:8.1f} us  p99 {r['p99_us']:8.1f} us  max {r['max_us']:8.1f} us", flush=True)
+    return rows
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--seconds", type=float, default=12.0, help="measured seconds per node and rate")
@@ -129,16 +146,7 @@ def main() -> None:
     rows = []
     try:
         for rate in (100.0, 1000.0):
-            blocks = {"echo": [], "controller": []}
-            for _ in range(args.blocks):  # alternate, so slow drifts of the machine hit both alike
-                for name in ("echo", "controller"):
-                    ns, decode = decoders[name]
-                    blocks[name].append(measure(node, ns, rate, args.seconds / args.blocks, decode))
-            for name in ("echo", "controller"):
-                r = summarise(name, rate, blocks[name])
-                rows.append(r)
-                print(f"{name:10s} {rate:6.0f} Hz  sent {r['sent']:6d}  dropped {r['dropped']:4d}  "
-                      f"p50 {r['p50_us']:8.1f} us  p99 {r['p99_us']:8.1f} us  max {r['max_us']:8.1f} us", flush=True)
+            rows += interleaved(node, decoders, rate, args.seconds, args.blocks)
     finally:
         node.destroy_node()
         rclpy.shutdown()

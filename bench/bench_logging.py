@@ -23,7 +23,7 @@ import yaml
 
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
-from bench_latency import KD, R_STEP, measure, summarise  # noqa: E402
+from bench_latency import KD, R_STEP, interleaved  # noqa: E402
 
 
 def main() -> None:
@@ -53,16 +53,9 @@ def main() -> None:
     node = rclpy.create_node("logging_bench")
     rows = []
     try:
+        targets = {name: (ns, decode) for name, (ns, _) in procs.items()}
         for rate in (100.0, 1000.0):
-            blocks = {name: [] for name in procs}
-            for _ in range(args.blocks):
-                for name, (ns, _) in procs.items():
-                    blocks[name].append(measure(node, ns, rate, args.seconds / args.blocks, decode))
-            for name in procs:
-                r = summarise(name, rate, blocks[name])
-                rows.append(r)
-                print(f"{name:12s} {rate:6.0f} Hz  dropped {r['dropped']:4d}  p50 {r['p50_us']:8.1f} us  "
-                      f"p99 {r['p99_us']:8.1f} us", flush=True)
+            rows += interleaved(node, targets, rate, args.seconds, args.blocks)
     finally:
         node.destroy_node()
         rclpy.shutdown()

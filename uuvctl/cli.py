@@ -156,16 +156,21 @@ def _write_step(out: Path, result, gains_args: dict, vehicle_name: str, mode, ex
     return doc
 
 
+def _vehicle(args, parser):
+    from .model.vehicle import ProfileError, load_vehicle
+
+    try:
+        return load_vehicle(args.vehicle)
+    except ProfileError as exc:
+        parser.error(f"--vehicle: {exc}")
+
+
 def cmd_step(args, parser) -> int:
     from .core.control import Gains
-    from .model.vehicle import ProfileError, load_vehicle
     from .sim.scenarios import SCENARIOS, Step, run_step
     from .sim.simulator import Noise
 
-    try:
-        vehicle = load_vehicle(args.vehicle)
-    except ProfileError as exc:
-        parser.error(f"--vehicle: {exc}")
+    vehicle = _vehicle(args, parser)
     try:
         gains = Gains(Kx=args.kx, c=args.c, Kd=args.kd)
     except ValueError as exc:
@@ -273,12 +278,8 @@ def cmd_plot(args, parser) -> int:
 
 def cmd_compare(args, parser) -> int:
     from .io.report import compare_log
-    from .model.vehicle import ProfileError, load_vehicle
 
-    try:
-        vehicle = load_vehicle(args.vehicle)
-    except ProfileError as exc:
-        parser.error(f"--vehicle: {exc}")
+    vehicle = _vehicle(args, parser)
     log = _load_log(args, parser)
     gains = {k: v for k, v in (("Kx", args.kx), ("c", args.c), ("Kd", args.kd)) if v is not None}
     out = _out_for(args, "compare")

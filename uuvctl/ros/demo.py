@@ -347,26 +347,18 @@ class Demo:
     def write_logs(self, v: Vehicle) -> None:
         logs = self.out / "logs"
         tag = v.ns.strip("/")
-        with open(logs / f"{tag}_odometry.csv", "w", newline="") as fh:
-            w = csv.writer(fh)
-            w.writerow("t,x,y,z,qw,qx,qy,qz,u,v,w,p,q,r".split(","))
-            w.writerows([[o[0], *o[1], *o[2], *o[3]] for o in v.odom])
-        with open(logs / f"{tag}_desired_wrench.csv", "w", newline="") as fh:
-            w = csv.writer(fh)
-            w.writerow("t,X,Y,Z,K,M,N".split(","))
-            w.writerows([[t, *tau] for t, tau in v.wrench])
-        with open(logs / f"{tag}_setpoint.csv", "w", newline="") as fh:
-            w = csv.writer(fh)
-            w.writerow("t,x,y,z,qw,qx,qy,qz".split(","))
-            w.writerows([[t, *x, *q] for t, x, q in v.setpoints])
-        with open(logs / f"{tag}_controller_setpoint.csv", "w", newline="") as fh:
-            w = csv.writer(fh)
-            w.writerow("t,x,y,z,qw,qx,qy,qz".split(","))
-            w.writerows([[t, *x, *q] for t, x, q in v.held])
-        with open(logs / f"{tag}_joy.csv", "w", newline="") as fh:
-            w = csv.writer(fh)
-            w.writerow(["t"] + [f"axis{i}" for i in range(8)])
-            w.writerows([[t, *a] for t, a in v.joy])
+        pose = "t,x,y,z,qw,qx,qy,qz".split(",")
+        for topic, header, rows in (
+            ("odometry", pose + ["u", "v", "w", "p", "q", "r"], [[o[0], *o[1], *o[2], *o[3]] for o in v.odom]),
+            ("desired_wrench", "t,X,Y,Z,K,M,N".split(","), [[t, *tau] for t, tau in v.wrench]),
+            ("setpoint", pose, [[t, *x, *q] for t, x, q in v.setpoints]),
+            ("controller_setpoint", pose, [[t, *x, *q] for t, x, q in v.held]),
+            ("joy", ["t"] + [f"axis{i}" for i in range(8)], [[t, *a] for t, a in v.joy]),
+        ):
+            with open(logs / f"{tag}_{topic}.csv", "w", newline="") as fh:
+                w = csv.writer(fh)
+                w.writerow(header)
+                w.writerows(rows)
 
     def write_outputs(self) -> list[dict]:
         from ..io import plots
