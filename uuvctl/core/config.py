@@ -38,6 +38,8 @@ PARAMETERS: dict[str, tuple[Any, str]] = {
     "enable_integrator": (False, "integral action on z (off: thesis 5.1.1)"),
     "integrator.gain": (0.0, "Ki, scalar or 6 values"),
     "integrator.limit": (10.0, "largest integral term per DOF [N, N m], scalar or 6 values"),
+    "sign_hysteresis": (0.0, "width of the hysteresis on sgn(eta~) near 180 deg (0 = thesis law; 0.1 recommended "
+                             "with a noisy attitude estimate)"),
     "teleop.scale_linear": (40.0, "force at full stick [N]"),
     "teleop.scale_angular": (20.0, "torque at full stick [N m]"),
     "teleop.deadzone": (0.05, "stick deadzone, fraction of full deflection"),
@@ -70,6 +72,7 @@ class ControllerConfig:
     pad: PadMapping
     deadzone: float
     integrator: tuple[np.ndarray, np.ndarray] | None  # (Ki, limit)
+    sign_hysteresis: float
     frame_convention: str
     odometry_timeout: float
     joy_timeout: float
@@ -77,7 +80,7 @@ class ControllerConfig:
 
     def make_controller(self) -> PDController:
         integ = Integrator(*self.integrator) if self.integrator is not None else None
-        return PDController(self.vehicle.g, self.gains, self.mode, self.operator.limits, integ)
+        return PDController(self.vehicle.g, self.gains, self.mode, self.operator.limits, integ, self.sign_hysteresis)
 
     def make_decoder(self) -> JoyDecoder:
         return JoyDecoder(self.pad, self.deadzone)
@@ -179,6 +182,9 @@ def build_config(values: Mapping[str, Any], vehicle_cache: dict | None = None) -
     integrator = None
     if _bool(values, "enable_integrator"):
         integrator = (_vector(values, "integrator.gain", 6), _vector(values, "integrator.limit", 6))
+    hysteresis = _float(values, "sign_hysteresis", 0.0)
+    if hysteresis >= 1.0:
+        raise ConfigError("sign_hysteresis", f"must be below 1, got {hysteresis}")
     convention = values["frame_convention"]
     if convention not in ("ned", "enu"):
         raise ConfigError("frame_convention", f"must be 'ned' or 'enu', got {convention!r}")
@@ -194,6 +200,7 @@ def build_config(values: Mapping[str, Any], vehicle_cache: dict | None = None) -
         pad=pad,
         deadzone=deadzone,
         integrator=integrator,
+        sign_hysteresis=hysteresis,
         frame_convention=convention,
         odometry_timeout=_float(values, "odometry_timeout", 0.0, lo_open=True),
         joy_timeout=_float(values, "joy_timeout", 0.0, lo_open=True),

@@ -221,12 +221,40 @@ class ControlOutput:
     saturated: bool
 
 
+class HysteresisSign:
+    """The sign of eta~ in eq. 2.12 with hysteresis (Mayhew, Sanfelice & Teel
+    2011, "Quaternion-based hybrid control for robust global attitude
+    tracking"): the sign h is kept until h * eta~ < -width.
+
+    Near a 180 deg error eta~ is about 0, and with a noisy attitude estimate
+    sgn(eta~) flips from sample to sample, and with it the torque (chatter).
+    The hysteresis keeps turning one way. ``width = 0`` is the thesis law,
+    sgn(eta~) with sgn(0) = +1, and holds no state.
+    """
+
+    def __init__(self, width: float = 0.0):
+        if not (np.isfinite(width) and 0.0 <= width < 1.0):
+            raise ValueError(f"sign hysteresis width: must be in [0, 1), got {width}")
+        self.width = float(width)
+        self.h: float | None = None
+
+    def reset(self) -> None:
+        self.h = None
+
+    def __call__(self, eta: float) -> float:
+        if self.width == 0.0:
+            return quat.sgn(float(eta))
+        if self.h is None or self.h * eta < -self.width:
+            self.h = quat.sgn(float(eta))
+        return self.h
+
+
 class PDController:
     """Eq. 2.11 for one vehicle, with mode masks, optional integrator and limits.
 
-    ``g`` is the restoring-force model g(q) (usually ``vehicle.g``). The only
-    state is the integrator (and whether the last output saturated, for its
-    anti-windup).
+    ``g`` is the restoring-force model g(q) (usually ``vehicle.g``). The state
+    is the integrator (and whether the last output saturated, for its
+    anti-windup) and, with ``sign_hysteresis`` > 0, the sign of eta~.
     """
 
     def __init__(
@@ -236,20 +264,25 @@ class PDController:
         mode: Mode = ATTITUDE,
         limits: Limits = Limits(),
         integrator: Integrator | None = None,
+        sign_hysteresis: float = 0.0,
     ):
         self.g = g
         self.gains = gains
         self.mode = mode
         self.limits = limits
         self.integrator = integrator
+        self.sign = HysteresisSign(sign_hysteresis)
         self._saturated = False
 
     def reset(self) -> None:
         if self.integrator is not None:
             self.integrator.reset()
+        self.sign.reset()
         self._saturated = False
 
     def compute(self, x, q, nu, x_d, q_d, dt: float = 0.0, sign=None) -> ControlOutput:
+        if sign is None and self.sign.width > 0.0:
+            sign = self.sign(quat.error(q_d, q)[0])
         tau, z = pd_law(x, q, nu, x_d, q_d, self.gains, self.g(q), self.mode, sign)
         if self.integrator is not None:
             z_int = np.concatenate([self.mode.linear_mask * z[:3], z[3:]])

@@ -178,12 +178,13 @@ def pd_controller(
     limits: Limits = Limits(),
     integrator=None,
     control_rate: float = 40.0,
+    sign_hysteresis: float = 0.0,
 ) -> Controller:
     """A closed-loop controller for :meth:`Simulator.run` that holds one setpoint.
 
     ``vehicle`` is the controller's model (for g(q)); it need not be the plant.
     """
-    ctl = PDController(vehicle.g, gains, mode, limits, integrator)
+    ctl = PDController(vehicle.g, gains, mode, limits, integrator, sign_hysteresis)
     x_d = np.asarray(x_d, dtype=float)
     q_d = quat.normalize(q_d)
     dt = 1.0 / control_rate
