@@ -1,0 +1,63 @@
+"""Failsafes of the controller node over real ROS 2: stale odometry, the
+joystick dead-man, and saturation that keeps the wrench's direction."""
+
+import time
+
+import numpy as np
+
+from reference import reference_tau
+from ros_harness import wrench_array
+from uuvctl.core import quaternion as quat
+from uuvctl.model.vehicle import load_vehicle
+
+ROV = load_vehicle("bluerov2_heavy")
+
+
+def time_until(h, predicate, timeout=5.0):
+    t0 = time.monotonic()
+    assert h.wait_for(lambda: h.wrenches and predicate(wrench_array(h.wrenches[-1])), timeout)
+    return time.monotonic() - t0
+
+
+def test_thrust_goes_to_zero_when_the_odometry_stops(controller):
+    proc, h = controller({"enable_controller": True, "odometry_timeout": 0.5, "rate": 40.0})
+    nu = [0, 0, 0, 0.2, -0.1, 0.3]
+    for _ in range(10):
+        tau = h.wrench_after(h.odometry_msg(nu=nu))
+        h.spin(0.02)
+    assert np.linalg.norm(tau) > 1.0
+    h.wrenches.clear()
+    elapsed = time_until(h, lambda w: np.all(w == 0.0), 3.0)
+    # Stale after odometry_timeout, seen by the next 40 Hz tick (plus delivery).
+    assert 0.4 < elapsed < 0.5 + 0.15, elapsed
+    assert h.wait_for(lambda: h.last_status().get("state_fresh") is False, 2)
+    assert "odometry stale" in proc.log()
+    # Fresh state again: closed loop resumes without a jump (no P term at the new pose).
+    tau = h.wrench_after(h.odometry_msg(x=[3, 0, 0], q=quat.from_euler(0, 0, 1.0), nu=nu))
+    np.testing.assert_allclose(tau, -5.0 * np.array(nu) + ROV.g(quat.from_euler(0, 0, 1.0)), atol=1e-9)
+
+
+def test_a_silent_joystick_is_a_released_joystick(controller):
+    proc, h = controller({"joy_timeout": 0.5, "rate": 40.0})  # pure teleoperation
+    for _ in range(5):
+        h.send_joy(axes={1: 1.0})
+        h.spin(0.05)
+    assert h.wait_for(lambda: h.wrenches and wrench_array(h.wrenches[-1])[0] == 40.0, 3)
+    elapsed = time_until(h, lambda w: np.all(w == 0.0), 3.0)  # the pad goes quiet, stick still "held"
+    assert 0.25 < elapsed < 0.5 + 0.15, elapsed
+
+
+def test_saturation_bounds_the_norms_and_keeps_the_direction(controller):
+    params = {"enable_controller": True, "setpoint_from_topic": True, "linear_control_z": True,
+              "linear_control_xy": True, "gains.position": 50.0, "limits.force": 30.0, "limits.torque": 4.0,
+              "rate": 2.0}
+    proc, h = controller(params)
+    x_d, q_d = np.array([3.0, -2.0, 1.0]), quat.from_euler(0.3, -0.2, 1.5)
+    x, q = np.zeros(3), quat.from_euler(0, 0, 0.2)
+    h.send_setpoint(x_d, q_d)
+    raw, _ = reference_tau(x, q, np.zeros(6), x_d, q_d, 50.0, 20.0, 5.0, ROV.g(q), True, True)
+    assert np.linalg.norm(raw[:3]) > 30.0 and np.linalg.norm(raw[3:]) > 4.0
+    expected = np.concatenate([raw[:3] * 30.0 / np.linalg.norm(raw[:3]), raw[3:] * 4.0 / np.linalg.norm(raw[3:])])
+    tau = h.settle(h.odometry_msg(x, q), expected)
+    np.testing.assert_allclose(tau, expected, atol=1e-6)
+    assert np.linalg.norm(tau[:3]) <= 30.0 + 1e-9 and np.linalg.norm(tau[3:]) <= 4.0 + 1e-9
