@@ -5,7 +5,7 @@ import pytest
 
 from uuvctl.core import quaternion as quat
 from uuvctl.core.config import ConfigError, build_config, defaults
-from uuvctl.core.control import FULL, Gains, PDController
+from uuvctl.core.control import ATTITUDE, FULL, Gains, PDController
 from uuvctl.core.operator import Operator, OperatorSettings
 from uuvctl.core.teleop import JoyDecoder, PadError, apply_deadzone, load_pad, pad_from_dict, pad_names
 from uuvctl.model.vehicle import load_vehicle
@@ -142,3 +142,31 @@ def test_config_defaults_are_valid_and_errors_name_the_parameter():
         with pytest.raises(ConfigError) as info:
             build_config(values)
         assert info.value.name == name
+
+
+def test_attitude_release_holds_the_pose_even_at_pitch_90():
+    """A body-roll stick at pitch 85 deg, then release: the new setpoint is the
+    attitude at release (no torque from the P term), where a per-Euler-angle
+    capture would leave a large error."""
+    from uuvctl.core.operator import release_attitude
+
+    q_d = quat.from_euler(0, np.radians(85), 0)
+    q = quat.multiply(q_d, quat.from_axis_angle([1.0, 0, 0], np.radians(30)))  # rolled 30 deg in body axes
+    new = release_attitude(q_d, q, [True, False, False])
+    assert quat.error_angle(new, q) < 1e-6  # (acos near 1 resolves about 3e-8 rad)
+    # Only the moved axis is released: a pitch disturbance on top stays an error.
+    q2 = quat.multiply(q, quat.from_axis_angle([0, 1.0, 0], np.radians(5)))
+    new2 = release_attitude(q_d, q2, [True, False, False])
+    err = quat.rotation_vector(quat.error(new2, q2))
+    assert abs(err[0]) < 1e-7 and np.degrees(np.linalg.norm(err)) > 4.0
+
+
+def test_switching_on_linear_control_after_drift_does_not_jump():
+    settings, ctl = make(mode=ATTITUDE)
+    op = Operator()
+    q = np.array([1.0, 0, 0, 0])
+    op.tick(settings, ctl, (np.zeros(3), q, np.zeros(6)), np.zeros(6))
+    op.tick(settings, ctl, (np.array([5.0, -3.0, 2.0]), q, np.zeros(6)), np.zeros(6))  # drifted 6 m
+    full, ctl_full = make(mode=FULL)
+    res = op.tick(full, ctl_full, (np.array([5.0, -3.0, 2.0]), q, np.zeros(6)), np.zeros(6))
+    np.testing.assert_allclose(res.tau, ROV.g(q))  # no P term: the setpoint followed the drift

@@ -58,6 +58,8 @@ def test_torn_last_line_is_dropped_and_journals_are_recovered(tmp_path):
         fh.write("1.0,2.0,3")  # a write cut short by a crash
     rows, _ = read_journal(journal)
     assert len(rows) == 5
+    assert recover(tmp_path) == []  # a live journal (locked by its recorder) is not touched
+    rec.session.close()  # the process dies: the kernel drops its lock
     built = recover(tmp_path)
     assert built == [tmp_path / "crashed" / "session.xlsx"] and not journal.exists()
     assert openpyxl.load_workbook(built[0]).active.max_row == 6
@@ -83,3 +85,28 @@ def test_unusable_directory_is_reported(tmp_path):
     rec.toggle_interval()
     assert rec.close() == []
     assert len(messages) == 1 and "logging stopped" in messages[0]
+
+
+def test_two_recorders_in_one_directory_keep_their_logs(tmp_path):
+    a = Recorder(tmp_path, {})
+    a.record(row(0), "attitude", [False] * 6, [])
+    b = Recorder(tmp_path, {})  # starts while a is recording: must not take a's journal
+    for i in range(1, 4):
+        a.record(row(i), "attitude", [False] * 6, [])
+        b.record(row(i), "attitude", [False] * 6, [])
+    assert a.session_dir != b.session_dir
+    wa, wb = a.close(), b.close()
+    assert openpyxl.load_workbook(wa[0]).active.max_row == 5
+    assert openpyxl.load_workbook(wb[0]).active.max_row == 4
+
+
+def test_a_workbook_that_cannot_be_written_does_not_raise(tmp_path):
+    messages = []
+    rec = Recorder(tmp_path, {}, report=messages.append, session="s")
+    rec.record(row(0), "attitude", [False] * 6, [])
+    rec.toggle_interval()
+    rec.record(row(1), "attitude", [False] * 6, [])
+    (tmp_path / "s" / "interval_1.xlsx.tmp").mkdir()  # xlsxwriter cannot create its file
+    assert rec.toggle_interval() is None
+    assert len(messages) == 1 and "cannot write" in messages[0]
+    assert (tmp_path / "s" / f"interval_1{JOURNAL_SUFFIX}").exists()  # nothing recorded is lost

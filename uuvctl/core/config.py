@@ -159,7 +159,7 @@ def build_config(values: Mapping[str, Any], vehicle_cache: dict | None = None) -
     torque = _float(values, "limits.torque", 0.0)
     per_axis = values["limits.per_axis"]
     per_axis_arr = None
-    if per_axis is not None and len(per_axis) > 0:
+    if per_axis is not None and (not hasattr(per_axis, "__len__") or isinstance(per_axis, str) or len(per_axis) > 0):
         per_axis_arr = _vector(values, "limits.per_axis", 6, allow_scalar=False)
         if np.any(per_axis_arr <= 0):
             raise ConfigError("limits.per_axis", "must be positive")
@@ -172,6 +172,8 @@ def build_config(values: Mapping[str, Any], vehicle_cache: dict | None = None) -
         scale_angular=_float(values, "teleop.scale_angular", 0.0),
         limits=limits,
     )
+    if not isinstance(values["teleop.mapping"], str):
+        raise ConfigError("teleop.mapping", "must be a pad name or a YAML path")
     try:
         pad = load_pad(values["teleop.mapping"])
     except PadError as exc:

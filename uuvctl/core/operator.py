@@ -54,6 +54,21 @@ class TickResult:
     events: set  # "reset_attitude", "toggle_logging", "captured", "resumed"
 
 
+def release_attitude(q_d, q, axes) -> np.ndarray:
+    """The attitude setpoint after the body ``axes`` (bool, roll/pitch/yaw)
+    were moved: the error about those body axes is dropped, the rest kept.
+
+    With q~ = conj(q_d) q and its rotation vector phi (body axes), the new
+    error keeps phi only on the axes not moved, and q_d' = q conj(q~'). All
+    three moved gives q_d' = q (the thesis' capture of the whole attitude);
+    unlike a per-Euler-angle capture this has no singularity at pitch 90 deg.
+    """
+    phi = quat.rotation_vector(quat.error(q_d, q)) * (~np.asarray(axes, dtype=bool))
+    angle = float(np.linalg.norm(phi))
+    axis = phi / angle if angle > 0 else np.array([1.0, 0.0, 0.0])
+    return quat.multiply(q, quat.conjugate(quat.from_axis_angle(axis, angle)))
+
+
 class Operator:
     """Holds the setpoint and the stick history between ticks."""
 
@@ -99,12 +114,14 @@ class Operator:
             self._capture_all(x, q)  # bumpless: enable, or state is back
             controller.reset()
             events.add("resumed")
+            self._topic_seq = -1  # the latest topic setpoint applies again after the capture
         self._was_closed = True
 
         if settings.setpoint_from_topic:
             if topic_setpoint is not None and topic_setpoint[0] != self._topic_seq:
                 self._topic_seq = topic_setpoint[0]
                 self.x_d, self.q_d = np.array(topic_setpoint[1]), np.array(topic_setpoint[2])
+                controller.sign.reset()  # a new error: choose the short way again
         elif moving or self._world_moved.any() or self._angular_moved.any():
             world_moved = np.abs(quat.R(q) @ action[:3]) > WORLD_AXIS_EPS
             follow = world_moved | self._world_moved  # moving, or released this tick
@@ -113,8 +130,7 @@ class Operator:
             angular_moved = override[3:]
             follow_ang = angular_moved | self._angular_moved
             if np.any(follow_ang):
-                e_d, e = quat.to_euler(self.q_d), quat.to_euler(q)
-                self.q_d = quat.from_euler(*np.where(follow_ang, e, e_d))
+                self.q_d = release_attitude(self.q_d, q, follow_ang)
             released = (self._world_moved & ~world_moved).any() or (self._angular_moved & ~angular_moved).any()
             if released:
                 controller.reset()  # no wound-up integral after a release (thesis 5.1.1)
@@ -123,7 +139,12 @@ class Operator:
 
         if "reset_attitude" in edges:
             self.q_d = np.array([1.0, 0.0, 0.0, 0.0])
+            controller.sign.reset()
             events.add("reset_attitude")
+        if not settings.setpoint_from_topic:
+            # Open-loop linear axes: the setpoint follows the vehicle (3.1.3:
+            # x_d = x there), so closing the loop on them later does not jump.
+            self.x_d = np.where(settings.mode.linear_mask > 0, self.x_d, x)
 
         out = controller.compute(x, q, nu, self.x_d, self.q_d, dt)
         tau = np.where(override, tau_joy, out.tau) if moving else out.tau

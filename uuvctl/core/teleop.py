@@ -60,6 +60,13 @@ def _index(value, where: str) -> int:
 
 
 def pad_from_dict(data, name: str = "custom") -> PadMapping:
+    try:
+        return _pad_from_dict(data, name)
+    except (TypeError, AttributeError, KeyError) as exc:  # wrong kinds of values anywhere
+        raise PadError(f"malformed pad layout: {exc}") from None
+
+
+def _pad_from_dict(data, name: str) -> PadMapping:
     if not isinstance(data, dict):
         raise PadError("a pad layout must be a YAML mapping")
     dofs_in = data.get("dofs")
@@ -71,7 +78,10 @@ def pad_from_dict(data, name: str = "custom") -> PadMapping:
     dofs = []
     for dof in DOF_NAMES:
         terms = []
-        for k, term in enumerate(dofs_in.get(dof) or []):
+        terms_in = dofs_in.get(dof) or []
+        if not isinstance(terms_in, list):
+            raise PadError(f"dofs.{dof}: must be a list of terms")
+        for k, term in enumerate(terms_in):
             where = f"dofs.{dof}[{k}]"
             if not isinstance(term, dict) or len({"axis", "button"} & set(term)) != 1:
                 raise PadError(f"{where}: needs exactly one of 'axis' or 'button'")
@@ -82,12 +92,17 @@ def pad_from_dict(data, name: str = "custom") -> PadMapping:
             terms.append(Term(source, _index(term[source], f"{where}.{source}"), float(scale)))
         dofs.append(tuple(terms))
     buttons = {}
+    if not isinstance(data.get("buttons") or {}, dict):
+        raise PadError("buttons: must be a mapping of role: button index")
     for role, value in (data.get("buttons") or {}).items():
         if role not in BUTTON_ROLES:
             raise PadError(f"buttons: unknown role {role!r}; use {', '.join(BUTTON_ROLES)}")
         combo = value if isinstance(value, list) else [value]
         buttons[role] = tuple(_index(v, f"buttons.{role}") for v in combo)
-    triggers = tuple(_index(v, "triggers") for v in (data.get("triggers") or []))
+    triggers_in = data.get("triggers") or []
+    if not isinstance(triggers_in, list):
+        raise PadError("triggers: must be a list of axis indices")
+    triggers = tuple(_index(v, "triggers") for v in triggers_in)
     return PadMapping(str(data.get("name", name)), tuple(dofs), buttons, triggers)
 
 

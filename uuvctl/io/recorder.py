@@ -18,6 +18,7 @@ A write error (full disk, unwritable directory) is reported once through the
 from __future__ import annotations
 
 import csv
+import fcntl
 import json
 import os
 import time
@@ -56,12 +57,18 @@ def _row_line(values: Iterable[float], mode: str, override: Iterable[bool], axes
 
 
 class Journal:
-    """One append-only CSV, flushed after every row."""
+    """One append-only CSV, flushed after every row, and locked while open so
+    that :func:`recover` in another controller never takes a live journal."""
 
     def __init__(self, path: Path):
         self.path = path
         new = not path.exists()
         self._fh = open(path, "a", newline="")
+        try:
+            fcntl.flock(self._fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            self._fh.close()
+            raise OSError(f"{path} is in use by another recorder") from None
         if new:
             self.write(",".join([c for c, _ in COLUMNS] + [AXES_FIELD]) + "\n")
 
@@ -103,7 +110,15 @@ def write_workbook(journal: Path, target: Path) -> int:
 
     rows, n_axes = read_journal(journal)
     tmp = target.with_suffix(".xlsx.tmp")
-    wb = xlsxwriter.Workbook(str(tmp), {"constant_memory": True, "strings_to_numbers": False})
+    try:
+        _write_rows(xlsxwriter.Workbook(str(tmp), {"constant_memory": True}), rows, n_axes)
+    except xlsxwriter.exceptions.XlsxWriterException as exc:  # e.g. the file cannot be created
+        raise OSError(f"cannot write {target}: {exc}") from None
+    os.replace(tmp, target)
+    return len(rows)
+
+
+def _write_rows(wb, rows: list, n_axes: int) -> None:
     ws = wb.add_worksheet("log")
     bold = wb.add_format({"bold": True})
     header = [f"{c} [{u}]" for c, u in COLUMNS] + [f"axis_{i} [-]" for i in range(n_axes)]
@@ -116,12 +131,11 @@ def write_workbook(journal: Path, target: Path) -> int:
         if axes:
             ws.write_row(r, len(COLUMNS), axes)
     wb.close()
-    os.replace(tmp, target)
-    return len(rows)
 
 
 def recover(directory: Path) -> list[Path]:
-    """Turn journals left by a crash under ``directory`` into workbooks."""
+    """Turn journals left by a crash under ``directory`` into workbooks.
+    Journals that a running recorder holds (locked) are left alone."""
     built = []
     if not directory.is_dir():
         return built
@@ -130,8 +144,10 @@ def recover(directory: Path) -> list[Path]:
             continue
         target = journal.with_name(journal.name[: -len(JOURNAL_SUFFIX)] + ".xlsx")
         try:
-            write_workbook(journal, target)
-            journal.unlink()
+            with open(journal, "a") as fh:
+                fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)  # raises if it is live
+                write_workbook(journal, target)
+                journal.unlink()
             built.append(target)
         except OSError:
             continue
@@ -152,12 +168,29 @@ class Recorder:
         try:
             for wb in recover(self.directory):
                 report(f"recovered {wb} from a journal left by an earlier run")
-            self.session_dir = self.directory / (session or time.strftime("%Y%m%d-%H%M%S"))
-            self.session_dir.mkdir(parents=True, exist_ok=True)
+            self.session_dir = self._new_session_dir(session)
             (self.session_dir / "session.meta.json").write_text(json.dumps(meta, indent=2, default=str) + "\n")
             self.session = Journal(self.session_dir / f"session{JOURNAL_SUFFIX}")
         except OSError as exc:
             self._fail(exc)
+
+    def _new_session_dir(self, session: str | None) -> Path:
+        if session:
+            path = self.directory / session
+            path.mkdir(parents=True, exist_ok=True)
+            return path
+        # Timestamp and pid, and a counter: controllers started in the same
+        # second, in one process or several, each get their own folder.
+        base = time.strftime("%Y%m%d-%H%M%S") + f"-{os.getpid()}"
+        self.directory.mkdir(parents=True, exist_ok=True)
+        for n in range(1, 1000):
+            path = self.directory / (base if n == 1 else f"{base}-{n}")
+            try:
+                path.mkdir()
+                return path
+            except FileExistsError:
+                continue
+        raise OSError(f"no free session folder name under {self.directory}")
 
     @property
     def active(self) -> bool:
@@ -196,18 +229,24 @@ class Recorder:
             return None
 
     def _finish(self, journal: Journal, name: str, interval: bool = False) -> Path:
-        journal.close()
         if interval:
             self.interval = None
         target = self.session_dir / name
-        write_workbook(journal.path, target)
-        journal.path.unlink()
+        try:
+            write_workbook(journal.path, target)  # still locked: no one else converts it meanwhile
+            journal.path.unlink()
+        finally:
+            journal.close()
         return target
 
     def close(self) -> list[Path]:
         """End the open interval and the session; build their workbooks."""
         done = []
         if self.failed is not None:
+            for journal in (self.interval, getattr(self, "session", None)):
+                if journal is not None:
+                    journal.close()
+            self.interval = None
             return done
         try:
             if self.interval is not None:

@@ -119,7 +119,7 @@ class ControllerNode(Node):
                 values[p.name] = p.value
         try:
             config = build_config(values, self._vehicles)
-        except (ConfigError, ValueError) as exc:
+        except Exception as exc:  # noqa: BLE001 - any bad value is refused, never raised in a callback
             return SetParametersResult(successful=False, reason=str(exc))
         self._apply(config)
         return SetParametersResult(successful=True)
@@ -209,6 +209,8 @@ class ControllerNode(Node):
         cfg = self.config
         now = self._now() if now is None else now
         state_fresh = self._state is not None and now - self._state_time <= cfg.odometry_timeout
+        if not state_fresh:
+            self._last_stamp = 0  # an estimator that restarted (stamps going back) is heard again
         joy_fresh = self._joy_time is not None and now - self._joy_time <= cfg.joy_timeout
         if not joy_fresh and self._joy_time is not None:
             self.decoder.release_all()  # dead-man: a silent pad is a released pad

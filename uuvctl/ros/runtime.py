@@ -29,7 +29,7 @@ def run(make_node: Callable[[], object], args: list[str] | None, name: str) -> i
     try:
         try:
             node = make_node()
-        except ValueError as exc:
+        except (ValueError, TypeError) as exc:
             print(f"{name}: invalid parameter {exc}", file=sys.stderr)
             return 2
         spin(node)

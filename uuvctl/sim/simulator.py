@@ -144,6 +144,8 @@ class Simulator:
         if not (np.isfinite(duration) and duration > 0):
             raise ValueError(f"duration must be positive, got {duration}")
         ticks = int(round(duration * self.control_rate))
+        if ticks < 1:
+            raise ValueError(f"duration {duration} s is shorter than one control period")
         per_tick = self.substeps if record_every_step else 1
         n_rec = ticks * per_tick + 1
         t_rec = np.empty(n_rec)
