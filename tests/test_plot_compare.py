@@ -90,3 +90,20 @@ def test_plot_and_compare_refuse_what_they_cannot_read(tmp_path, capsys):
         with pytest.raises(SystemExit) as info:
             main(cmd)
         assert info.value.code == 2
+
+
+def test_enu_topics_are_read_back_as_ned():
+    """Recorded ENU/FLU topics become the same NED/FRD log (frame matrices of tests/reference.py)."""
+    from reference import B_FLU, ned_pose_to_enu
+    from uuvctl.io.logs import _assemble_topics
+
+    x, q = np.array([1.0, 2.0, 3.0]), quat.from_euler(0.1, -0.2, 0.7)
+    nu, tau = np.array([0.3, -0.1, 0.2, 0.05, 0.1, -0.2]), np.array([5.0, -2.0, 1.0, 0.3, -0.2, 0.1])
+    x_e, q_e = ned_pose_to_enu(x, q)
+    flu = lambda v: np.concatenate([B_FLU @ v[:3], B_FLU @ v[3:]])  # noqa: E731
+    odom = np.array([[0.0, *x_e, *q_e, *flu(nu)]])
+    log = _assemble_topics(odom, np.array([[0.0, *x_e, *q_e]]), np.array([[0.0, *flu(tau)]]), "enu", "enu")
+    np.testing.assert_allclose(log.x[0], x, atol=1e-12)
+    assert quat.error_angle(log.q[0], q) < 1e-6 and quat.error_angle(log.q_d[0], q) < 1e-6
+    np.testing.assert_allclose(log.nu[0], nu, atol=1e-12)
+    np.testing.assert_allclose(log.tau[0], tau, atol=1e-12)

@@ -95,6 +95,8 @@ def build_parser() -> argparse.ArgumentParser:
     plot.add_argument("log", type=Path)
     plot.add_argument("--out", type=Path, help="output directory [beside the log]")
     plot.add_argument("--pdf", action="store_true", help="write PDF instead of PNG")
+    plot.add_argument("--frames", choices=("ned", "enu"), default="ned",
+                      help="frame convention of recorded topics (bags, demo output) [%(default)s]")
     plot.set_defaults(func=cmd_plot)
 
     cmp_ = sub.add_parser("compare", help="replay a logged step in the simulator and compare (thesis 4.3)")
@@ -105,6 +107,8 @@ def build_parser() -> argparse.ArgumentParser:
     cmp_.add_argument("--kd", type=_gain, help="Kd [from the log]")
     cmp_.add_argument("--out", type=Path, help="output directory [beside the log]")
     cmp_.add_argument("--pdf", action="store_true", help="write PDF instead of PNG")
+    cmp_.add_argument("--frames", choices=("ned", "enu"), default="ned",
+                      help="frame convention of recorded topics (bags, demo output) [%(default)s]")
     cmp_.set_defaults(func=cmd_compare)
 
     veh = sub.add_parser("vehicles", help="list the shipped vehicle profiles")
@@ -255,7 +259,7 @@ def _load_log(args, parser):
     from .io.logs import load_log
 
     try:
-        return load_log(args.log)
+        return load_log(args.log, args.frames)
     except (OSError, ValueError) as exc:
         parser.error(str(exc))
 

@@ -11,6 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..core import frames
 from .recorder import COLUMNS, JOURNAL_SUFFIX, N_NUMERIC, read_journal
 
 
@@ -82,7 +83,7 @@ def _hold(t_src: np.ndarray, v_src: np.ndarray, t: np.ndarray, width: int) -> np
     return out
 
 
-def load_bag(path: Path, ns: str | None = None) -> Log:
+def load_bag(path: Path, ns: str | None = None, convention: str = "ned") -> Log:
     from rosbags.highlevel import AnyReader
     from rosbags.typesys import Stores, get_typestore
 
@@ -106,14 +107,22 @@ def load_bag(path: Path, ns: str | None = None) -> Log:
                 wrench.append([stamp * 1e-9, m.force.x, m.force.y, m.force.z, m.torque.x, m.torque.y, m.torque.z])
     if not odom:
         raise ValueError(f"{path}: the bag has no odometry")
-    return _assemble_topics(np.array(odom), np.array(held).reshape(-1, 8), np.array(wrench).reshape(-1, 7), str(path))
+    return _assemble_topics(np.array(odom), np.array(held).reshape(-1, 8), np.array(wrench).reshape(-1, 7),
+                            str(path), convention)
 
 
-def _assemble_topics(odom: np.ndarray, held: np.ndarray, wrench: np.ndarray, source: str) -> Log:
+def _assemble_topics(odom: np.ndarray, held: np.ndarray, wrench: np.ndarray, source: str,
+                     convention: str = "ned") -> Log:
+    """Topics as recorded (in the nodes' ``frame_convention``) to a NED/FRD log."""
     t = odom[:, 0]
     sp = _hold(held[:, 0], held[:, 1:], t, 7)
-    return Log(t=t, x=odom[:, 1:4], q=odom[:, 4:8], nu=odom[:, 8:14], x_d=sp[:, :3], q_d=sp[:, 3:],
-               tau=_hold(wrench[:, 0], wrench[:, 1:], t, 6), source=source)
+    x, q, nu, x_d, q_d = odom[:, 1:4], odom[:, 4:8], odom[:, 8:14], sp[:, :3], sp[:, 3:]
+    tau = _hold(wrench[:, 0], wrench[:, 1:], t, 6)
+    if convention == "enu":
+        x, q = frames.pose_enu_to_ned(x, q)
+        x_d, q_d = frames.pose_enu_to_ned(x_d, q_d)
+        nu, tau = frames.twist_flu_to_frd(nu), frames.wrench_flu_to_frd(tau)
+    return Log(t=t, x=x, q=q, nu=nu, x_d=x_d, q_d=q_d, tau=tau, source=source)
 
 
 def _read_csv(path: Path, width: int) -> np.ndarray:
@@ -122,28 +131,30 @@ def _read_csv(path: Path, width: int) -> np.ndarray:
     return np.array(rows, dtype=float).reshape(-1, width)
 
 
-def load_demo(path: Path, vehicle: str = "rov1") -> Log:
+def load_demo(path: Path, vehicle: str = "rov1", convention: str = "ned") -> Log:
     logs = path / "logs"
     return _assemble_topics(_read_csv(logs / f"{vehicle}_odometry.csv", 14),
                             _read_csv(logs / f"{vehicle}_controller_setpoint.csv", 8),
-                            _read_csv(logs / f"{vehicle}_desired_wrench.csv", 7), str(path))
+                            _read_csv(logs / f"{vehicle}_desired_wrench.csv", 7), str(path), convention)
 
 
-def load_log(path: str | Path) -> Log:
-    """Any supported log, by what ``path`` is."""
+def load_log(path: str | Path, convention: str = "ned") -> Log:
+    """Any supported log, by what ``path`` is. ``convention`` is the frame
+    convention of recorded ROS topics (bags, demo output); the controller's
+    own workbooks and journals are always NED/FRD."""
     path = Path(path)
     if not path.exists():
         raise FileNotFoundError(f"no such log: {path}")
     if path.is_dir():
         if (path / "logs").is_dir() and (path / "summary.json").exists():
-            return load_demo(path)
+            return load_demo(path, convention=convention)
         if (path / "metadata.yaml").exists():
-            return load_bag(path)
+            return load_bag(path, convention=convention)
         raise ValueError(f"{path}: neither a demo output directory nor a rosbag2 bag")
     if path.suffix == ".xlsx":
         return load_xlsx(path)
     if path.name.endswith(JOURNAL_SUFFIX):
         return load_journal(path)
     if path.suffix == ".mcap":
-        return load_bag(path.parent)
+        return load_bag(path.parent, convention=convention)
     raise ValueError(f"{path}: unknown log format (use .xlsx, {JOURNAL_SUFFIX}, a bag or a demo directory)")
