@@ -26,6 +26,7 @@
     teleop.scale_angular: 20.0       # N m at full stick
     teleop.deadzone: 0.05
     teleop.mapping: xbox             # xbox, dualshock4, or a YAML layout
+    teleop.release: pose             # pose (setpoint at release, thesis) or stopped (where it stops)
 
     frame_convention: ned            # ned, or enu (REP-103 ENU/FLU)
     odometry_timeout: 0.5            # s
@@ -33,6 +34,7 @@
     limits.force: 0.0                # N, norm of (X, Y, Z); 0 = no limit
     limits.torque: 0.0               # N m, norm of (K, M, N); 0 = no limit
     rate: 40.0                       # Hz, when no odometry arrives
+    sign_hysteresis: 0.0             # 0 = thesis sgn(eta~); 0.1 with a noisy attitude estimate
 
     logging.enabled: false
     logging.directory: uuvctl_logs

@@ -170,3 +170,50 @@ def test_switching_on_linear_control_after_drift_does_not_jump():
     full, ctl_full = make(mode=FULL)
     res = op.tick(full, ctl_full, (np.array([5.0, -3.0, 2.0]), q, np.zeros(6)), np.zeros(6))
     np.testing.assert_allclose(res.tau, ROV.g(q))  # no P term: the setpoint followed the drift
+
+
+def test_stopped_release_follows_until_the_dof_stops():
+    settings = OperatorSettings(enabled=True, mode=FULL, release="stopped")
+    ctl = PDController(ROV.g, Gains(Kx=10.0, c=20.0, Kd=5.0), FULL)
+    op = Operator()
+    q = np.array([1.0, 0, 0, 0])
+    op.tick(settings, ctl, (np.zeros(3), q, np.zeros(6)), np.zeros(6))
+    op.tick(settings, ctl, (np.array([1.0, 0, 0]), q, np.array([0.5, 0, 0, 0, 0, 0])), np.array([1.0, 0, 0, 0, 0, 0]))
+    # Released while still moving at 0.4 m/s: the setpoint keeps following ...
+    res = op.tick(settings, ctl, (np.array([1.2, 0, 0]), q, np.array([0.4, 0, 0, 0, 0, 0])), np.zeros(6), dt=0.02)
+    assert res.x_d[0] == 1.2 and "captured" not in res.events
+    res = op.tick(settings, ctl, (np.array([1.3, 0, 0]), q, np.array([0.1, 0, 0, 0, 0, 0])), np.zeros(6), dt=0.02)
+    assert res.x_d[0] == 1.3
+    # ... and is captured where the vehicle stopped, then held.
+    res = op.tick(settings, ctl, (np.array([1.32, 0, 0]), q, np.array([0.01, 0, 0, 0, 0, 0])), np.zeros(6), dt=0.02)
+    assert res.x_d[0] == 1.32 and "captured" in res.events
+    res = op.tick(settings, ctl, (np.array([1.35, 0, 0]), q, np.array([0.2, 0, 0, 0, 0, 0])), np.zeros(6), dt=0.02)
+    assert res.x_d[0] == 1.32
+
+
+@pytest.mark.parametrize("release, most, least", [("pose", None, 0.2), ("stopped", 0.05, None)])
+def test_bounce_back_after_a_dive(release, most, least):
+    """Closed loop at 50 Hz: a 2 s dive at half stick with depth hold, then
+    release. The thesis capture springs back to the release depth; the
+    stopped release does not."""
+    from uuvctl.sim import kernel
+    from uuvctl.sim.dynamics import pack
+
+    v = dict(defaults(), enable_controller=True, linear_control_z=True, **{"gains.position": 20.0,
+             "gains.damping": [20, 20, 20, 5, 5, 5], "teleop.release": release})
+    cfg = build_config(v)
+    ctl, op, P = cfg.make_controller(), Operator(), kernel.params(cfg.vehicle)
+    s = pack(np.zeros(3), [1, 0, 0, 0], np.zeros(6))
+    z = []
+    for k in range(int(10 * 50)):
+        a = np.zeros(6)
+        a[2] = 0.5 if 50 <= k < 150 else 0.0
+        res = op.tick(cfg.operator, ctl, (s[:3], s[3:7], s[7:]), a, set(), None, 0.02)
+        s = kernel.rk4_hold(s, res.tau, P, 1e-3, 20)
+        z.append(s[2])
+    z = np.array(z[149:])
+    bounce = z.max() - z[-1]
+    if most is not None:
+        assert bounce < most
+    if least is not None:
+        assert bounce > least

@@ -18,7 +18,7 @@ import numpy as np
 
 from ..model.vehicle import ProfileError, Vehicle, load_vehicle
 from .control import Gains, Integrator, Limits, Mode, PDController
-from .operator import OperatorSettings
+from .operator import RELEASE_MODES, OperatorSettings
 from .teleop import JoyDecoder, PadError, PadMapping, load_pad
 
 # name: (default, description). None means "not set" (dynamic type).
@@ -44,6 +44,8 @@ PARAMETERS: dict[str, tuple[Any, str]] = {
     "teleop.scale_angular": (20.0, "torque at full stick [N m]"),
     "teleop.deadzone": (0.05, "stick deadzone, fraction of full deflection"),
     "teleop.mapping": ("xbox", "pad layout: xbox, dualshock4 or a YAML path"),
+    "teleop.release": ("pose", "setpoint a released stick leaves: pose (at release, thesis) or stopped "
+                               "(where the DOF stops: no bounce-back)"),
     "frame_convention": ("ned", "ned (NED/FRD messages) or enu (REP-103 ENU/FLU)"),
     "odometry_timeout": (0.5, "odometry older than this [s] is stale: closed loop off"),
     "joy_timeout": (0.5, "joy older than this [s] counts as all sticks released"),
@@ -90,6 +92,13 @@ def _bool(values, name) -> bool:
     v = values[name]
     if not isinstance(v, bool):
         raise ConfigError(name, f"must be true or false, got {v!r}")
+    return v
+
+
+def _choice(values, name, allowed) -> str:
+    v = values[name]
+    if v not in allowed:
+        raise ConfigError(name, f"must be one of {', '.join(allowed)}, got {v!r}")
     return v
 
 
@@ -171,6 +180,7 @@ def build_config(values: Mapping[str, Any], vehicle_cache: dict | None = None) -
         scale_linear=_float(values, "teleop.scale_linear", 0.0),
         scale_angular=_float(values, "teleop.scale_angular", 0.0),
         limits=limits,
+        release=_choice(values, "teleop.release", RELEASE_MODES),
     )
     if not isinstance(values["teleop.mapping"], str):
         raise ConfigError("teleop.mapping", "must be a pad name or a YAML path")
@@ -187,9 +197,7 @@ def build_config(values: Mapping[str, Any], vehicle_cache: dict | None = None) -
     hysteresis = _float(values, "sign_hysteresis", 0.0)
     if hysteresis >= 1.0:
         raise ConfigError("sign_hysteresis", f"must be below 1, got {hysteresis}")
-    convention = values["frame_convention"]
-    if convention not in ("ned", "enu"):
-        raise ConfigError("frame_convention", f"must be 'ned' or 'enu', got {convention!r}")
+    convention = _choice(values, "frame_convention", ("ned", "enu"))
     _bool(values, "logging.enabled")
     if not isinstance(values["logging.directory"], str) or not values["logging.directory"]:
         raise ConfigError("logging.directory", "must be a path")

@@ -31,6 +31,10 @@ from .control import Mode, PDController, Limits, saturate
 
 #: A world axis counts as commanded when the rotated stick has more than this.
 WORLD_AXIS_EPS = 1e-6
+RELEASE_MODES = ("pose", "stopped")
+STOP_SPEED = 0.05  # m/s: a released linear DOF has stopped ("stopped" release)
+STOP_RATE = 0.05  # rad/s: likewise for a released angular DOF
+STOP_WAIT = 3.0  # s: capture anyway after this long (a current may keep it moving)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -41,6 +45,14 @@ class OperatorSettings:
     scale_linear: float = 40.0  # N at full stick
     scale_angular: float = 20.0  # N m at full stick
     limits: Limits = Limits()
+    # What a released stick leaves as setpoint: "pose", the pose at release
+    # (thesis 3.1.2), or "stopped", the pose where the DOF has stopped moving
+    # (the setpoint follows until its speed is below STOP_SPEED / STOP_RATE).
+    release: str = "pose"
+
+    def __post_init__(self):
+        if self.release not in RELEASE_MODES:
+            raise ValueError(f"release: must be one of {', '.join(RELEASE_MODES)}, got {self.release!r}")
 
 
 @dataclasses.dataclass
@@ -78,6 +90,8 @@ class Operator:
         self._was_closed = False
         self._world_moved = np.zeros(3, dtype=bool)
         self._angular_moved = np.zeros(3, dtype=bool)
+        self._coasting = np.zeros(6, dtype=bool)  # released, still moving ("stopped" release)
+        self._coast_time = np.zeros(6)
         self._topic_seq = -1
 
     def _capture_all(self, x, q) -> None:
@@ -122,17 +136,27 @@ class Operator:
                 self._topic_seq = topic_setpoint[0]
                 self.x_d, self.q_d = np.array(topic_setpoint[1]), np.array(topic_setpoint[2])
                 controller.sign.reset()  # a new error: choose the short way again
-        elif moving or self._world_moved.any() or self._angular_moved.any():
+        elif moving or self._world_moved.any() or self._angular_moved.any() or self._coasting.any():
             world_moved = np.abs(quat.R(q) @ action[:3]) > WORLD_AXIS_EPS
-            follow = world_moved | self._world_moved  # moving, or released this tick
-            if np.any(follow):
-                self.x_d = np.where(follow, x, self.x_d)
             angular_moved = override[3:]
-            follow_ang = angular_moved | self._angular_moved
-            if np.any(follow_ang):
-                self.q_d = release_attitude(self.q_d, q, follow_ang)
-            released = (self._world_moved & ~world_moved).any() or (self._angular_moved & ~angular_moved).any()
-            if released:
+            released = np.concatenate([self._world_moved & ~world_moved, self._angular_moved & ~angular_moved])
+            if settings.release == "stopped":
+                # Follow each released DOF until it has stopped: no spring back.
+                speed = np.abs(np.concatenate([quat.R(q) @ nu[:3], nu[3:]]))
+                self._coasting |= released
+                self._coast_time = np.where(self._coasting, self._coast_time + dt, 0.0)
+                stopped = self._coasting & ((speed < np.array([STOP_SPEED] * 3 + [STOP_RATE] * 3))
+                                            | (self._coast_time > STOP_WAIT))
+                self._coasting &= ~stopped & ~np.concatenate([world_moved, angular_moved])
+                captured_now = stopped
+            else:
+                captured_now = released
+            follow = np.concatenate([world_moved, angular_moved]) | released | self._coasting | captured_now
+            if np.any(follow[:3]):
+                self.x_d = np.where(follow[:3], x, self.x_d)
+            if np.any(follow[3:]):
+                self.q_d = release_attitude(self.q_d, q, follow[3:])
+            if captured_now.any():
                 controller.reset()  # no wound-up integral after a release (thesis 5.1.1)
                 events.add("captured")
             self._world_moved, self._angular_moved = world_moved, angular_moved
