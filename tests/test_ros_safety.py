@@ -61,3 +61,47 @@ def test_saturation_bounds_the_norms_and_keeps_the_direction(controller):
     tau = h.settle(h.odometry_msg(x, q), expected)
     np.testing.assert_allclose(tau, expected, atol=1e-6)
     assert np.linalg.norm(tau[:3]) <= 30.0 + 1e-9 and np.linalg.norm(tau[3:]) <= 4.0 + 1e-9
+
+
+def call_arm(h, value: bool):
+    import rclpy
+    from std_srvs.srv import SetBool
+
+    client = h.node.create_client(SetBool, f"{h.ns}/arm")
+    assert client.wait_for_service(timeout_sec=10.0)
+    future = client.call_async(SetBool.Request(data=value))
+    rclpy.spin_until_future_complete(h.node, future, timeout_sec=10.0)
+    h.node.destroy_client(client)
+    return future.result()
+
+
+def test_arming(controller):
+    proc, h = controller({"arming.required": True, "enable_controller": True, "odometry_timeout": 0.5,
+                          "rate": 40.0})
+    nu = [0, 0, 0, 0.2, -0.1, 0.3]
+    h.send_joy(axes={1: 1.0})
+    for _ in range(5):
+        tau = h.wrench_after(h.odometry_msg(nu=nu))
+    np.testing.assert_allclose(tau, 0.0)  # disarmed: zero, whatever the state and the stick
+    assert h.last_status().get("armed") is False
+    h.send_joy()
+    h.spin(0.7)  # odometry stale now
+    res = call_arm(h, True)
+    assert not res.success and "stale" in res.message
+    tau = h.wrench_after(h.odometry_msg(nu=nu))
+    np.testing.assert_allclose(tau, 0.0)
+    assert call_arm(h, True).success
+    tau = h.wrench_after(h.odometry_msg(nu=nu))
+    np.testing.assert_allclose(tau, -5.0 * np.array(nu) + ROV.g(np.array([1.0, 0, 0, 0])), atol=1e-9)  # bumpless
+    assert call_arm(h, False).success  # disarming: immediate, and always allowed
+    assert h.wait_for(lambda: np.all(wrench_array(h.wrenches[-1]) == 0.0), 1.0)
+    # Start + Back on the pad toggles it back on (and off).
+    h.send_joy(buttons={6: 1, 7: 1})
+    h.spin(0.05)
+    h.send_joy()
+    tau = h.settle(h.odometry_msg(nu=nu), -5.0 * np.array(nu) + ROV.g(np.array([1.0, 0, 0, 0])), tol=1e-9)
+    assert np.linalg.norm(tau) > 1.0
+    h.send_joy(buttons={6: 1, 7: 1})
+    h.spin(0.05)
+    tau = h.settle(h.odometry_msg(nu=nu), np.zeros(6), tol=0.0)
+    np.testing.assert_allclose(tau, 0.0)

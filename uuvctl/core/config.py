@@ -53,6 +53,8 @@ PARAMETERS: dict[str, tuple[Any, str]] = {
     "limits.torque": (0.0, "largest torque norm [N m]; 0 = no limit"),
     "limits.per_axis": (None, "6 per-DOF limits [N, N m]; unset = none"),
     "rate": (40.0, "timer rate [Hz] when no odometry arrives"),
+    "arming.required": (False, "start disarmed: zero wrench until armed through the `arm` service or the "
+                               "pad's arm combination (Start + Back)"),
     "logging.enabled": (False, "record every tick (Table 3.1)"),
     "logging.directory": ("uuvctl_logs", "where sessions are recorded"),
 }
@@ -199,6 +201,7 @@ def build_config(values: Mapping[str, Any], vehicle_cache: dict | None = None) -
         raise ConfigError("sign_hysteresis", f"must be below 1, got {hysteresis}")
     convention = _choice(values, "frame_convention", ("ned", "enu"))
     _bool(values, "logging.enabled")
+    _bool(values, "arming.required")
     if not isinstance(values["logging.directory"], str) or not values["logging.directory"]:
         raise ConfigError("logging.directory", "must be a path")
     return ControllerConfig(

@@ -3,7 +3,8 @@
 Subscribes ``odometry`` (nav_msgs/Odometry), ``joy`` (sensor_msgs/Joy) and
 ``setpoint`` (geometry_msgs/Pose); publishes ``desired_wrench``
 (geometry_msgs/Wrench) on every odometry message, and from a timer at ``rate``
-Hz while no odometry arrives. Status for pilots and GUIs:
+Hz while no odometry arrives. Service ``arm`` (std_srvs/SetBool) arms and
+disarms; with ``arming.required`` the node starts disarmed. Status for pilots and GUIs:
 ``controller/setpoint`` (PoseStamped), ``controller/error`` (z, Float64MultiArray)
 and ``controller/status`` (JSON in std_msgs/String).
 
@@ -15,6 +16,7 @@ callback between ticks, never inside one.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import sys
@@ -29,6 +31,7 @@ from rclpy.node import Node
 from rclpy.qos import QoSProfile, qos_profile_sensor_data
 from sensor_msgs.msg import Joy
 from std_msgs.msg import Float64MultiArray, String
+from std_srvs.srv import SetBool
 
 from ..core.config import PARAMETERS, ConfigError, ControllerConfig, build_config
 from ..core.operator import Operator
@@ -87,6 +90,8 @@ class ControllerNode(Node):
         self.create_subscription(Pose, "setpoint", self._on_setpoint, qos, event_callbacks=sub_ev)
         self.recorder = None
         self._sync_recorder(None)
+        self.armed = not self.config.values["arming.required"]
+        self.create_service(SetBool, "arm", self._on_arm)
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.timer = self.create_timer(1.0 / self.config.rate, self._on_timer)
         self.get_logger().info(
@@ -159,6 +164,27 @@ class ControllerNode(Node):
             self.destroy_timer(self.timer)
             self.timer = self.create_timer(1.0 / config.rate, self._on_timer)
 
+    # -- arming -----------------------------------------------------------------
+    def _arm(self, want: bool) -> tuple[bool, str]:
+        """Disarming is immediate and always allowed. Arming is refused while
+        the controller is enabled and the state estimate is stale."""
+        if not want:
+            self.armed = False
+            self.get_logger().warning("disarmed: zero wrench")
+            return True, "disarmed"
+        cfg = self.config
+        fresh = self._state is not None and self._now() - self._state_time <= cfg.odometry_timeout
+        if cfg.operator.enabled and not fresh:
+            return False, "refused: the controller is enabled and the odometry is stale"
+        self.armed = True
+        self.get_logger().info("armed")
+        return True, "armed"
+
+    def _on_arm(self, request, response):
+        response.success, response.message = self._arm(bool(request.data))
+        self.tick()  # a disarm takes effect now, not at the next message
+        return response
+
     # -- inputs -----------------------------------------------------------------
     def _on_odometry(self, msg: Odometry) -> None:
         stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
@@ -216,13 +242,21 @@ class ControllerNode(Node):
             self.decoder.release_all()  # dead-man: a silent pad is a released pad
         action = self._action if joy_fresh else np.zeros(6)
         edges, self._edges = self._edges, set()
+        if "arm" in edges:  # the pad's arm combination toggles
+            self._arm(not self.armed)
+        if not self.armed:
+            # Disarmed: the operator sees the controller as off (so arming
+            # captures the pose bumplessly), and the wrench is zero.
+            cfg_operator = dataclasses.replace(cfg.operator, enabled=False)
+        else:
+            cfg_operator = cfg.operator
         dt = 0.0 if self._last_tick is None else max(0.0, now - self._last_tick)
         self._last_tick = now
         res = self.operator.tick(
-            cfg.operator, self.controller, self._state if state_fresh else None, action, edges,
+            cfg_operator, self.controller, self._state if state_fresh else None, action, edges,
             self._topic_setpoint, dt,
         )
-        tau = res.tau
+        tau = res.tau if self.armed else np.zeros(6)
         if not np.all(np.isfinite(tau)):  # last line of defence: never command garbage thrust
             self._warn("tau-bad", f"computed a non-finite wrench {tau}; publishing zero")
             tau = np.zeros(6)
@@ -275,6 +309,7 @@ class ControllerNode(Node):
             "joy_fresh": joy_fresh,
             "override": [n for n, o in zip(DOF_NAMES, res.override) if o],
             "logging_interval": self._logging_interval,
+            "armed": self.armed,
             "frame_convention": cfg.frame_convention,
         }
         if res.x_d is not None:
