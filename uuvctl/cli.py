@@ -1,9 +1,14 @@
-"""The ``uuvctl`` command.
+"""uuvctl: quaternion PD control of 6-DOF underwater vehicles.
 
-``uuvctl step``      simulate a step response (or a named scenario) and write
-                     response.csv, metrics.json and response.png
-``uuvctl vehicles``  list the shipped vehicle profiles
-``uuvctl controller [--ros-args ...]``  the ROS 2 controller node
+``uuvctl step``        simulate a step response (or a named scenario) and write
+                       response.csv, metrics.json and response.png
+``uuvctl controller``  the ROS 2 controller node (``--ros-args ...``)
+``uuvctl simulator``   the ROS 2 simulated vehicle node
+``uuvctl demo``        simulator + controller, driven through the thesis' results
+``uuvctl record``      a rosbag2 (MCAP) bag of the controller's topics
+``uuvctl plot``        thesis-style figures of a log
+``uuvctl compare``     replay a logged step in the simulator (realism test)
+``uuvctl vehicles``    list the shipped vehicle profiles
 
 Bad arguments print a message and exit with code 2.
 """
@@ -91,25 +96,22 @@ def build_parser() -> argparse.ArgumentParser:
                    add_help=False)
     sub.add_parser("record", help="record topics to a rosbag2 MCAP bag (see uuvctl record -h)", add_help=False)
 
-    plot = sub.add_parser("plot", help="thesis-style figures of a log (.xlsx, journal, bag or demo output)")
-    plot.add_argument("log", type=Path)
-    plot.add_argument("--out", type=Path, help="output directory [beside the log]")
-    plot.add_argument("--pdf", action="store_true", help="write PDF instead of PNG")
-    plot.add_argument("--frames", choices=("ned", "enu"), default="ned",
-                      help="frame convention of recorded topics (bags, demo output) [%(default)s]")
-    plot.set_defaults(func=cmd_plot)
+    def log_command(name: str, text: str, func):
+        cmd = sub.add_parser(name, help=text)
+        cmd.add_argument("log", type=Path, help=".xlsx workbook, journal, rosbag2 bag or demo output directory")
+        cmd.add_argument("--out", type=Path, help="output directory [beside the log]")
+        cmd.add_argument("--pdf", action="store_true", help="write PDF instead of PNG")
+        cmd.add_argument("--frames", choices=("ned", "enu"), default="ned",
+                         help="frame convention of recorded topics (bags, demo output) [%(default)s]")
+        cmd.set_defaults(func=func)
+        return cmd
 
-    cmp_ = sub.add_parser("compare", help="replay a logged step in the simulator and compare (thesis 4.3)")
-    cmp_.add_argument("log", type=Path)
+    log_command("plot", "thesis-style figures of a log", cmd_plot)
+    cmp_ = log_command("compare", "replay a logged step in the simulator and compare (thesis 4.3)", cmd_compare)
     cmp_.add_argument("--vehicle", default="bluerov2_heavy", help="profile to simulate [%(default)s]")
     cmp_.add_argument("--kx", type=_gain, help="Kx [from the log's session.meta.json]")
     cmp_.add_argument("--c", type=_gain, help="c [from the log]")
     cmp_.add_argument("--kd", type=_gain, help="Kd [from the log]")
-    cmp_.add_argument("--out", type=Path, help="output directory [beside the log]")
-    cmp_.add_argument("--pdf", action="store_true", help="write PDF instead of PNG")
-    cmp_.add_argument("--frames", choices=("ned", "enu"), default="ned",
-                      help="frame convention of recorded topics (bags, demo output) [%(default)s]")
-    cmp_.set_defaults(func=cmd_compare)
 
     veh = sub.add_parser("vehicles", help="list the shipped vehicle profiles")
     veh.set_defaults(func=cmd_vehicles)
@@ -310,7 +312,7 @@ def cmd_vehicles(args, parser) -> int:
 
 #: Verbs that start ROS 2 nodes; their arguments go to rclpy (``--ros-args ...``).
 ROS_VERBS = {
-    "controller": ("uuvctl.ros.controller_node", "the controller node (DESIGN.md topics and parameters)"),
+    "controller": ("uuvctl.ros.controller_node", "the controller node (topics and parameters: README)"),
     "simulator": ("uuvctl.ros.simulator_node", "the simulated vehicle node (odometry, /clock)"),
 }
 

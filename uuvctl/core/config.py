@@ -1,4 +1,4 @@
-"""The controller's parameters (DESIGN.md contract) and their validation.
+"""The controller's parameters (the node's contract) and their validation.
 
 :data:`PARAMETERS` lists every parameter with its default and meaning; the
 ROS node declares exactly these. :func:`build_config` turns a complete set of
