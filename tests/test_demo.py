@@ -221,3 +221,29 @@ def test_compare_a_demo_step_with_the_same_model(demo_run, tmp_path):
     d = doc["difference_simulated_minus_measured"]
     assert abs(d["rise_time_s"]) < 0.1 and abs(d["settling_time_s"]) < 0.15 and abs(d["overshoot_pct"]) < 1.0
     assert doc["attitude_gap_deg"]["max"] < 3.0
+
+
+@pytest.mark.parametrize("convention, up", [("ned", -1.0), ("enu", 1.0)])
+def test_simulator_honours_the_frame_convention(ros_node, tmp_path, convention, up):
+    """Left alone, the positively buoyant BlueROV2 Heavy (B - W = 2 N) rises:
+    z decreases in NED and increases in ENU; the frame ids are filled in."""
+    import rclpy
+    from nav_msgs.msg import Odometry
+
+    from ros_harness import NodeProcess, unique_ns
+
+    ns = unique_ns("frames")
+    odom = []
+    ros_node.create_subscription(Odometry, f"{ns}/odometry", lambda m: odom.append(m), 50)
+    params = {"publish_clock": False, "wait_for_controller": False, "frame_convention": convention,
+              "world_frame": f"world_{convention}", "body_frame": "base_link"}
+    with NodeProcess("simulator", tmp_path, ns, params) as sim:
+        end = time.monotonic() + 20
+        while len(odom) < 60 and time.monotonic() < end:
+            rclpy.spin_once(ros_node, timeout_sec=0.05)
+        assert len(odom) >= 60, sim.log()
+    z = np.array([m.pose.pose.position.z for m in odom])
+    assert np.all(np.diff(z[5:]) * up > 0)
+    assert odom[-1].header.frame_id == f"world_{convention}" and odom[-1].child_frame_id == "base_link"
+    # The body z velocity points the other way in FRD (down) and FLU (up).
+    assert odom[-1].twist.twist.linear.z * up > 0
