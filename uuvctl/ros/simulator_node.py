@@ -43,7 +43,8 @@ PARAMETERS = {
     "rate": (50.0, "odometry rate [Hz] (simulated time)"),
     "dt": (0.001, "RK4 step [s]; 1/rate must be a whole number of steps"),
     "real_time_factor": (1.0, "simulated seconds per wall-clock second"),
-    "publish_clock": (True, "publish /clock (simulated time)"),
+    "publish_clock": (True, "publish /clock (simulated time) and stamp odometry with it; false: stamp with "
+                            "the node's clock (for wall-clock runs)"),
     "frame_convention": ("ned", "ned or enu for the messages"),
     "world_frame": ("world", "header.frame_id of the odometry"),
     "body_frame": ("base_link", "child_frame_id of the odometry"),
@@ -211,6 +212,10 @@ class SimulatorNode(Node):
             self._answered, self._sent_at = False, now
 
     def _stamp(self) -> TimeMsg:
+        if self.pub_clock is None:
+            # No /clock of ours: the other nodes run on the ROS (wall) clock,
+            # so stamp as a real estimator would.
+            return self.get_clock().now().to_msg()
         sec, frac = divmod(self.sim_time, 1.0)
         return TimeMsg(sec=int(sec), nanosec=int(round(frac * 1e9)) % 1_000_000_000)
 
