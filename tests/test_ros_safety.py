@@ -22,10 +22,9 @@ def time_until(h, predicate, timeout=5.0):
 def test_thrust_goes_to_zero_when_the_odometry_stops(controller):
     proc, h = controller({"enable_controller": True, "odometry_timeout": 0.5, "rate": 40.0})
     nu = [0, 0, 0, 0.2, -0.1, 0.3]
-    for _ in range(10):
-        tau = h.wrench_after(h.odometry_msg(nu=nu))
-        h.spin(0.02)
-    assert np.linalg.norm(tau) > 1.0
+    closed = -5.0 * np.array(nu) + ROV.g(np.array([1.0, 0, 0, 0]))
+    tau = h.settle(h.odometry_msg(nu=nu), closed, tol=1e-9)  # the loop is closed on fresh odometry
+    np.testing.assert_allclose(tau, closed, atol=1e-9)
     h.wrenches.clear()
     elapsed = time_until(h, lambda w: np.all(w == 0.0), 3.0)
     # Stale after odometry_timeout, seen by the next 40 Hz tick (plus delivery).

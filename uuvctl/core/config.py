@@ -90,21 +90,25 @@ class ControllerConfig:
         return JoyDecoder(self.pad, self.deadzone)
 
 
-def _bool(values, name) -> bool:
+# Checks of one value in a mapping of parameter values; each raises
+# ConfigError naming the parameter. The simulator node uses them too.
+
+
+def boolean(values, name) -> bool:
     v = values[name]
     if not isinstance(v, bool):
         raise ConfigError(name, f"must be true or false, got {v!r}")
     return v
 
 
-def _choice(values, name, allowed) -> str:
+def choice(values, name, allowed) -> str:
     v = values[name]
     if v not in allowed:
         raise ConfigError(name, f"must be one of {', '.join(allowed)}, got {v!r}")
     return v
 
 
-def _float(values, name, lo=None, hi=None, lo_open=False) -> float:
+def number(values, name, lo=None, hi=None, lo_open=False) -> float:
     v = values[name]
     if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
         raise ConfigError(name, f"must be a finite number, got {v!r}")
@@ -116,7 +120,7 @@ def _float(values, name, lo=None, hi=None, lo_open=False) -> float:
     return v
 
 
-def _vector(values, name, n: int, allow_scalar=True, nonneg=True):
+def vector(values, name, n: int, allow_scalar=True, nonneg=True):
     v = values[name]
     if isinstance(v, (int, float)) and not isinstance(v, bool) and allow_scalar:
         arr = np.full(n, float(v))
@@ -151,38 +155,38 @@ def build_config(values: Mapping[str, Any], vehicle_cache: dict | None = None) -
     overrides = {}
     for key in ("weight", "buoyancy"):
         if values[key] is not None:
-            overrides[key] = _float(values, key, 0.0, lo_open=True)
+            overrides[key] = number(values, key, 0.0, lo_open=True)
     for key in ("center_of_gravity", "center_of_buoyancy"):
         if values[key] is not None:
-            overrides[key] = _vector(values, key, 3, allow_scalar=False, nonneg=False).tolist()
+            overrides[key] = vector(values, key, 3, allow_scalar=False, nonneg=False).tolist()
     try:
         vehicle = base.with_overrides(**overrides) if overrides else base
     except ProfileError as exc:
         raise ConfigError(exc.field or "vehicle", str(exc)) from None
 
     gains = Gains(
-        Kx=_vector(values, "gains.position", 3),
-        c=_vector(values, "gains.attitude", 3),
-        Kd=_vector(values, "gains.damping", 6),
+        Kx=vector(values, "gains.position", 3),
+        c=vector(values, "gains.attitude", 3),
+        Kd=vector(values, "gains.damping", 6),
     )
-    mode = Mode(control_z=_bool(values, "linear_control_z"), control_xy=_bool(values, "linear_control_xy"))
-    force = _float(values, "limits.force", 0.0)
-    torque = _float(values, "limits.torque", 0.0)
+    mode = Mode(control_z=boolean(values, "linear_control_z"), control_xy=boolean(values, "linear_control_xy"))
+    force = number(values, "limits.force", 0.0)
+    torque = number(values, "limits.torque", 0.0)
     per_axis = values["limits.per_axis"]
     per_axis_arr = None
     if per_axis is not None and (not hasattr(per_axis, "__len__") or isinstance(per_axis, str) or len(per_axis) > 0):
-        per_axis_arr = _vector(values, "limits.per_axis", 6, allow_scalar=False)
+        per_axis_arr = vector(values, "limits.per_axis", 6, allow_scalar=False)
         if np.any(per_axis_arr <= 0):
             raise ConfigError("limits.per_axis", "must be positive")
     limits = Limits(force or None, torque or None, per_axis_arr)
     settings = OperatorSettings(
-        enabled=_bool(values, "enable_controller"),
+        enabled=boolean(values, "enable_controller"),
         mode=mode,
-        setpoint_from_topic=_bool(values, "setpoint_from_topic"),
-        scale_linear=_float(values, "teleop.scale_linear", 0.0),
-        scale_angular=_float(values, "teleop.scale_angular", 0.0),
+        setpoint_from_topic=boolean(values, "setpoint_from_topic"),
+        scale_linear=number(values, "teleop.scale_linear", 0.0),
+        scale_angular=number(values, "teleop.scale_angular", 0.0),
         limits=limits,
-        release=_choice(values, "teleop.release", RELEASE_MODES),
+        release=choice(values, "teleop.release", RELEASE_MODES),
     )
     if not isinstance(values["teleop.mapping"], str):
         raise ConfigError("teleop.mapping", "must be a pad name or a YAML path")
@@ -190,18 +194,18 @@ def build_config(values: Mapping[str, Any], vehicle_cache: dict | None = None) -
         pad = load_pad(values["teleop.mapping"])
     except PadError as exc:
         raise ConfigError("teleop.mapping", str(exc)) from None
-    deadzone = _float(values, "teleop.deadzone", 0.0)
+    deadzone = number(values, "teleop.deadzone", 0.0)
     if deadzone >= 1.0:
         raise ConfigError("teleop.deadzone", f"must be below 1, got {deadzone}")
     integrator = None
-    if _bool(values, "enable_integrator"):
-        integrator = (_vector(values, "integrator.gain", 6), _vector(values, "integrator.limit", 6))
-    hysteresis = _float(values, "sign_hysteresis", 0.0)
+    if boolean(values, "enable_integrator"):
+        integrator = (vector(values, "integrator.gain", 6), vector(values, "integrator.limit", 6))
+    hysteresis = number(values, "sign_hysteresis", 0.0)
     if hysteresis >= 1.0:
         raise ConfigError("sign_hysteresis", f"must be below 1, got {hysteresis}")
-    convention = _choice(values, "frame_convention", ("ned", "enu"))
-    _bool(values, "logging.enabled")
-    _bool(values, "arming.required")
+    convention = choice(values, "frame_convention", ("ned", "enu"))
+    boolean(values, "logging.enabled")
+    boolean(values, "arming.required")
     if not isinstance(values["logging.directory"], str) or not values["logging.directory"]:
         raise ConfigError("logging.directory", "must be a path")
     return ControllerConfig(
@@ -215,9 +219,9 @@ def build_config(values: Mapping[str, Any], vehicle_cache: dict | None = None) -
         integrator=integrator,
         sign_hysteresis=hysteresis,
         frame_convention=convention,
-        odometry_timeout=_float(values, "odometry_timeout", 0.0, lo_open=True),
-        joy_timeout=_float(values, "joy_timeout", 0.0, lo_open=True),
-        rate=_float(values, "rate", 0.0, hi=10_000.0, lo_open=True),
+        odometry_timeout=number(values, "odometry_timeout", 0.0, lo_open=True),
+        joy_timeout=number(values, "joy_timeout", 0.0, lo_open=True),
+        rate=number(values, "rate", 0.0, hi=10_000.0, lo_open=True),
     )
 
 

@@ -9,7 +9,9 @@ or it is stale), the joystick action and button edges, and returns the wrench:
   that DOF follows the vehicle, so the vehicle holds the pose it had at
   release. Linear DOFs are compared in the world frame: the stick vector is
   rotated by R(q) and each world axis with a component is captured (the
-  thesis' rule). Attitude DOFs are captured per ZYX Euler angle.
+  thesis' rule). Attitude DOFs are released in body axes
+  (:func:`release_attitude`). With ``release="stopped"`` a released DOF is
+  followed until it has stopped, which avoids springing back.
 * Enabling the controller, or fresh state after a stale period, takes the
   current pose as setpoint (bumpless).
 * A resets the attitude setpoint to [1, 0, 0, 0]; B toggles a logging
@@ -137,12 +139,13 @@ class Operator:
                 self.x_d, self.q_d = np.array(topic_setpoint[1]), np.array(topic_setpoint[2])
                 controller.sign.reset()  # a new error: choose the short way again
         elif moving or self._world_moved.any() or self._angular_moved.any() or self._coasting.any():
-            world_moved = np.abs(quat.R(q) @ action[:3]) > WORLD_AXIS_EPS
+            R = quat.R(q)
+            world_moved = np.abs(R @ action[:3]) > WORLD_AXIS_EPS
             angular_moved = override[3:]
             released = np.concatenate([self._world_moved & ~world_moved, self._angular_moved & ~angular_moved])
             if settings.release == "stopped":
                 # Follow each released DOF until it has stopped: no spring back.
-                speed = np.abs(np.concatenate([quat.R(q) @ nu[:3], nu[3:]]))
+                speed = np.abs(np.concatenate([R @ nu[:3], nu[3:]]))
                 self._coasting |= released
                 self._coast_time = np.where(self._coasting, self._coast_time + dt, 0.0)
                 stopped = self._coasting & ((speed < np.array([STOP_SPEED] * 3 + [STOP_RATE] * 3))

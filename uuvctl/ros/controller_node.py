@@ -172,9 +172,7 @@ class ControllerNode(Node):
             self.armed = False
             self.get_logger().warning("disarmed: zero wrench")
             return True, "disarmed"
-        cfg = self.config
-        fresh = self._state is not None and self._now() - self._state_time <= cfg.odometry_timeout
-        if cfg.operator.enabled and not fresh:
+        if self.config.operator.enabled and not self._state_fresh(self._now()):
             return False, "refused: the controller is enabled and the odometry is stale"
         self.armed = True
         self.get_logger().info("armed")
@@ -184,6 +182,12 @@ class ControllerNode(Node):
         response.success, response.message = self._arm(bool(request.data))
         self.tick()  # a disarm takes effect now, not at the next message
         return response
+
+    def _state_fresh(self, now: float) -> bool:
+        return self._state is not None and now - self._state_time <= self.config.odometry_timeout
+
+    def _mode_name(self) -> str:
+        return self.config.mode.name if self.config.operator.enabled else "teleoperation"
 
     # -- inputs -----------------------------------------------------------------
     def _on_odometry(self, msg: Odometry) -> None:
@@ -234,7 +238,7 @@ class ControllerNode(Node):
     def tick(self, now: float | None = None) -> None:
         cfg = self.config
         now = self._now() if now is None else now
-        state_fresh = self._state is not None and now - self._state_time <= cfg.odometry_timeout
+        state_fresh = self._state_fresh(now)
         if not state_fresh:
             self._last_stamp = 0  # an estimator that restarted (stamps going back) is heard again
         joy_fresh = self._joy_time is not None and now - self._joy_time <= cfg.joy_timeout
@@ -293,7 +297,7 @@ class ControllerNode(Node):
         values = [time.time(), now, *tau, *res.z, *q,
                   *(res.q_d if res.q_d is not None else nan4), *x,
                   *(res.x_d if res.x_d is not None else nan3), *nu]
-        mode = self.config.mode.name if self.config.operator.enabled else "teleoperation"
+        mode = self._mode_name()
         if self.config.operator.enabled and not res.closed_loop:
             mode += " (stale state)"
         self.recorder.record(values, mode, res.override, self._joy_axes)
@@ -301,7 +305,7 @@ class ControllerNode(Node):
     def _publish_status(self, res, state_fresh: bool, joy_fresh: bool, now: float) -> None:
         cfg = self.config
         status = {
-            "mode": cfg.mode.name if cfg.operator.enabled else "teleoperation",
+            "mode": self._mode_name(),
             "enabled": cfg.operator.enabled,
             "closed_loop": res.closed_loop,
             "setpoint_from_topic": cfg.operator.setpoint_from_topic,

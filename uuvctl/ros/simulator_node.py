@@ -14,7 +14,6 @@ throttled warning is logged.
 from __future__ import annotations
 
 import collections
-import math
 import sys
 import time
 
@@ -30,11 +29,12 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 
 from ..core import frames
 from ..core import quaternion as quat
+from ..core.config import boolean, choice, number, vector
 from ..core.control import Limits, saturate
 from ..model.vehicle import ProfileError, load_vehicle
 from ..sim import kernel
 from ..sim.dynamics import pack
-from ..sim.simulator import Noise
+from ..sim.simulator import Noise, substeps
 from . import convert
 from .runtime import run
 
@@ -69,61 +69,38 @@ WARN_PERIOD = 2.0
 MAX_LAG_STEPS = 2  # odometry periods the simulator may fall behind before it slows time
 
 
-def _vec3(node, name) -> np.ndarray:
-    v = node.get_parameter(name).value
-    try:
-        arr = np.array(list(v), dtype=float)
-    except (TypeError, ValueError):
-        arr = None
-    if arr is None or arr.shape != (3,) or not np.all(np.isfinite(arr)):
-        raise ValueError(f"{name}: must be 3 finite numbers, got {v!r}")
-    return arr
-
-
-def _number(node, name, lo=0.0, lo_open=False) -> float:
-    v = node.get_parameter(name).value
-    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-        raise ValueError(f"{name}: must be a finite number, got {v!r}")
-    if v < lo or (lo_open and v == lo):
-        raise ValueError(f"{name}: must be {'>' if lo_open else '>='} {lo}, got {v}")
-    return float(v)
-
-
 class SimulatorNode(Node):
     def __init__(self, **kwargs):
         super().__init__("simulator", **kwargs)
         for name, (default, doc) in PARAMETERS.items():
             self.declare_parameter(name, default, ParameterDescriptor(description=doc, dynamic_typing=True))
+        v = {name: self.get_parameter(name).value for name in PARAMETERS}
         try:
-            self.vehicle = load_vehicle(self.get_parameter("vehicle").value)
+            self.vehicle = load_vehicle(v["vehicle"])
         except ProfileError as exc:
             raise ValueError(f"vehicle: {exc}") from None
-        self.convention = self.get_parameter("frame_convention").value
-        if self.convention not in ("ned", "enu"):
-            raise ValueError(f"frame_convention: must be 'ned' or 'enu', got {self.convention!r}")
-        self.rate = _number(self, "rate", 0.0, lo_open=True)
-        self.dt = _number(self, "dt", 0.0, lo_open=True)
-        self.substeps = int(round(1.0 / (self.rate * self.dt)))
-        if self.substeps < 1 or abs(self.substeps * self.dt * self.rate - 1.0) > 1e-9:
-            raise ValueError("rate/dt: 1/rate must be a whole number of dt steps")
-        self.rtf = _number(self, "real_time_factor", 0.0, lo_open=True)
-        self.noise = Noise(*(_number(self, f"noise.{k}") for k in
+        self.convention = choice(v, "frame_convention", ("ned", "enu"))
+        self.rate = number(v, "rate", 0.0, lo_open=True)
+        self.dt = number(v, "dt", 0.0, lo_open=True)
+        self.substeps = substeps(self.dt, self.rate)
+        self.rtf = number(v, "real_time_factor", 0.0, lo_open=True)
+        self.noise = Noise(*(number(v, f"noise.{k}", 0.0) for k in
                              ("position", "attitude", "linear_velocity", "angular_velocity")))
-        force, torque = _number(self, "thrust_limits.force"), _number(self, "thrust_limits.torque")
+        force, torque = number(v, "thrust_limits.force", 0.0), number(v, "thrust_limits.torque", 0.0)
         self.limits = Limits(force or None, torque or None)
-        current = _vec3(self, "current")
+        current = vector(v, "current", 3, allow_scalar=False, nonneg=False)
         self.current = frames.world_enu_to_ned(current) if self.convention == "enu" else current
-        x0 = _vec3(self, "initial_position")
-        q0 = quat.from_euler(*np.radians(_vec3(self, "initial_rpy_deg")))
+        x0 = vector(v, "initial_position", 3, allow_scalar=False, nonneg=False)
+        q0 = quat.from_euler(*np.radians(vector(v, "initial_rpy_deg", 3, allow_scalar=False, nonneg=False)))
         if self.convention == "enu":
             x0, q0 = frames.pose_enu_to_ned(x0, q0)
         self.s = pack(x0, q0, np.zeros(6))
         self.tau = np.zeros(6)
         self.P = kernel.params(self.vehicle)
-        self.rng = np.random.default_rng(int(self.get_parameter("seed").value))
-        self.world_frame = str(self.get_parameter("world_frame").value)
-        self.body_frame = str(self.get_parameter("body_frame").value)
-        self.publish_clock = bool(self.get_parameter("publish_clock").value)
+        self.rng = np.random.default_rng(int(number(v, "seed", 0.0)))
+        self.world_frame = str(v["world_frame"])
+        self.body_frame = str(v["body_frame"])
+        self.publish_clock = boolean(v, "publish_clock")
         kernel.rk4_hold(self.s, self.tau, self.P, self.dt, 1)  # compile before time starts
 
         qos = QoSProfile(depth=10)
@@ -136,16 +113,17 @@ class SimulatorNode(Node):
         self.unanswered = 0
         self.sent_measured = 0
         self._pending: collections.deque = collections.deque()
-        self.stats_delay = _number(self, "stats_delay")
-        self.lockstep = bool(self.get_parameter("lockstep").value)
-        self.lockstep_timeout = _number(self, "lockstep_timeout", 0.0, lo_open=True)
+        self.stats_delay = number(v, "stats_delay", 0.0)
+        self.stats_file = str(v["stats_file"])
+        self.lockstep = boolean(v, "lockstep")
+        self.lockstep_timeout = number(v, "lockstep_timeout", 0.0, lo_open=True)
         self._answered = True
         self._sent_at = 0.0
         self.lockstep_misses = 0
         self.steps = 0  # odometry periods simulated
         self._wall0 = self._first_wrench = None
         self.slowed = 0
-        self.wait_for_controller = bool(self.get_parameter("wait_for_controller").value)
+        self.wait_for_controller = boolean(v, "wait_for_controller")
         self.wrench_topic = self.resolve_topic_name("desired_wrench")
         # Pace on the steady wall clock: simulated time is ours to make.
         period = 1.0 / (self.rate * self.rtf)
@@ -255,7 +233,7 @@ class SimulatorNode(Node):
         }
 
     def destroy_node(self):
-        path = str(self.get_parameter("stats_file").value)
+        path = self.stats_file
         if path:
             import json
 

@@ -80,7 +80,8 @@ class Trajectory:
         return self.s[..., NU]
 
 
-def _substeps(dt: float, control_rate: float) -> int:
+def substeps(dt: float, control_rate: float) -> int:
+    """Integration steps per control period; refuses a period that is not a whole number of steps."""
     if not (np.isfinite(dt) and dt > 0):
         raise ValueError(f"dt must be positive, got {dt}")
     if not (np.isfinite(control_rate) and control_rate > 0):
@@ -115,7 +116,7 @@ class Simulator:
         self.vehicle = vehicle
         self.dt = float(dt)
         self.control_rate = float(control_rate)
-        self.substeps = _substeps(self.dt, self.control_rate)
+        self.substeps = substeps(self.dt, self.control_rate)
         self.thrust_limits = thrust_limits if thrust_limits and thrust_limits.active else None
         self.noise = noise if noise and noise.active else None
         self.current = None if current is None else np.asarray(current, dtype=float)
