@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 
 from ..core import quaternion as quat
+from ..core.config import PARAMETERS
 from ..core.control import Gains, Mode
 from ..model.vehicle import Vehicle
 from ..sim import metrics as met
@@ -65,9 +66,14 @@ def plot_log(log: Log, out: Path, fmt: str = "png") -> list[Path]:
     return written
 
 
+def _meta(meta: dict, name: str):
+    """A parameter from a log's session.meta.json, else the controller's default."""
+    return meta.get(name, PARAMETERS[name][0])
+
+
 def _meta_gains(meta: dict) -> dict:
-    return {"Kx": meta.get("gains.position", 0.0), "c": meta.get("gains.attitude", 20.0),
-            "Kd": meta.get("gains.damping", 5.0)}
+    return {"Kx": _meta(meta, "gains.position"), "c": _meta(meta, "gains.attitude"),
+            "Kd": _meta(meta, "gains.damping")}
 
 
 def compare_log(log: Log, vehicle: Vehicle, out: Path, gains: dict | None = None, fmt: str = "png") -> dict:
@@ -83,8 +89,8 @@ def compare_log(log: Log, vehicle: Vehicle, out: Path, gains: dict | None = None
     q_d = step.q_d[ok][-1]
     x_d = step.x_d[ok][-1] if np.all(np.isfinite(step.x_d[ok][-1])) else x[0]
     g = dict(_meta_gains(log.meta), **(gains or {}))
-    mode = Mode(control_z=bool(log.meta.get("linear_control_z", False)),
-                control_xy=bool(log.meta.get("linear_control_xy", False)))
+    mode = Mode(control_z=bool(_meta(log.meta, "linear_control_z")),
+                control_xy=bool(_meta(log.meta, "linear_control_xy")))
     period_ms = max(1, int(round(float(np.median(np.diff(t))) * 1000)))
     rate = 1000.0 / period_ms
     sim = Simulator(vehicle, dt=1e-3, control_rate=rate)

@@ -49,8 +49,8 @@ class DemoError(RuntimeError):
 
 
 @dataclasses.dataclass
-class Vehicle:
-    """The demo's view of one simulator + controller pair."""
+class Pair:
+    """The demo's view of one simulator + controller pair (what it recorded of it)."""
 
     ns: str
     odom: list = dataclasses.field(default_factory=list)  # (t, x, q, nu)
@@ -81,7 +81,7 @@ class Demo:
         self.fleet = n_vehicles > 1
         self.progress = progress
         self.procs: list[tuple[str, subprocess.Popen]] = []
-        self.vehicles = [Vehicle(f"/rov{i + 1}") for i in range(n_vehicles)]
+        self.vehicles = [Pair(f"/rov{i + 1}") for i in range(n_vehicles)]
         self.results: dict = {}
         self.record_bag = True
 
@@ -213,7 +213,7 @@ class Demo:
                     raise DemoError(f"{v.ns}/controller refused {params}: {r.reason}")
             self.node.destroy_client(client)
 
-    def publish_setpoint(self, v: Vehicle, x_d, q_d) -> None:
+    def publish_setpoint(self, v: Pair, x_d, q_d) -> None:
         from geometry_msgs.msg import Pose
 
         m = Pose()
@@ -222,7 +222,7 @@ class Demo:
         self.pubs[v.ns][0].publish(m)
         v.setpoints.append((self.now(), np.array(x_d, dtype=float), np.array(q_d, dtype=float)))
 
-    def publish_joy(self, v: Vehicle, axes: list[float], buttons: list[int] | None = None) -> None:
+    def publish_joy(self, v: Pair, axes: list[float], buttons: list[int] | None = None) -> None:
         from sensor_msgs.msg import Joy
 
         m = Joy()
@@ -312,7 +312,7 @@ class Demo:
         self.results["joystick"] = (pushed, released)
 
     # -- outputs ----------------------------------------------------------------
-    def analyse(self, v: Vehicle) -> dict:
+    def analyse(self, v: Pair) -> dict:
         t = np.array([o[0] for o in v.odom])
         x = np.array([o[1] for o in v.odom])
         q = np.array([o[2] for o in v.odom])
@@ -344,7 +344,7 @@ class Demo:
                            "final_deviation_deg": float(dev[-1])}
         return out
 
-    def write_logs(self, v: Vehicle) -> None:
+    def write_logs(self, v: Pair) -> None:
         logs = self.out / "logs"
         tag = v.ns.strip("/")
         pose = "t,x,y,z,qw,qx,qy,qz".split(",")
