@@ -96,9 +96,11 @@ class BagRecorder:
 
 
 def main(argv: list[str] | None = None) -> int:
+    import threading
+
     import rclpy
 
-    from .runtime import spin
+    from .runtime import init, spin
 
     argv = list(sys.argv[1:] if argv is None else argv)
     ros_args = argv[argv.index("--ros-args"):] if "--ros-args" in argv else []
@@ -112,8 +114,8 @@ def main(argv: list[str] | None = None) -> int:
     if out.exists():
         ap.error(f"--out: {out} exists; a bag needs a new directory")
     out.parent.mkdir(parents=True, exist_ok=True)
-    rclpy.init(args=["uuvctl record"] + ros_args)
-    rec = None
+    init(["uuvctl record"] + ros_args)
+    rec = node = None
     try:
         node = rclpy.create_node("recorder")
         try:
@@ -122,10 +124,13 @@ def main(argv: list[str] | None = None) -> int:
             print(f"uuvctl record: {exc}", file=sys.stderr)
             return 2
         print(f"recording {', '.join(rec.counts)} to {out}", flush=True)
+        stop = threading.Event()
         if args.duration:
-            node.create_timer(args.duration, lambda: rclpy.try_shutdown())
-        spin(node)
+            node.create_timer(args.duration, stop.set)
+        spin(node, stop=stop)
     finally:
+        if node is not None:
+            node.destroy_node()  # no more callbacks into the writer; rclpy can crash at exit otherwise
         if rec is not None:
             rec.close()
             print("recorded " + ", ".join(f"{t}: {n}" for t, n in rec.counts.items()), flush=True)

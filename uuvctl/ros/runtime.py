@@ -2,30 +2,46 @@
 
 from __future__ import annotations
 
+import signal
 import sys
+import threading
 from typing import Callable
 
 import rclpy
 import rclpy.executors
+from rclpy.signals import SignalHandlerOptions
 
 
-def spin(*nodes) -> None:
-    """Spin on one thread, so that ticks and parameter changes never interleave."""
+def init(args: list[str] | None) -> None:
+    """rclpy.init without rclpy's signal handlers: :func:`spin` handles
+    SIGINT and SIGTERM itself, so the context is never shut down under a
+    running executor (which made rclpy raise, or crash, on the way out)."""
+    rclpy.init(args=args if args is not None else sys.argv, signal_handler_options=SignalHandlerOptions.NO)
+
+
+def spin(*nodes, stop: threading.Event | None = None) -> None:
+    """Spin on one thread, so that ticks and parameter changes never
+    interleave, until SIGINT, SIGTERM or ``stop`` is set."""
+    stop = stop or threading.Event()
+    previous = {s: signal.signal(s, lambda *_: stop.set()) for s in (signal.SIGINT, signal.SIGTERM)}
     executor = rclpy.executors.SingleThreadedExecutor()
     for node in nodes:
         executor.add_node(node)
     try:
-        executor.spin()
+        while not stop.is_set() and rclpy.ok():
+            executor.spin_once(timeout_sec=0.1)
     except (KeyboardInterrupt, rclpy.executors.ExternalShutdownException):
         pass
     finally:
         executor.shutdown()
+        for s, handler in previous.items():
+            signal.signal(s, handler)
 
 
 def run(make_node: Callable[[], object], args: list[str] | None, name: str) -> int:
     """Init rclpy, build the node, spin until SIGINT/SIGTERM. A node that
     refuses its parameters (ValueError) exits with code 2 and the reason."""
-    rclpy.init(args=args if args is not None else sys.argv)
+    init(args)
     try:
         try:
             node = make_node()
