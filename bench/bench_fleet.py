@@ -36,6 +36,7 @@ def measure(n: int, seconds: float) -> dict:
     demo.vehicles = demo.vehicles[:n]
     demo.fleet = True
     demo.record_bag = False
+    demo.start_armed = True  # no demo node here to call `arm`
     # Start-up (imports, compilation from cache, discovery) loads the CPUs:
     # each simulator starts timing SETTLE s after its controller first answers.
     settle = 5.0

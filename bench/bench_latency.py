@@ -129,7 +129,8 @@ def main() -> None:
     tmp = Path(tempfile.mkdtemp(prefix="uuvctl-bench-"))
     params = tmp / "controller.yaml"
     params.write_text(yaml.safe_dump({"/**": {"ros__parameters": {
-        "enable_controller": True, "gains.damping": KD, "odometry_timeout": 5.0}}}))
+        "enable_controller": True, "gains.damping": KD, "odometry_timeout": 5.0,
+        "arming.required": False}}}))  # measured armed: a disarmed node publishes zeros
     log = open(tmp / "nodes.log", "w")
     procs = {
         "echo": start([sys.executable, str(HERE / "echo_node.py"), "--ros-args", "-r", "__ns:=/bench_echo"], log),

@@ -43,7 +43,7 @@ def main() -> None:
         ns = "/bench_log" if logging else "/bench_nolog"
         pfile = tmp / f"{ns.strip('/')}.yaml"
         pfile.write_text(yaml.safe_dump({"/**": {"ros__parameters": {
-            "enable_controller": True, "gains.damping": KD, "odometry_timeout": 5.0,
+            "enable_controller": True, "gains.damping": KD, "odometry_timeout": 5.0, "arming.required": False,
             "logging.enabled": logging, "logging.directory": str(tmp / "logs")}}}))
         procs[name] = (ns, subprocess.Popen([sys.executable, "-m", "uuvctl.cli", "controller", "--ros-args", "-r",
                                              f"__ns:={ns}", "--params-file", str(pfile)], stdout=log,

@@ -34,7 +34,7 @@
     limits.force: 0.0                # N, norm of (X, Y, Z); 0 = no limit
     limits.torque: 0.0               # N m, norm of (K, M, N); 0 = no limit
     rate: 40.0                       # Hz, when no odometry arrives
-    arming.required: false           # true: start disarmed (zero wrench) until `arm` or Start+Back
+    arming.required: true            # start disarmed (zero wrench) until `uuvctl arm` or Start+Back
     sign_hysteresis: 0.0             # 0 = thesis sgn(eta~); 0.1 with a noisy attitude estimate
 
     logging.enabled: false

@@ -1,5 +1,8 @@
 """ros2 launch uuvctl controller.launch.py [params_file:=...] [namespace:=/rov1]
-[odometry:=/CSEI/observer/odom] [with_joy:=true]"""
+[odometry:=/CSEI/observer/odom] [with_joy:=true]
+
+The controller starts disarmed: arm it with Start + Back on the pad or
+`ros2 service call <namespace>/arm std_srvs/srv/SetBool "{data: true}"`."""
 
 import os
 

@@ -1,7 +1,9 @@
 """ros2 launch uuvctl simulation.launch.py [namespace:=/rov1] [real_time_factor:=1.0]
 
 The simulated BlueROV2 Heavy and the controller, as `uuvctl demo` runs them:
-the simulator owns simulated time (/clock) and the controller follows it."""
+the simulator owns simulated time (/clock) and the controller follows it.
+The controller starts disarmed: arm it with Start + Back on the pad or
+`ros2 service call /rov1/arm std_srvs/srv/SetBool "{data: true}"`."""
 
 import os
 

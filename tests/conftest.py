@@ -36,8 +36,13 @@ def controller(ros_node, tmp_path):
 
     started = []
 
-    def start(params=None, extra=(), ns=None, odometry_topic=None, wait=True):
+    def start(params=None, extra=(), ns=None, odometry_topic=None, wait=True, armed=True):
+        """``armed``: start the node armed (``arming.required: false``), for
+        the tests that are not about arming; ``test_ros_safety`` arms through
+        the service."""
         ns = ns or unique_ns()
+        if armed:
+            params = {"arming.required": False, **(params or {})}
         proc = NodeProcess("controller", tmp_path, ns, params, extra)
         started.append(proc)
         h = Harness(ros_node, ns, odometry_topic)

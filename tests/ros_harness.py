@@ -111,6 +111,13 @@ class Harness:
         # Let the joy and setpoint subscriptions match as well.
         self.wait_for(lambda: self.joy.get_subscription_count() > 0 and self.setpoint.get_subscription_count() > 0, 5)
 
+    def arm(self, want: bool = True):
+        """Call the controller's ``arm`` service as ``uuvctl arm`` does;
+        returns (success, message)."""
+        from uuvctl.ros.arm import call_arm
+
+        return call_arm(self.node, want, service=f"{self.ns}/arm")
+
     # -- inputs ---------------------------------------------------------------
     def odometry_msg(self, x=(0, 0, 0), q=(1, 0, 0, 0), nu=(0,) * 6, stamp_ns: int | None = None, frame="world"):
         from nav_msgs.msg import Odometry

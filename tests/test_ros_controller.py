@@ -236,6 +236,9 @@ def test_shipped_parameter_file_starts_the_node(controller):
     from pathlib import Path
 
     cfg = Path(__file__).resolve().parents[1] / "config" / "controller.yaml"
-    proc, h = controller(extra=["--params-file", str(cfg)])
+    proc, h = controller(extra=["--params-file", str(cfg)], armed=False)
     h.send_joy(axes={1: 1.0})  # full surge in pure teleoperation
+    h.spin(0.3)
+    assert np.all(_last(h) == 0.0)  # the shipped file starts disarmed
+    assert h.arm(True)[0]  # pure teleoperation needs no state to arm
     assert h.wait_for(lambda: abs(_last(h)[0] - 40.0) < 1e-9, 5)

@@ -26,6 +26,7 @@ def node(ros_node):
         Parameter("enable_controller", value=True), Parameter("linear_control_z", value=True),
         Parameter("linear_control_xy", value=True), Parameter("gains.position", value=10.0),
         Parameter("odometry_timeout", value=1e6), Parameter("joy_timeout", value=1e6),
+        Parameter("arming.required", value=False),
     ])
     n.published = []
     original = n.pub_wrench.publish
@@ -64,6 +65,7 @@ def test_published_wrench_is_always_finite(node, msgs):
     from sensor_msgs.msg import Joy
 
     node.published.clear()
+    node._arm(True)  # a random Start + Back may have disarmed it; the fuzz is of the armed path
     for kind, values in msgs:
         if kind == "odometry":
             node._on_odometry(odometry(values))
@@ -87,7 +89,10 @@ def test_zero_and_nan_quaternions_are_rejected_and_the_last_good_state_stays(nod
     node.published.clear()
     good = (1.0, 2.0, 3.0, 1.0, 0.0, 0.0, 0.0, 0.1, 0.0, 0.0, 0.0, 0.0, 0.2)
     node._on_odometry(odometry(good))
+    assert node._arm(True)[0]
+    node._on_odometry(odometry(good))
     ref = node.published[-1]
+    assert np.linalg.norm(ref) > 1.0  # armed: the law's wrench (damping and restoring), not zero
     for bad in ((1.0, 2.0, 3.0, 0.0, 0.0, 0.0, 0.0) + good[7:],
                 (1.0, 2.0, 3.0, float("nan"), 0.0, 0.0, 0.0) + good[7:],
                 (1.0, 2.0, 3.0, 1.0, 0.0, 0.0, 0.0, float("inf")) + good[8:],

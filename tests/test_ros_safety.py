@@ -62,21 +62,9 @@ def test_saturation_bounds_the_norms_and_keeps_the_direction(controller):
     assert np.linalg.norm(tau[:3]) <= 30.0 + 1e-9 and np.linalg.norm(tau[3:]) <= 4.0 + 1e-9
 
 
-def call_arm(h, value: bool):
-    import rclpy
-    from std_srvs.srv import SetBool
-
-    client = h.node.create_client(SetBool, f"{h.ns}/arm")
-    assert client.wait_for_service(timeout_sec=10.0)
-    future = client.call_async(SetBool.Request(data=value))
-    rclpy.spin_until_future_complete(h.node, future, timeout_sec=10.0)
-    h.node.destroy_client(client)
-    return future.result()
-
-
 def test_arming(controller):
-    proc, h = controller({"arming.required": True, "enable_controller": True, "odometry_timeout": 0.5,
-                          "rate": 40.0})
+    # The default: the node starts disarmed.
+    proc, h = controller({"enable_controller": True, "odometry_timeout": 0.5, "rate": 40.0}, armed=False)
     nu = [0, 0, 0, 0.2, -0.1, 0.3]
     h.send_joy(axes={1: 1.0})
     for _ in range(5):
@@ -85,14 +73,14 @@ def test_arming(controller):
     assert h.last_status().get("armed") is False
     h.send_joy()
     h.spin(0.7)  # odometry stale now
-    res = call_arm(h, True)
-    assert not res.success and "stale" in res.message
+    ok, message = h.arm(True)
+    assert not ok and "stale" in message
     tau = h.wrench_after(h.odometry_msg(nu=nu))
     np.testing.assert_allclose(tau, 0.0)
-    assert call_arm(h, True).success
+    assert h.arm(True)[0]
     tau = h.wrench_after(h.odometry_msg(nu=nu))
     np.testing.assert_allclose(tau, -5.0 * np.array(nu) + ROV.g(np.array([1.0, 0, 0, 0])), atol=1e-9)  # bumpless
-    assert call_arm(h, False).success  # disarming: immediate, and always allowed
+    assert h.arm(False)[0]  # disarming: immediate, and always allowed
     assert h.wait_for(lambda: np.all(wrench_array(h.wrenches[-1]) == 0.0), 1.0)
     # Start + Back on the pad toggles it back on (and off).
     h.send_joy(buttons={6: 1, 7: 1})
@@ -104,3 +92,33 @@ def test_arming(controller):
     h.spin(0.05)
     tau = h.settle(h.odometry_msg(nu=nu), np.zeros(6), tol=0.0)
     np.testing.assert_allclose(tau, 0.0)
+
+
+def test_uuvctl_arm_command(controller):
+    """``uuvctl arm``, for installs without the ros2 command line: exit 0
+    and the effect on the wrench, 1 on a refusal, 3 with no controller."""
+    import subprocess
+    import sys
+
+    def uuvctl_arm(ns, *args):
+        r = subprocess.run([sys.executable, "-m", "uuvctl.cli", "arm", *args, "--ros-args", "-r", f"__ns:={ns}"],
+                           capture_output=True, text=True, timeout=60)
+        return r.returncode, r.stdout + r.stderr
+
+    proc, h = controller({"rate": 40.0}, armed=False)  # pure teleoperation, the default: disarmed
+    h.send_joy(axes={1: 1.0})
+    h.spin(0.3)
+    assert np.all(wrench_array(h.wrenches[-1]) == 0.0)
+    code, out = uuvctl_arm(h.ns)
+    assert code == 0 and "armed" in out
+    h.send_joy(axes={1: 1.0})  # again: the dead-man released the stick while the command started
+    assert h.wait_for(lambda: wrench_array(h.wrenches[-1])[0] == 40.0, 2.0)  # full surge stick
+    code, out = uuvctl_arm(h.ns, "--off")
+    assert code == 0 and "disarmed" in out
+    assert h.wait_for(lambda: np.all(wrench_array(h.wrenches[-1]) == 0.0), 2.0)
+
+    _, h2 = controller({"enable_controller": True}, armed=False)  # no odometry yet: stale
+    code, out = uuvctl_arm(h2.ns)
+    assert code == 1 and "stale" in out
+    code, out = uuvctl_arm(h2.ns + "_nobody", "--timeout", "1")
+    assert code == 3 and "no controller" in out

@@ -6,6 +6,7 @@
 ``uuvctl simulator``   the ROS 2 simulated vehicle node
 ``uuvctl demo``        simulator + controller, driven through the thesis' results
 ``uuvctl record``      a rosbag2 (MCAP) bag of the controller's topics
+``uuvctl arm``         arm (or ``--off`` disarm) a running controller
 ``uuvctl plot``        thesis-style figures of a log
 ``uuvctl compare``     replay a logged step in the simulator (realism test)
 ``uuvctl vehicles``    list the shipped vehicle profiles
@@ -95,6 +96,7 @@ def build_parser() -> argparse.ArgumentParser:
     sub.add_parser("demo", help="the closed-loop demo on the simulated BlueROV2 Heavy (see uuvctl demo -h)",
                    add_help=False)
     sub.add_parser("record", help="record topics to a rosbag2 MCAP bag (see uuvctl record -h)", add_help=False)
+    sub.add_parser("arm", help="arm or disarm a running controller (see uuvctl arm -h)", add_help=False)
 
     def log_command(name: str, text: str, func):
         cmd = sub.add_parser(name, help=text)
@@ -319,7 +321,7 @@ ROS_VERBS = {
 
 def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
-    if argv and argv[0] in ("demo", "record"):
+    if argv and argv[0] in ("demo", "record", "arm"):
         module = importlib.import_module(f"uuvctl.ros.{argv[0]}")
         return module.main(argv[1:])
     if argv and argv[0] in ROS_VERBS:

@@ -53,8 +53,8 @@ PARAMETERS: dict[str, tuple[Any, str]] = {
     "limits.torque": (0.0, "largest torque norm [N m]; 0 = no limit"),
     "limits.per_axis": (None, "6 per-DOF limits [N, N m]; unset = none"),
     "rate": (40.0, "timer rate [Hz] when no odometry arrives"),
-    "arming.required": (False, "start disarmed: zero wrench until armed through the `arm` service or the "
-                               "pad's arm combination (Start + Back)"),
+    "arming.required": (True, "start disarmed: zero wrench until armed through the `arm` service or the "
+                              "pad's arm combination (Start + Back); false: start armed"),
     "logging.enabled": (False, "record every tick (Table 3.1)"),
     "logging.directory": ("uuvctl_logs", "where sessions are recorded"),
 }

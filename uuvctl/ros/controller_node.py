@@ -3,8 +3,9 @@
 Subscribes ``odometry`` (nav_msgs/Odometry), ``joy`` (sensor_msgs/Joy) and
 ``setpoint`` (geometry_msgs/Pose); publishes ``desired_wrench``
 (geometry_msgs/Wrench) on every odometry message, and from a timer at ``rate``
-Hz while no odometry arrives. Service ``arm`` (std_srvs/SetBool) arms and
-disarms; with ``arming.required`` the node starts disarmed. Status for pilots and GUIs:
+Hz while no odometry arrives. The node starts disarmed (zero wrench) unless
+``arming.required`` is false; service ``arm`` (std_srvs/SetBool) and the pad's
+arm combination arm and disarm it. Status for pilots and GUIs:
 ``controller/setpoint`` (PoseStamped), ``controller/error`` (z, Float64MultiArray)
 and ``controller/status`` (JSON in std_msgs/String).
 

@@ -84,6 +84,7 @@ class Demo:
         self.vehicles = [Pair(f"/rov{i + 1}") for i in range(n_vehicles)]
         self.results: dict = {}
         self.record_bag = True
+        self.start_armed = False  # the controllers start disarmed and are armed as a pilot would
 
     # -- processes --------------------------------------------------------------
     def _start(self, verb: str, ns: str, params: dict) -> None:
@@ -109,7 +110,7 @@ class Demo:
                 "lockstep": sim_time, **sim_extra(v.ns)})
             self._start("controller", v.ns, {
                 "use_sim_time": sim_time, "enable_controller": True, "setpoint_from_topic": True,
-                "odometry_timeout": 0.5, "joy_timeout": 0.5, **STEP_GAINS,
+                "odometry_timeout": 0.5, "joy_timeout": 0.5, "arming.required": not self.start_armed, **STEP_GAINS,
                 "logging.enabled": True, "logging.directory": str(self.out / "controller_logs" / v.ns.strip("/"))})
         if self.record_bag:
             # A rosbag2 (MCAP) of the first vehicle's topics, as `uuvctl record` writes it.
@@ -187,8 +188,28 @@ class Demo:
             self.check_processes()
             self.spin_wall(0.1)
             if all(v.odom and v.wrench for v in self.vehicles) and self.now() > 0:
+                self.arm()
                 return
         raise DemoError(f"the nodes did not start within {timeout:.0f} s; see {self.out / 'logs'}")
+
+    def arm(self) -> None:
+        """Arm every controller through its ``arm`` service, as ``uuvctl arm``
+        does (retried while the odometry is not yet fresh)."""
+        import rclpy
+
+        from .arm import ArmError, call_arm
+
+        def spin_once():
+            self.check_processes()
+            rclpy.spin_once(self.node, timeout_sec=0.02)
+
+        for v in self.vehicles:
+            try:
+                ok, message = call_arm(self.node, True, wait=10.0, service=f"{v.ns}/arm", spin_once=spin_once)
+            except ArmError as exc:
+                raise DemoError(str(exc)) from None
+            if not ok:
+                raise DemoError(f"{v.ns}/controller refused to arm: {message}")
 
     def set_params(self, params: dict) -> None:
         import rclpy
