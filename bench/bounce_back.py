@@ -1,7 +1,8 @@
 """Bounce-back after a stick release (ArduSub #9797 reports 0.5-1 m after depth
 changes): how far the simulated BlueROV2 Heavy travels past the pose at
 release, and how far it then springs back, with the thesis' capture
-(``teleop.release: pose``) and the velocity-aware one (``stopped``).
+(``teleop.release: pose``) and the velocity-aware one (``stopped``: the
+pose at release while the vehicle brakes, then the pose where it stopped).
 
     python bench/bounce_back.py [--json bench/results/bounce_back.json] [--png docs/bounce_back.png]
 

@@ -26,7 +26,7 @@
     teleop.scale_angular: 20.0       # N m at full stick
     teleop.deadzone: 0.05
     teleop.mapping: xbox             # xbox, dualshock4, or a YAML layout
-    teleop.release: pose             # pose (setpoint at release, thesis) or stopped (where it stops)
+    teleop.release: stopped          # stopped (hold where the vehicle stopped) or pose (at release, thesis)
 
     frame_convention: ned            # ned, or enu (REP-103 ENU/FLU)
     odometry_timeout: 0.5            # s

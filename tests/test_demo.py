@@ -97,17 +97,24 @@ def test_joystick_release_holds_the_yaw_for_5_s(demo_run):
     _, held = read_csv(out / "logs" / "rov1_controller_setpoint.csv")
     moving = np.abs(joy[:, 4]) > 0  # axis 3, the yaw stick
     t_release = joy[np.flatnonzero(moving)[-1] + 1, 0]
-    # The controller's held yaw after the release is constant: that is the capture.
+    # The controller's held yaw settles to a constant soon after the release:
+    # that is the capture (where the vehicle stopped, `teleop.release: stopped`).
     after = held[held[:, 0] >= t_release]
     yaw_held = yaw_of(after[:, 4:8])
-    assert np.ptp(yaw_held[after[:, 0] > t_release + 0.5]) < 1e-9
     t_capture = after[np.flatnonzero(np.abs(yaw_held - yaw_held[-1]) < 1e-9)[0], 0]
+    assert t_capture - t_release < 2.0
+    assert np.ptp(yaw_held[after[:, 0] >= t_capture]) < 1e-9
     sel = (odom[:, 0] >= t_capture) & (odom[:, 0] <= t_capture + 5.0)
     assert odom[sel, 0][-1] - t_capture > 4.9
     dev = np.degrees(np.angle(np.exp(1j * (yaw_of(odom[sel, 4:8]) - yaw_held[-1]))))
     assert np.abs(dev).max() < 2.0
-    # The stick really turned the vehicle first.
+    # No spring back: the held yaw is not behind the yaw at release, seen
+    # in the direction the stick turned the vehicle.
     t_push = joy[np.flatnonzero(moving)[0], 0]
+    yaw_push, yaw_release = (yaw_of(odom[odom[:, 0] <= t][-1:, 4:8])[0] for t in (t_push, t_release))
+    turn = np.sign(np.angle(np.exp(1j * (yaw_release - yaw_push))))
+    assert turn * np.angle(np.exp(1j * (yaw_held[-1] - yaw_release))) > -np.radians(0.5)
+    # The stick really turned the vehicle first.
     before = odom[(odom[:, 0] >= t_push) & (odom[:, 0] <= t_release)]
     assert abs(np.degrees(yaw_of(before[[0, -1], 4:8])[1] - yaw_of(before[[0, -1], 4:8])[0])) > 30
 

@@ -172,30 +172,61 @@ def test_switching_on_linear_control_after_drift_does_not_jump():
     np.testing.assert_allclose(res.tau, ROV.g(q))  # no P term: the setpoint followed the drift
 
 
-def test_stopped_release_follows_until_the_dof_stops():
+def test_stopped_release_brakes_to_the_release_pose_then_holds_where_it_stopped():
     settings = OperatorSettings(enabled=True, mode=FULL, release="stopped")
-    ctl = PDController(ROV.g, Gains(Kx=10.0, c=20.0, Kd=5.0), FULL)
+    Kx = 10.0
+    ctl = PDController(ROV.g, Gains(Kx=Kx, c=20.0, Kd=5.0), FULL)
     op = Operator()
     q = np.array([1.0, 0, 0, 0])
     op.tick(settings, ctl, (np.zeros(3), q, np.zeros(6)), np.zeros(6))
     op.tick(settings, ctl, (np.array([1.0, 0, 0]), q, np.array([0.5, 0, 0, 0, 0, 0])), np.array([1.0, 0, 0, 0, 0, 0]))
-    # Released while still moving at 0.4 m/s: the setpoint keeps following ...
-    res = op.tick(settings, ctl, (np.array([1.2, 0, 0]), q, np.array([0.4, 0, 0, 0, 0, 0])), np.zeros(6), dt=0.02)
-    assert res.x_d[0] == 1.2 and "captured" not in res.events
-    res = op.tick(settings, ctl, (np.array([1.3, 0, 0]), q, np.array([0.1, 0, 0, 0, 0, 0])), np.zeros(6), dt=0.02)
-    assert res.x_d[0] == 1.3
-    # ... and is captured where the vehicle stopped, then held.
+    # Released at x = 1.2 while still moving at 0.4 m/s: the pose at release is
+    # the setpoint (thesis), so the P term brakes ...
+    nu = np.array([0.4, 0, 0, 0, 0, 0])
+    res = op.tick(settings, ctl, (np.array([1.2, 0, 0]), q, nu), np.zeros(6), dt=0.02)
+    assert res.x_d[0] == 1.2 and "captured" in res.events
+    nu = np.array([0.1, 0, 0, 0, 0, 0])
+    res = op.tick(settings, ctl, (np.array([1.3, 0, 0]), q, nu), np.zeros(6), dt=0.02)
+    assert res.x_d[0] == 1.2
+    np.testing.assert_allclose(res.tau[0], -Kx * 0.1 - 5.0 * 0.1 + ROV.g(q)[0], atol=1e-12)  # eq. 2.11, surge
+    # ... and once the DOF has stopped, it is held where it stopped: no spring back.
     res = op.tick(settings, ctl, (np.array([1.32, 0, 0]), q, np.array([0.01, 0, 0, 0, 0, 0])), np.zeros(6), dt=0.02)
     assert res.x_d[0] == 1.32 and "captured" in res.events
     res = op.tick(settings, ctl, (np.array([1.35, 0, 0]), q, np.array([0.2, 0, 0, 0, 0, 0])), np.zeros(6), dt=0.02)
-    assert res.x_d[0] == 1.32
+    assert res.x_d[0] == 1.32  # held, not followed
 
 
-@pytest.mark.parametrize("release, most, least", [("pose", None, 0.2), ("stopped", 0.05, None)])
-def test_bounce_back_after_a_dive(release, most, least):
-    """Closed loop at 50 Hz: a 2 s dive at half stick with depth hold, then
-    release. The thesis capture springs back to the release depth; the
-    stopped release does not."""
+def test_stopped_release_captures_on_reversal_and_gives_up_after_a_while():
+    from uuvctl.core.operator import STOP_WAIT
+
+    settings = OperatorSettings(enabled=True, mode=FULL, release="stopped")
+    ctl = PDController(ROV.g, Gains(Kx=10.0, c=20.0, Kd=5.0), FULL)
+    q = np.array([1.0, 0, 0, 0])
+    stick = np.array([0, 0, 0.5, 0, 0, 0])
+    op = Operator()
+    op.tick(settings, ctl, (np.zeros(3), q, np.zeros(6)), np.zeros(6))
+    op.tick(settings, ctl, (np.array([0, 0, 0.5]), q, np.array([0, 0, 0.3, 0, 0, 0])), stick)
+    op.tick(settings, ctl, (np.array([0, 0, 0.6]), q, np.array([0, 0, 0.3, 0, 0, 0])), np.zeros(6), dt=0.02)
+    # Between two samples the heave rate went from +0.3 to -0.1 m/s: it has stopped.
+    res = op.tick(settings, ctl, (np.array([0, 0, 0.7]), q, np.array([0, 0, -0.1, 0, 0, 0])), np.zeros(6), dt=0.02)
+    assert res.x_d[2] == 0.7
+
+    # Pushed on at a steady 0.3 m/s (a current): after STOP_WAIT the pose at
+    # release stays the setpoint, as in the thesis.
+    op = Operator()
+    op.tick(settings, ctl, (np.zeros(3), q, np.zeros(6)), np.zeros(6))
+    op.tick(settings, ctl, (np.array([0, 0, 0.5]), q, np.array([0, 0, 0.3, 0, 0, 0])), stick)
+    z = 0.6
+    for _ in range(int(STOP_WAIT / 0.02) + 10):
+        res = op.tick(settings, ctl, (np.array([0, 0, z]), q, np.array([0, 0, 0.3, 0, 0, 0])), np.zeros(6), dt=0.02)
+        z += 0.006
+    res = op.tick(settings, ctl, (np.array([0, 0, z]), q, np.array([0, 0, 0.0, 0, 0, 0])), np.zeros(6), dt=0.02)
+    assert res.x_d[2] == 0.6
+
+
+def _dive_and_release(release):
+    """Closed loop at 50 Hz on the RK4 plant: a 2 s dive at half stick with
+    depth hold, then release; (travel past the release depth, spring back)."""
     from uuvctl.sim import kernel
     from uuvctl.sim.dynamics import pack
 
@@ -211,9 +242,15 @@ def test_bounce_back_after_a_dive(release, most, least):
         res = op.tick(cfg.operator, ctl, (s[:3], s[3:7], s[7:]), a, set(), None, 0.02)
         s = kernel.rk4_hold(s, res.tau, P, 1e-3, 20)
         z.append(s[2])
-    z = np.array(z[149:])
-    bounce = z.max() - z[-1]
-    if most is not None:
-        assert bounce < most
-    if least is not None:
-        assert bounce > least
+    z = np.array(z[149:])  # from the release on
+    return z.max() - z[0], z.max() - z[-1]
+
+
+def test_bounce_back_after_a_dive():
+    """The thesis capture springs back to the release depth; the stopped
+    release does not, and brakes as hard (travel within 2 cm)."""
+    travel_pose, back_pose = _dive_and_release("pose")
+    travel_stopped, back_stopped = _dive_and_release("stopped")
+    assert travel_pose > 0.1 and back_pose > 0.8 * travel_pose  # springs back most of the way
+    assert back_stopped < 0.05
+    assert abs(travel_stopped - travel_pose) < 0.02

@@ -44,8 +44,9 @@ PARAMETERS: dict[str, tuple[Any, str]] = {
     "teleop.scale_angular": (20.0, "torque at full stick [N m]"),
     "teleop.deadzone": (0.05, "stick deadzone, fraction of full deflection"),
     "teleop.mapping": ("xbox", "pad layout: xbox, dualshock4 or a YAML path"),
-    "teleop.release": ("pose", "setpoint a released stick leaves: pose (at release, thesis) or stopped "
-                               "(where the DOF stops: no bounce-back)"),
+    "teleop.release": ("stopped", "setpoint a released stick leaves: stopped (the pose at release while the "
+                                  "vehicle brakes, then where the DOF stopped: no spring back) or pose (the "
+                                  "pose at release, thesis 3.1.2)"),
     "frame_convention": ("ned", "ned (NED/FRD messages) or enu (REP-103 ENU/FLU)"),
     "odometry_timeout": (0.5, "odometry older than this [s] is stale: closed loop off"),
     "joy_timeout": (0.5, "joy older than this [s] counts as all sticks released"),

@@ -10,8 +10,10 @@ or it is stale), the joystick action and button edges, and returns the wrench:
   release. Linear DOFs are compared in the world frame: the stick vector is
   rotated by R(q) and each world axis with a component is captured (the
   thesis' rule). Attitude DOFs are released in body axes
-  (:func:`release_attitude`). With ``release="stopped"`` a released DOF is
-  followed until it has stopped, which avoids springing back.
+  (:func:`release_attitude`). With ``release="stopped"`` the pose at release
+  is held only while the vehicle brakes: once the released DOF has stopped
+  (or starts back), its current pose becomes the setpoint, so the vehicle
+  does not spring back to where the stick was let go.
 * Enabling the controller, or fresh state after a stale period, takes the
   current pose as setpoint (bumpless).
 * A resets the attitude setpoint to [1, 0, 0, 0]; B toggles a logging
@@ -34,9 +36,9 @@ from .control import Mode, PDController, Limits, saturate
 #: A world axis counts as commanded when the rotated stick has more than this.
 WORLD_AXIS_EPS = 1e-6
 RELEASE_MODES = ("pose", "stopped")
-STOP_SPEED = 0.05  # m/s: a released linear DOF has stopped ("stopped" release)
-STOP_RATE = 0.05  # rad/s: likewise for a released angular DOF
-STOP_WAIT = 3.0  # s: capture anyway after this long (a current may keep it moving)
+STOP_SPEED = 0.02  # m/s: a released linear DOF has stopped ("stopped" release)
+STOP_RATE = 0.02  # rad/s: likewise for a released angular DOF
+STOP_WAIT = 3.0  # s: still moving after this long (a current): keep the pose at release
 
 
 @dataclasses.dataclass(frozen=True)
@@ -48,9 +50,10 @@ class OperatorSettings:
     scale_angular: float = 20.0  # N m at full stick
     limits: Limits = Limits()
     # What a released stick leaves as setpoint: "pose", the pose at release
-    # (thesis 3.1.2), or "stopped", the pose where the DOF has stopped moving
-    # (the setpoint follows until its speed is below STOP_SPEED / STOP_RATE).
-    release: str = "pose"
+    # (thesis 3.1.2), or "stopped": the pose at release while the vehicle
+    # brakes, then the pose where the DOF stopped (speed below STOP_SPEED /
+    # STOP_RATE, or reversed), so it does not spring back.
+    release: str = "stopped"
 
     def __post_init__(self):
         if self.release not in RELEASE_MODES:
@@ -92,8 +95,9 @@ class Operator:
         self._was_closed = False
         self._world_moved = np.zeros(3, dtype=bool)
         self._angular_moved = np.zeros(3, dtype=bool)
-        self._coasting = np.zeros(6, dtype=bool)  # released, still moving ("stopped" release)
-        self._coast_time = np.zeros(6)
+        self._braking = np.zeros(6, dtype=bool)  # released, still moving ("stopped" release)
+        self._brake_time = np.zeros(6)
+        self._v_release = np.zeros(6)  # the DOF's velocity at release (world linear, body angular)
         self._topic_seq = -1
 
     def _capture_all(self, x, q) -> None:
@@ -138,23 +142,25 @@ class Operator:
                 self._topic_seq = topic_setpoint[0]
                 self.x_d, self.q_d = np.array(topic_setpoint[1]), np.array(topic_setpoint[2])
                 controller.sign.reset()  # a new error: choose the short way again
-        elif moving or self._world_moved.any() or self._angular_moved.any() or self._coasting.any():
+        elif moving or self._world_moved.any() or self._angular_moved.any() or self._braking.any():
             R = quat.R(q)
             world_moved = np.abs(R @ action[:3]) > WORLD_AXIS_EPS
             angular_moved = override[3:]
+            moved = np.concatenate([world_moved, angular_moved])
             released = np.concatenate([self._world_moved & ~world_moved, self._angular_moved & ~angular_moved])
+            captured_now = released
             if settings.release == "stopped":
-                # Follow each released DOF until it has stopped: no spring back.
-                speed = np.abs(np.concatenate([R @ nu[:3], nu[3:]]))
-                self._coasting |= released
-                self._coast_time = np.where(self._coasting, self._coast_time + dt, 0.0)
-                stopped = self._coasting & ((speed < np.array([STOP_SPEED] * 3 + [STOP_RATE] * 3))
-                                            | (self._coast_time > STOP_WAIT))
-                self._coasting &= ~stopped & ~np.concatenate([world_moved, angular_moved])
-                captured_now = stopped
-            else:
-                captured_now = released
-            follow = np.concatenate([world_moved, angular_moved]) | released | self._coasting | captured_now
+                # The pose at release brakes the vehicle (the PD's pull); once
+                # the DOF has stopped or starts back, hold where it is instead.
+                v = np.concatenate([R @ nu[:3], nu[3:]])
+                self._v_release = np.where(released, v, self._v_release)
+                self._braking = (self._braking | released) & ~moved
+                self._brake_time = np.where(self._braking & ~released, self._brake_time + dt, 0.0)
+                stopped = self._braking & ((np.abs(v) < np.array([STOP_SPEED] * 3 + [STOP_RATE] * 3))
+                                           | (v * self._v_release < 0))
+                self._braking &= ~stopped & (self._brake_time <= STOP_WAIT)
+                captured_now = released | stopped
+            follow = moved | captured_now
             if np.any(follow[:3]):
                 self.x_d = np.where(follow[:3], x, self.x_d)
             if np.any(follow[3:]):

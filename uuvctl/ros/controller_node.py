@@ -299,7 +299,9 @@ class ControllerNode(Node):
                   *(res.q_d if res.q_d is not None else nan4), *x,
                   *(res.x_d if res.x_d is not None else nan3), *nu]
         mode = self._mode_name()
-        if self.config.operator.enabled and not res.closed_loop:
+        if not self.armed:
+            mode += " (disarmed)"
+        elif self.config.operator.enabled and not res.closed_loop:
             mode += " (stale state)"
         self.recorder.record(values, mode, res.override, self._joy_axes)
 

@@ -8,7 +8,8 @@ Segments (simulated time):
    pitch 90, each from level, with a return to level in between.
 2. Path following of 4.2: dive to 0.4 m, then surge 10 m, with linear XY and
    Z control on (gains in :data:`PATH_GAINS`).
-3. Joystick: yaw stick for 2 s, then release; the yaw at release is held.
+3. Joystick: yaw stick for 2 s, then release; the yaw where the vehicle
+   stopped is held (``teleop.release: stopped``, no spring back).
 
 Everything lands in ``runs/<timestamp>/`` (or ``--out``): ``summary.md``,
 ``summary.json``, ``steps.png``, ``path.png`` and the recorded topics in
@@ -348,18 +349,20 @@ class Demo:
         out["path"] = {"goal_m": goals[v.ns].tolist(), "final_m": x[sel][-1].tolist(),
                        "final_error_m": float(np.linalg.norm(x[sel][-1] - goals[v.ns]))}
         pushed, (r0, r1) = self.results["joystick"]
-        # Release is when the controller saw the stick go back: its held
-        # setpoint follows the vehicle while the stick is moved and stops
-        # changing at the capture. The yaw at release is that capture.
+        # The controller's held setpoint follows the vehicle while the stick
+        # is moved and stops changing at the last capture (at release, or
+        # where the vehicle stopped with `teleop.release: stopped`).
         held = [(h[0], quat.to_euler(h[2])[2]) for h in v.held if r0 - 1.0 <= h[0] <= r1]
         if not held:
             raise DemoError(f"{v.ns}/controller published no setpoint around the release")
-        yaw_release = held[-1][1]
-        t_capture = next(th for th, yh in held if abs(yh - yaw_release) < 1e-9)
+        yaw_held = held[-1][1]
+        t_capture = next(th for th, yh in held if abs(yh - yaw_held) < 1e-9)
         sel = (t >= t_capture) & (t <= t_capture + 5.0)
-        dev = np.degrees(np.angle(np.exp(1j * (quat.to_euler(q[sel])[:, 2] - yaw_release))))
+        dev = np.degrees(np.angle(np.exp(1j * (quat.to_euler(q[sel])[:, 2] - yaw_held))))
         turned = quat.to_euler(q[(t >= pushed[0]) & (t <= pushed[1])])[[0, -1], 2]
+        yaw_release = quat.to_euler(q[t <= r0][-1])[2]  # the vehicle's yaw when the stick went back
         out["joystick"] = {"yaw_at_release_deg": float(np.degrees(yaw_release)),
+                           "yaw_held_deg": float(np.degrees(yaw_held)),
                            "turned_deg": float(np.degrees(np.angle(np.exp(1j * (turned[1] - turned[0]))))),
                            "max_deviation_after_release_deg": float(np.abs(dev).max()),
                            "final_deviation_deg": float(dev[-1])}
@@ -439,12 +442,13 @@ def summary_markdown(analyses: list[dict], rtf: float) -> str:
         lines.append(f"| {a['vehicle']} | {', '.join(f'{c:.3f}' for c in p['goal_m'])} | "
                      f"{', '.join(f'{c:.3f}' for c in p['final_m'])} | {p['final_error_m']:.4f} |")
     lines += ["", f"## Joystick: yaw stick {JOY_STICK} for {JOY_TIME:g} s, then release", "",
-              "| vehicle | turned [deg] | yaw at release [deg] | largest deviation in the 5 s after release [deg] "
-              "| deviation after 5 s [deg] |", "|---|---|---|---|---|"]
+              "| vehicle | turned [deg] | yaw at release [deg] | yaw held [deg] | largest deviation from the held "
+              "yaw in the next 5 s [deg] | deviation after 5 s [deg] |", "|---|---|---|---|---|---|"]
     for a in analyses:
         j = a["joystick"]
         lines.append(f"| {a['vehicle']} | {j['turned_deg']:.1f} | {j['yaw_at_release_deg']:.2f} | "
-                     f"{j['max_deviation_after_release_deg']:.3f} | {j['final_deviation_deg']:.3f} |")
+                     f"{j['yaw_held_deg']:.2f} | {j['max_deviation_after_release_deg']:.3f} | "
+                     f"{j['final_deviation_deg']:.3f} |")
     lines += ["", "Recorded topics: `bag/` (rosbag2, MCAP, first vehicle: `ros2 bag play bag`, Foxglove, "
               "PlotJuggler) and `logs/` (CSV per topic and vehicle); node logs beside them. The controller's own "
               "log is in `controller_logs/`: `session.xlsx` and one `interval_<n>.xlsx` per step (B pressed at "
