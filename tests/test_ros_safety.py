@@ -122,3 +122,49 @@ def test_uuvctl_arm_command(controller):
     assert code == 1 and "stale" in out
     code, out = uuvctl_arm(h2.ns + "_nobody", "--timeout", "1")
     assert code == 3 and "no controller" in out
+
+
+def test_bad_messages_are_rejected_over_dds_and_the_wrench_stays_finite(controller):
+    """NaN, infinity, a zero or tiny quaternion and absurd magnitudes in
+    Odometry, Pose and Joy, sent by another process: each is refused, the
+    wrench is answered from the last good state; a stamp older than the last
+    accepted one is dropped, a zero stamp is accepted, a quaternion of norm
+    1.5 is normalised."""
+    Kx = 10.0
+    proc, h = controller({"enable_controller": True, "linear_control_z": True, "linear_control_xy": True,
+                          "gains.position": Kx, "odometry_timeout": 5.0, "joy_timeout": 5.0, "rate": 40.0})
+    x, q, nu = np.array([1.0, 2.0, 3.0]), quat.from_euler(0.1, -0.2, 0.5), np.array([0.1, 0, 0, 0, 0, 0.2])
+    good = -5.0 * nu + ROV.g(q)  # the first state is captured: no P term (eq. 2.11 with z = 0)
+    t0 = h.node.get_clock().now().nanoseconds
+    tau = h.settle(h.odometry_msg(x, q, nu, stamp_ns=t0), good, tol=1e-9)
+    np.testing.assert_allclose(tau, good, atol=1e-9)
+
+    nan, inf = float("nan"), float("inf")
+    bad_odometry = [
+        (x, (nan, 0, 0, 0), nu), (x, (0, 0, 0, 0), nu), (x, (0.3, 0, 0, 0), nu),  # bad quaternions
+        ((nan, 2, 3), q, nu), ((2e4, 2, 3), q, nu),  # NaN position, 20 km
+        (x, q, (inf, 0, 0, 0, 0, 0)), (x, q, (25.0, 0, 0, 0, 0, 0)),  # infinite speed, 25 m/s
+    ]
+    for k, (xb, qb, nub) in enumerate(bad_odometry, start=1):
+        tau = h.wrench_after(h.odometry_msg(xb, qb, nub, stamp_ns=t0 + k * 1000))
+        assert np.all(np.isfinite(tau))
+        np.testing.assert_allclose(tau, good, atol=1e-9, err_msg=f"bad odometry {k} changed the wrench")
+    h.send_joy(axes={1: nan})  # a NaN stick is not a moved stick
+    h.send_setpoint((nan, 0, 0), (1, 0, 0, 0))  # ignored anyway (setpoint_from_topic is off), never used
+    h.spin(0.2)
+    np.testing.assert_allclose(wrench_array(h.wrenches[-1]), good, atol=1e-9)
+    assert "rejected odometry" in proc.log()
+
+    # Zero stamp: "unknown", accepted. A new pose gives the P term of eq. 2.11.
+    x2 = x + np.array([0.5, -0.2, 0.1])
+    expected, _ = reference_tau(x2, q, nu, x, q, Kx, 20.0, 5.0, ROV.g(q), True, True)
+    tau = h.wrench_after(h.odometry_msg(x2, q, nu, stamp_ns=0))
+    np.testing.assert_allclose(tau, expected, atol=1e-9)
+    # Older than the last accepted stamp: dropped, the timer keeps answering from x2.
+    h.odom.publish(h.odometry_msg(x + 5.0, q, nu, stamp_ns=t0 - 10**9))
+    h.spin(0.3)
+    np.testing.assert_allclose(wrench_array(h.wrenches[-1]), expected, atol=1e-9)
+    assert "older than the last accepted" in proc.log()
+    # Norm 1.5: normalised, same wrench as the unit quaternion.
+    tau = h.wrench_after(h.odometry_msg(x2, 1.5 * q, nu, stamp_ns=t0 + 10**9))
+    np.testing.assert_allclose(tau, expected, atol=1e-9)
