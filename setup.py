@@ -28,7 +28,6 @@ setup(
     ],
     install_requires=[
         "numpy>=1.24",
-        "scipy>=1.10",
         "numba>=0.58",
         "PyYAML>=6.0",
         "matplotlib>=3.7",
@@ -37,7 +36,8 @@ setup(
         "rosbags>=0.10",  # rosbag2 MCAP bags, pure Python
     ],
     extras_require={
-        "test": ["pytest>=7", "hypothesis>=6", "mcap>=1.1", "mcap-ros2-support>=0.5"],
+        # scipy is the tests' independent reference (rotations, solve_ivp).
+        "test": ["pytest>=7", "hypothesis>=6", "scipy>=1.10", "mcap>=1.1", "mcap-ros2-support>=0.5"],
         # The ROS 2 Jazzy Python runtime from PyPI (real rclpy over Fast DDS).
         # Under a sourced system ROS 2 these come from the ROS install instead.
         "ros": [f"ros-jazzy-{name}" for name in (
