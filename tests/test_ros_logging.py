@@ -71,7 +71,9 @@ def test_workbooks_hold_the_published_wrench(controller, tmp_path):
         t = data[:, col(header, "ros_time")]
         assert np.all(np.diff(t) > 0), f"{name}: time not monotonic"
         q = data[:, col(header, "q_eta"):col(header, "q_eta") + 4]
-        np.testing.assert_allclose(np.linalg.norm(q, axis=1), 1.0, atol=1e-6)
+        known = ~np.isnan(q[:, 0])  # ticks before the first odometry have blank state columns
+        assert known.any() and np.all(known[np.argmax(known):]), f"{name}: state missing after the first one"
+        np.testing.assert_allclose(np.linalg.norm(q[known], axis=1), 1.0, atol=1e-6)
         tau = data[:, 2:8]
         # The logged wrenches are, in order, a run of what arrived on desired_wrench
         # (the session goes on a little after the test stopped listening).
@@ -114,3 +116,27 @@ def test_kill_9_mid_interval_loses_at_most_the_last_tick(controller, tmp_path):
     assert len(received) > 30
     assert all(matched[:-1]), f"{matched.count(False)} published ticks missing"
     assert (d / "session.xlsx").exists()
+
+
+def test_teleoperation_without_an_estimator_is_logged_and_disarmed_ticks_say_so(controller, tmp_path):
+    """Pure teleoperation with no odometry at all still logs every tick (tau
+    and the sticks, the state columns blank); ticks while disarmed are marked."""
+    logdir = tmp_path / "logs"
+    proc, h = controller({"logging.enabled": True, "logging.directory": str(logdir), "rate": 40.0,
+                          "teleop.deadzone": 0.0}, armed=False)
+    for _ in range(10):
+        h.send_joy(axes={1: 0.5})  # half surge, disarmed: zero wrench
+        h.spin(0.05)
+    assert h.arm(True)[0]
+    for _ in range(20):
+        h.send_joy(axes={1: 0.5})
+        h.spin(0.05)
+    assert proc.stop() == 0
+    header, rows = workbook_rows(next(logdir.iterdir()) / "session.xlsx")
+    mode, tau_x, x_n, q_eta = (col(header, n) for n in ("mode", "tau_X", "x_n", "q_eta"))
+    disarmed = [r for r in rows if r[mode] == "teleoperation (disarmed)"]
+    armed = [r for r in rows if r[mode] == "teleoperation"]
+    assert len(disarmed) > 5 and len(armed) > 20  # 40 Hz for about 1 s
+    assert all(r[tau_x] == 0.0 for r in disarmed)
+    assert sum(r[tau_x] == 20.0 for r in armed) > 15  # 0.5 x 40 N
+    assert all(r[x_n] is None and r[q_eta] is None for r in rows)  # no state: blank cells

@@ -278,7 +278,7 @@ class ControllerNode(Node):
                 done = self.recorder.toggle_interval()
                 if done is not None:
                     self.get_logger().info(f"wrote {done}")
-        if self.recorder is not None and self._state is not None:
+        if self.recorder is not None:
             self._record(now, tau, res)
         # Status topics at most at the control rate: a 1 kHz estimator must not
         # pay for them on every message.
@@ -292,9 +292,11 @@ class ControllerNode(Node):
             self._publish_status(res, state_fresh, joy_fresh, now)
 
     def _record(self, now: float, tau, res) -> None:
-        """One row of table 3.1 (internal NED/FRD), from the first state on."""
-        x, q, nu = self._state
+        """One row of table 3.1 (internal NED/FRD) per tick. Before the first
+        state estimate the state columns are blank (NaN): a pure
+        teleoperation session without an estimator still logs tau and the sticks."""
         nan4, nan3 = [math.nan] * 4, [math.nan] * 3
+        x, q, nu = self._state if self._state is not None else (nan3, nan4, [math.nan] * 6)
         values = [time.time(), now, *tau, *res.z, *q,
                   *(res.q_d if res.q_d is not None else nan4), *x,
                   *(res.x_d if res.x_d is not None else nan3), *nu]
@@ -302,7 +304,7 @@ class ControllerNode(Node):
         if not self.armed:
             mode += " (disarmed)"
         elif self.config.operator.enabled and not res.closed_loop:
-            mode += " (stale state)"
+            mode += " (no state)" if self._state is None else " (stale state)"
         self.recorder.record(values, mode, res.override, self._joy_axes)
 
     def _publish_status(self, res, state_fresh: bool, joy_fresh: bool, now: float) -> None:
