@@ -107,3 +107,26 @@ def test_enu_topics_are_read_back_as_ned():
     assert quat.error_angle(log.q[0], q) < 1e-6 and quat.error_angle(log.q_d[0], q) < 1e-6
     np.testing.assert_allclose(log.nu[0], nu, atol=1e-12)
     np.testing.assert_allclose(log.tau[0], tau, atol=1e-12)
+
+
+def test_last_step_skips_a_setpoint_that_follows_the_vehicle():
+    """A session: no state for 5 ticks, a 90 deg yaw step at tick 10, then
+    from tick 50 a stick turns the vehicle and the setpoint follows it (then
+    holds where it stopped). The last step is the 90 deg one, ending where the
+    setpoint first moves again."""
+    from uuvctl.io.logs import Log
+
+    K = 80
+    t = np.arange(K) * 0.02
+    yaw = np.where(np.arange(K) < 10, 0.0, np.minimum(np.arange(K) - 10, 20) * np.radians(4.5))  # reaches 90
+    yaw[50:60] += np.radians(np.arange(1, 11) * 1.5)  # the stick
+    yaw[60:] = yaw[59]
+    q = np.array([quat.from_euler(0, 0, y) for y in yaw])
+    q[:5] = np.nan  # before the first estimate
+    q_d = np.array([quat.from_euler(0, 0, 0.0)] * 10 + [quat.from_euler(0, 0, np.pi / 2)] * 40
+                   + [quat.from_euler(0, 0, y) for y in yaw[50:]])
+    nan3 = np.full((K, 3), np.nan)
+    log = Log(t=t, x=np.zeros((K, 3)), q=q, nu=np.zeros((K, 6)), x_d=nan3, q_d=q_d, tau=np.zeros((K, 6)),
+              source="synthetic")
+    step = log.last_step()
+    np.testing.assert_allclose(step.t[[0, -1]], t[[10, 49]])

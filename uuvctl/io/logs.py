@@ -12,7 +12,11 @@ from pathlib import Path
 import numpy as np
 
 from ..core import frames
+from ..core import quaternion as quat
 from .recorder import COLUMNS, JOURNAL_SUFFIX, N_NUMERIC, read_journal
+
+
+STEP_MIN_DEG = 1.0  # a setpoint change smaller than this from the attitude is not a step
 
 
 @dataclasses.dataclass
@@ -28,11 +32,20 @@ class Log:
     meta: dict = dataclasses.field(default_factory=dict)
 
     def last_step(self) -> "Log":
-        """From the last change of the attitude setpoint on: one step response."""
+        """From the last step of the attitude setpoint on: one step response.
+        A step is a setpoint change that leaves an attitude error of more than
+        STEP_MIN_DEG; a setpoint that follows the vehicle (a moved stick, a
+        capture where it stopped) is not one. Without a step: the last change.
+        The response ends where the setpoint next changes."""
         dq = np.abs(np.abs(np.sum(self.q_d[1:] * self.q_d[:-1], axis=1)) - 1.0)
         changes = np.flatnonzero(np.nan_to_num(dq, nan=0.0) > 1e-6) + 1
-        start = int(changes[-1]) if changes.size else 0
-        return dataclasses.replace(self, **{f.name: getattr(self, f.name)[start:]
+        with np.errstate(invalid="ignore"):
+            error = np.degrees(quat.error_angle(self.q_d[changes], self.q[changes])) if changes.size else changes
+        steps = changes[np.nan_to_num(error, nan=0.0) > STEP_MIN_DEG]
+        start = int(steps[-1]) if steps.size else int(changes[-1]) if changes.size else 0
+        later = changes[changes > start]
+        end = int(later[0]) if later.size else len(self.t)
+        return dataclasses.replace(self, **{f.name: getattr(self, f.name)[start:end]
                                             for f in dataclasses.fields(self) if f.name not in ("source", "meta")})
 
 
