@@ -55,3 +55,48 @@ def test_recorded_bag_reads_back_with_an_independent_reader(ros_node, tmp_path):
     assert [m.twist.twist.angular.z for m in odom] == pytest.approx([-0.1 * i for i in range(20)])
     assert odom[3].header.frame_id == "world"
     assert [(m.force.x, m.torque.z) for m in wrench] == [(float(i), 3.0 * i) for i in range(0, 20, 2)]
+
+
+def test_known_types_hold_under_a_namespace():
+    from uuvctl.ros.record import known_type
+
+    assert known_type("/rov2/odometry") == "nav_msgs/msg/Odometry"
+    assert known_type("/rov2/controller/setpoint") == "geometry_msgs/msg/PoseStamped"
+    assert known_type("/rov2/setpoint") == "geometry_msgs/msg/Pose"
+    assert known_type("setpoint") == "geometry_msgs/msg/Pose"
+    assert known_type("/clock") == "rosgraph_msgs/msg/Clock"
+    assert known_type("/rov2/clock") is None and known_type("/rov2/sonar") is None
+
+
+def test_one_bag_of_two_vehicles_reads_back_per_vehicle(ros_node, tmp_path):
+    import rclpy
+    from nav_msgs.msg import Odometry
+
+    from uuvctl.io.logs import load_log
+
+    a, b = unique_ns("va"), unique_ns("vb")
+    out = tmp_path / "bag"
+    # b's controller/setpoint has no publisher: its type comes from the known uuvctl topics.
+    proc = subprocess.Popen([sys.executable, "-m", "uuvctl.cli", "record", f"{a}/odometry", f"{b}/odometry",
+                             f"{b}/controller/setpoint", "--out", str(out)],
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    pubs = {ns: ros_node.create_publisher(Odometry, f"{ns}/odometry", 50) for ns in (a, b)}
+    end = time.monotonic() + 30
+    while any(p.get_subscription_count() == 0 for p in pubs.values()) and time.monotonic() < end:
+        rclpy.spin_once(ros_node, timeout_sec=0.05)
+    for i in range(10):
+        for k, (ns, pub) in enumerate(pubs.items()):
+            m = Odometry()
+            m.pose.pose.position.x = 100.0 * k + i
+            m.pose.pose.orientation.w = 1.0
+            pub.publish(m)
+        rclpy.spin_once(ros_node, timeout_sec=0.02)
+    time.sleep(0.5)
+    proc.send_signal(signal.SIGINT)
+    log, _ = proc.communicate(timeout=20)
+    assert proc.returncode == 0, log
+    with pytest.raises(ValueError, match="several vehicles"):
+        load_log(out)
+    for k, ns in enumerate((a, b)):
+        x = load_log(out, ns=ns).x[:, 0]
+        assert list(x) == [100.0 * k + i for i in range(10)]

@@ -105,6 +105,7 @@ def build_parser() -> argparse.ArgumentParser:
         cmd.add_argument("--pdf", action="store_true", help="write PDF instead of PNG")
         cmd.add_argument("--frames", choices=("ned", "enu"), default="ned",
                          help="frame convention of recorded topics (bags, demo output) [%(default)s]")
+        cmd.add_argument("--ns", help="the vehicle, in a bag or demo output of several (e.g. /rov2)")
         cmd.set_defaults(func=func)
         return cmd
 
@@ -263,7 +264,7 @@ def _load_log(args, parser):
     from .io.logs import load_log
 
     try:
-        return load_log(args.log, args.frames)
+        return load_log(args.log, args.frames, args.ns)
     except (OSError, ValueError) as exc:
         parser.error(str(exc))
 

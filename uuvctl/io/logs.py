@@ -102,9 +102,14 @@ def load_bag(path: Path, ns: str | None = None, convention: str = "ned") -> Log:
 
     odom, held, wrench = [], [], []
     with AnyReader([path], default_typestore=get_typestore(Stores.ROS2_JAZZY)) as reader:
+        vehicles = sorted({c.topic[: -len("odometry")].rstrip("/") or "/" for c in reader.connections
+                           if c.topic.endswith("odometry")})
+        if ns is None and len(vehicles) > 1:
+            raise ValueError(f"{path}: the bag holds several vehicles ({', '.join(vehicles)}); choose one with --ns")
+        prefix = None if ns is None else ns.rstrip("/") + "/"
         for conn, stamp, raw in reader.messages():
             topic = conn.topic
-            if ns and not topic.startswith(ns):
+            if prefix and not topic.startswith(prefix):
                 continue
             if topic.endswith("/odometry") or topic == "odometry":
                 m = reader.deserialize(raw, conn.msgtype)
@@ -146,28 +151,32 @@ def _read_csv(path: Path, width: int) -> np.ndarray:
 
 def load_demo(path: Path, vehicle: str = "rov1", convention: str = "ned") -> Log:
     logs = path / "logs"
+    if not (logs / f"{vehicle}_odometry.csv").exists():
+        found = sorted(p.name[: -len("_odometry.csv")] for p in logs.glob("*_odometry.csv"))
+        raise ValueError(f"{path}: no vehicle {vehicle!r} in this demo output (it has {', '.join(found)})")
     return _assemble_topics(_read_csv(logs / f"{vehicle}_odometry.csv", 14),
                             _read_csv(logs / f"{vehicle}_controller_setpoint.csv", 8),
                             _read_csv(logs / f"{vehicle}_desired_wrench.csv", 7), str(path), convention)
 
 
-def load_log(path: str | Path, convention: str = "ned") -> Log:
+def load_log(path: str | Path, convention: str = "ned", ns: str | None = None) -> Log:
     """Any supported log, by what ``path`` is. ``convention`` is the frame
     convention of recorded ROS topics (bags, demo output); the controller's
-    own workbooks and journals are always NED/FRD."""
+    own workbooks and journals are always NED/FRD. ``ns`` picks a vehicle
+    in a bag or demo output that holds several."""
     path = Path(path)
     if not path.exists():
         raise FileNotFoundError(f"no such log: {path}")
     if path.is_dir():
         if (path / "logs").is_dir() and (path / "summary.json").exists():
-            return load_demo(path, convention=convention)
+            return load_demo(path, (ns or "/rov1").strip("/"), convention)
         if (path / "metadata.yaml").exists():
-            return load_bag(path, convention=convention)
+            return load_bag(path, ns, convention)
         raise ValueError(f"{path}: neither a demo output directory nor a rosbag2 bag")
     if path.suffix == ".xlsx":
         return load_xlsx(path)
     if path.name.endswith(JOURNAL_SUFFIX):
         return load_journal(path)
     if path.suffix == ".mcap":
-        return load_bag(path.parent, convention=convention)
+        return load_bag(path.parent, ns, convention)
     raise ValueError(f"{path}: unknown log format (use .xlsx, {JOURNAL_SUFFIX}, a bag or a demo directory)")

@@ -114,11 +114,14 @@ class Demo:
                 "odometry_timeout": 0.5, "joy_timeout": 0.5, "arming.required": not self.start_armed, **STEP_GAINS,
                 "logging.enabled": True, "logging.directory": str(self.out / "controller_logs" / v.ns.strip("/"))})
         if self.record_bag:
-            # A rosbag2 (MCAP) of the first vehicle's topics, as `uuvctl record` writes it.
+            # One rosbag2 (MCAP) of every vehicle's topics, as `uuvctl record` writes it.
+            from .record import DEFAULT_TOPICS
+
+            topics = [f"{v.ns}/{t}" for v in self.vehicles for t in DEFAULT_TOPICS]
             log = open(self.out / "logs" / "record.log", "w")
             self.procs.append(("recorder", subprocess.Popen(
-                [sys.executable, "-m", "uuvctl.cli", "record", "--out", str(self.out / "bag"), "--ros-args",
-                 "-r", f"__ns:={self.vehicles[0].ns}", "-p", f"use_sim_time:={'true' if sim_time else 'false'}"],
+                [sys.executable, "-m", "uuvctl.cli", "record", *topics, "--out", str(self.out / "bag"), "--ros-args",
+                 "-p", f"use_sim_time:={'true' if sim_time else 'false'}"],
                 stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL)))
 
     def check_processes(self) -> None:
@@ -449,7 +452,7 @@ def summary_markdown(analyses: list[dict], rtf: float) -> str:
         lines.append(f"| {a['vehicle']} | {j['turned_deg']:.1f} | {j['yaw_at_release_deg']:.2f} | "
                      f"{j['yaw_held_deg']:.2f} | {j['max_deviation_after_release_deg']:.3f} | "
                      f"{j['final_deviation_deg']:.3f} |")
-    lines += ["", "Recorded topics: `bag/` (rosbag2, MCAP, first vehicle: `ros2 bag play bag`, Foxglove, "
+    lines += ["", "Recorded topics: `bag/` (rosbag2, MCAP, every vehicle: `ros2 bag play bag`, Foxglove, "
               "PlotJuggler) and `logs/` (CSV per topic and vehicle); node logs beside them. The controller's own "
               "log is in `controller_logs/`: `session.xlsx` and one `interval_<n>.xlsx` per step (B pressed at "
               "its start and end); try `uuvctl compare` on one.", ""]

@@ -33,6 +33,15 @@ KNOWN_TYPES = {
 }
 
 
+def known_type(topic: str) -> str | None:
+    """The type of a uuvctl topic, also under a namespace ("/rov2/odometry");
+    the longest name wins ("controller/setpoint" over "setpoint")."""
+    for name in sorted(KNOWN_TYPES, key=len, reverse=True):
+        if topic == name or (not name.startswith("/") and topic.endswith("/" + name)):
+            return KNOWN_TYPES[name]
+    return None
+
+
 def message_class(type_name: str):
     package, _, name = type_name.split("/")
     return getattr(importlib.import_module(f"{package}.msg"), name)
@@ -58,8 +67,8 @@ class BagRecorder:
             for short, full in resolved.items():
                 if full in graph and graph[full]:
                     types[short] = graph[full][0]
-                elif short in KNOWN_TYPES or full in KNOWN_TYPES:
-                    types.setdefault(short, KNOWN_TYPES.get(short) or KNOWN_TYPES[full])
+                elif known_type(full):
+                    types.setdefault(short, known_type(full))
             if len(types) == len(resolved) or time.monotonic() > end:
                 break
             import rclpy
