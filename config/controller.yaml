@@ -35,6 +35,8 @@
     limits.torque: 0.0               # N m, norm of (K, M, N); 0 = no limit
     rate: 40.0                       # Hz, when no odometry arrives
     arming.required: true            # start disarmed (zero wrench) until `uuvctl arm` or Start+Back
+    # arming.buttons: [7, 6]         # the arm combination, pressed together [the pad's: Start + Back]
+    # limits.per_axis: [40.0, 40.0, 40.0, 10.0, 10.0, 10.0]   # per-DOF clipping [N, N m], unset = none
     sign_hysteresis: 0.0             # 0 = thesis sgn(eta~); 0.1 with a noisy attitude estimate
 
     logging.enabled: false

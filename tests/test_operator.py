@@ -137,11 +137,39 @@ def test_config_defaults_are_valid_and_errors_name_the_parameter():
     np.testing.assert_allclose(cfg.gains.c, 20.0)
     for name, value in (("gains.position", -1.0), ("rate", 0.0), ("teleop.mapping", "n64"),
                         ("limits.per_axis", [1.0, 2.0]), ("weight", "heavy"), ("odometry_timeout", float("nan")),
-                        ("enable_controller", "yes"), ("teleop.deadzone", 1.0)):
+                        ("enable_controller", "yes"), ("teleop.deadzone", 1.0), ("arming.buttons", [7, 7]),
+                        ("arming.buttons", [True]), ("arming.buttons", [-1]), ("arming.buttons", 7)):
         values = dict(defaults(), **{name: value})
         with pytest.raises(ConfigError) as info:
             build_config(values)
         assert info.value.name == name
+
+
+def test_arm_combination_is_configurable():
+    pressed = [0] * 11
+    pressed[6] = pressed[7] = 1  # Back + Start: the Xbox default
+    assert "arm" in build_config(defaults()).make_decoder().edges(pressed)
+    decoder = build_config(dict(defaults(), **{"arming.buttons": [2, 3]})).make_decoder()  # X + Y
+    assert "arm" not in decoder.edges(pressed)
+    both = [0] * 11
+    both[2] = both[3] = 1
+    assert decoder.edges(both) == {"arm"}
+
+
+def test_shipped_parameter_file_lists_every_parameter_with_its_default():
+    import re
+    from pathlib import Path
+
+    import yaml
+
+    from uuvctl.core.config import PARAMETERS
+
+    text = (Path(__file__).resolve().parents[1] / "config" / "controller.yaml").read_text()
+    active = yaml.safe_load(text)["/**"]["ros__parameters"]
+    commented = set(re.findall(r"^\s*#\s*([\w.]+):", text, re.M)) & set(PARAMETERS)
+    assert set(active) | commented == set(PARAMETERS), set(PARAMETERS) ^ (set(active) | commented)
+    differ = {k: v for k, v in active.items() if v != PARAMETERS[k][0]}
+    assert not differ, f"controller.yaml differs from the defaults: {differ}"
 
 
 def test_attitude_release_holds_the_pose_even_at_pitch_90():

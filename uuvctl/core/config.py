@@ -56,6 +56,8 @@ PARAMETERS: dict[str, tuple[Any, str]] = {
     "rate": (40.0, "timer rate [Hz] when no odometry arrives"),
     "arming.required": (True, "start disarmed: zero wrench until armed through the `arm` service or the "
                               "pad's arm combination (Start + Back); false: start armed"),
+    "arming.buttons": (None, "button indices pressed together to arm or disarm; unset = the pad's "
+                             "combination (Start + Back on the Xbox layout)"),
     "logging.enabled": (False, "record every tick (Table 3.1)"),
     "logging.directory": ("uuvctl_logs", "where sessions are recorded"),
 }
@@ -195,6 +197,13 @@ def build_config(values: Mapping[str, Any], vehicle_cache: dict | None = None) -
         pad = load_pad(values["teleop.mapping"])
     except PadError as exc:
         raise ConfigError("teleop.mapping", str(exc)) from None
+    if values["arming.buttons"] is not None:
+        combo = values["arming.buttons"]
+        if not (isinstance(combo, (list, tuple, array.array)) and 1 <= len(combo) <= 4
+                and all(isinstance(b, int) and not isinstance(b, bool) and 0 <= b < 64 for b in combo)
+                and len(set(combo)) == len(combo)):
+            raise ConfigError("arming.buttons", f"must be 1 to 4 distinct button indices, got {combo!r}")
+        pad = dataclasses.replace(pad, buttons={**pad.buttons, "arm": tuple(int(b) for b in combo)})
     deadzone = number(values, "teleop.deadzone", 0.0)
     if deadzone >= 1.0:
         raise ConfigError("teleop.deadzone", f"must be below 1, got {deadzone}")
