@@ -12,6 +12,27 @@ from mcap_ros2.reader import read_ros2_messages
 from ros_harness import unique_ns
 
 
+def start_recorder(ros_node, args, pubs):
+    """``uuvctl record ARGS`` as a process, once it subscribes to every publisher in ``pubs``."""
+    import rclpy
+
+    proc = subprocess.Popen([sys.executable, "-m", "uuvctl.cli", "record", *args],
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    end = time.monotonic() + 30
+    while any(p.get_subscription_count() == 0 for p in pubs) and time.monotonic() < end:
+        rclpy.spin_once(ros_node, timeout_sec=0.05)
+    assert all(p.get_subscription_count() > 0 for p in pubs), "recorder did not subscribe"
+    return proc
+
+
+def stop_recorder(proc) -> str:
+    time.sleep(0.5)  # let the last messages arrive
+    proc.send_signal(signal.SIGINT)
+    log, _ = proc.communicate(timeout=20)
+    assert proc.returncode == 0, log
+    return log
+
+
 def test_recorded_bag_reads_back_with_an_independent_reader(ros_node, tmp_path):
     import rclpy
     from geometry_msgs.msg import Wrench
@@ -19,16 +40,10 @@ def test_recorded_bag_reads_back_with_an_independent_reader(ros_node, tmp_path):
 
     ns = unique_ns("bag")
     out = tmp_path / "bag"
-    proc = subprocess.Popen([sys.executable, "-m", "uuvctl.cli", "record", "odometry", "desired_wrench",
-                             "--out", str(out), "--ros-args", "-r", f"__ns:={ns}"],
-                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     odom_pub = ros_node.create_publisher(Odometry, f"{ns}/odometry", 50)
     wrench_pub = ros_node.create_publisher(Wrench, f"{ns}/desired_wrench", 50)
-    end = time.monotonic() + 30
-    while (odom_pub.get_subscription_count() == 0 or wrench_pub.get_subscription_count() == 0) \
-            and time.monotonic() < end:
-        rclpy.spin_once(ros_node, timeout_sec=0.05)
-    assert odom_pub.get_subscription_count() > 0, "recorder did not subscribe"
+    proc = start_recorder(ros_node, ["odometry", "desired_wrench", "--out", str(out), "--ros-args", "-r",
+                                     f"__ns:={ns}"], [odom_pub, wrench_pub])
     for i in range(20):
         m = Odometry()
         m.header.frame_id = "world"
@@ -41,10 +56,7 @@ def test_recorded_bag_reads_back_with_an_independent_reader(ros_node, tmp_path):
             w.force.x, w.torque.z = float(i), 3.0 * i
             wrench_pub.publish(w)
         rclpy.spin_once(ros_node, timeout_sec=0.02)
-    time.sleep(0.5)
-    proc.send_signal(signal.SIGINT)
-    log, _ = proc.communicate(timeout=20)
-    assert proc.returncode == 0, log
+    log = stop_recorder(proc)
     files = list(out.glob("*.mcap"))
     assert len(files) == 1 and (out / "metadata.yaml").exists()
     odom, wrench = [], []
@@ -77,13 +89,9 @@ def test_one_bag_of_two_vehicles_reads_back_per_vehicle(ros_node, tmp_path):
     a, b = unique_ns("va"), unique_ns("vb")
     out = tmp_path / "bag"
     # b's controller/setpoint has no publisher: its type comes from the known uuvctl topics.
-    proc = subprocess.Popen([sys.executable, "-m", "uuvctl.cli", "record", f"{a}/odometry", f"{b}/odometry",
-                             f"{b}/controller/setpoint", "--out", str(out)],
-                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     pubs = {ns: ros_node.create_publisher(Odometry, f"{ns}/odometry", 50) for ns in (a, b)}
-    end = time.monotonic() + 30
-    while any(p.get_subscription_count() == 0 for p in pubs.values()) and time.monotonic() < end:
-        rclpy.spin_once(ros_node, timeout_sec=0.05)
+    proc = start_recorder(ros_node, [f"{a}/odometry", f"{b}/odometry", f"{b}/controller/setpoint",
+                                     "--out", str(out)], pubs.values())
     for i in range(10):
         for k, (ns, pub) in enumerate(pubs.items()):
             m = Odometry()
@@ -91,10 +99,7 @@ def test_one_bag_of_two_vehicles_reads_back_per_vehicle(ros_node, tmp_path):
             m.pose.pose.orientation.w = 1.0
             pub.publish(m)
         rclpy.spin_once(ros_node, timeout_sec=0.02)
-    time.sleep(0.5)
-    proc.send_signal(signal.SIGINT)
-    log, _ = proc.communicate(timeout=20)
-    assert proc.returncode == 0, log
+    stop_recorder(proc)
     with pytest.raises(ValueError, match="several vehicles"):
         load_log(out)
     for k, ns in enumerate((a, b)):
