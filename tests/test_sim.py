@@ -180,3 +180,38 @@ def test_saturate_helper_matches_simulator_use():
     tau, hit = saturate(np.array([30.0, 40.0, 0, 0, 0, 0]), Limits(force=10.0))
     np.testing.assert_allclose(tau[:3], [6.0, 8.0, 0.0])
     assert hit
+
+
+def _terminal_speed(linear, quadratic, force):
+    """Speed at which |linear| s + |quadratic| s^2 = force (Tables A.3)."""
+    a, b = abs(quadratic), abs(linear)
+    return (-b + np.sqrt(b * b + 4 * a * force)) / (2 * a)
+
+
+@pytest.mark.parametrize("dof, force", [(0, 20.0), (1, 15.0), (5, 1.0)])
+def test_constant_thrust_reaches_the_terminal_speed_of_the_damping_table(dof, force):
+    """A neutral vehicle under a constant body force (surge, sway) or torque
+    (yaw) settles where the profile's linear plus quadratic damping balances
+    it, solved here by hand from the published coefficients. r_g = r_b = 0:
+    with the centre of gravity below the origin, a force at the origin would
+    also pitch or roll the vehicle."""
+    data = ROV.to_dict()
+    data.update(buoyancy=data["weight"], center_of_gravity=[0.0, 0.0, 0.0], center_of_buoyancy=[0.0, 0.0, 0.0])
+    v = Vehicle.from_dict(data, name="centred")
+    tau = np.zeros(6)
+    tau[dof] = force
+    s = kernel.rk4_hold(pack(np.zeros(3), [1, 0, 0, 0], np.zeros(6)), tau, kernel.params(v), 1e-3, 60_000)
+    expected = _terminal_speed(ROV.to_dict()["linear_damping"][dof], ROV.to_dict()["quadratic_damping"][dof], force)
+    nu = s[7:]
+    assert nu[dof] == pytest.approx(expected, rel=1e-4)
+    assert np.abs(np.delete(nu, dof)).max() < 1e-6  # no coupling into the other DOFs
+
+
+def test_the_positively_buoyant_heavy_rises_at_its_terminal_speed():
+    """B - W = 2 N lifts the level BlueROV2 Heavy (z down, so w < 0) until heave
+    damping balances it."""
+    s = kernel.rk4_hold(pack(np.zeros(3), [1, 0, 0, 0], np.zeros(6)), np.zeros(6), kernel.params(ROV), 1e-3, 60_000)
+    d = ROV.to_dict()
+    expected = _terminal_speed(d["linear_damping"][2], d["quadratic_damping"][2], d["buoyancy"] - d["weight"])
+    assert s[9] == pytest.approx(-expected, rel=1e-4)
+    assert s[2] < 0  # it has risen
