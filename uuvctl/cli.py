@@ -2,6 +2,7 @@
 
 ``uuvctl step``        simulate a step response (or a named scenario) and write
                        response.csv, metrics.json and response.png
+``uuvctl tune``        pick gains by simulated step responses over a grid
 ``uuvctl controller``  the ROS 2 controller node (``--ros-args ...``)
 ``uuvctl simulator``   the ROS 2 simulated vehicle node
 ``uuvctl demo``        simulator + controller, driven through the thesis' results
@@ -48,6 +49,15 @@ def _gain(text: str):
     return parts[0] if len(parts) == 1 else parts
 
 
+def _range(text: str) -> tuple[float, ...]:
+    from .sim.tuning import parse_range
+
+    try:
+        return parse_range(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
 def _positive(text: str) -> float:
     value = _finite_float(text)
     if value <= 0:
@@ -59,6 +69,28 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="uuvctl", description=__doc__.split("\n\n")[0])
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
+    def step_arguments(cmd, gains: bool) -> None:
+        """The vehicle, the step's target and the simulation (step and tune)."""
+        cmd.add_argument("--vehicle", default="bluerov2_heavy", help="profile name or YAML path [%(default)s]")
+        cmd.add_argument("--roll", type=_finite_float, default=0.0, help="target roll, deg")
+        cmd.add_argument("--pitch", type=_finite_float, default=0.0, help="target pitch, deg")
+        cmd.add_argument("--yaw", type=_finite_float, default=None, help="target yaw, deg [90 if no other target]")
+        cmd.add_argument("--x", type=_finite_float, default=0.0, help="target north, m")
+        cmd.add_argument("--y", type=_finite_float, default=0.0, help="target east, m")
+        cmd.add_argument("--z", type=_finite_float, default=0.0, help="target depth, m")
+        if gains:
+            cmd.add_argument("--kx", type=_gain, default=0.0, help="position gain Kx, N/m (or kx,ky,kz) [%(default)s]")
+            cmd.add_argument("--c", type=_gain, default=20.0, help="attitude gain c, N m [%(default)s]")
+            cmd.add_argument("--kd", type=_gain, default=5.0, help="damping gain Kd (or 6 values) [%(default)s]")
+        cmd.add_argument(
+            "--mode", choices=("auto", "attitude", "depth", "position"), default="auto",
+            help="closed-loop DOFs (thesis 3.1.3); auto: attitude for attitude steps, "
+            "position when a position target is given",
+        )
+        cmd.add_argument("--duration", type=_positive, default=10.0, help="simulated time, s [%(default)s]")
+        cmd.add_argument("--dt", type=_positive, default=1e-3, help="RK4 step, s [%(default)s]")
+        cmd.add_argument("--rate", type=_positive, default=40.0, help="control rate, Hz [%(default)s]")
+
     step = sub.add_parser(
         "step",
         help="simulate a step response on a vehicle model",
@@ -66,29 +98,32 @@ def build_parser() -> argparse.ArgumentParser:
         "and/or position under the quaternion PD law, and write response.csv, "
         "metrics.json and response.png.",
     )
-    step.add_argument("--vehicle", default="bluerov2_heavy", help="profile name or YAML path [%(default)s]")
-    step.add_argument("--roll", type=_finite_float, default=0.0, help="target roll, deg")
-    step.add_argument("--pitch", type=_finite_float, default=0.0, help="target pitch, deg")
-    step.add_argument("--yaw", type=_finite_float, default=None, help="target yaw, deg [90 if no other target]")
-    step.add_argument("--x", type=_finite_float, default=0.0, help="target north, m")
-    step.add_argument("--y", type=_finite_float, default=0.0, help="target east, m")
-    step.add_argument("--z", type=_finite_float, default=0.0, help="target depth, m")
-    step.add_argument("--kx", type=_gain, default=0.0, help="position gain Kx, N/m (or kx,ky,kz) [%(default)s]")
-    step.add_argument("--c", type=_gain, default=20.0, help="attitude gain c, N m [%(default)s]")
-    step.add_argument("--kd", type=_gain, default=5.0, help="damping gain Kd (or 6 values) [%(default)s]")
-    step.add_argument(
-        "--mode", choices=("auto", "attitude", "depth", "position"), default="auto",
-        help="closed-loop DOFs (thesis 3.1.3); auto: attitude for attitude steps, "
-        "position when a position target is given",
-    )
-    step.add_argument("--duration", type=_positive, default=10.0, help="simulated time, s [%(default)s]")
-    step.add_argument("--dt", type=_positive, default=1e-3, help="RK4 step, s [%(default)s]")
-    step.add_argument("--rate", type=_positive, default=40.0, help="control rate, Hz [%(default)s]")
+    step_arguments(step, gains=True)
     step.add_argument("--attitude-noise", type=_finite_float, default=0.0,
                       help="measurement noise on attitude, deg (1 sigma)")
     step.add_argument("--scenario", choices=("table3.2",), help="run a named set of steps instead")
     step.add_argument("--out", type=Path, help="output directory [runs/step-<timestamp>]")
     step.set_defaults(func=cmd_step)
+
+    tune = sub.add_parser(
+        "tune",
+        help="pick gains by simulated step responses over a grid",
+        description="Fly one step with every combination of Kx, c and Kd (each a value, a list "
+        "a,b,c or a range lo:hi:n) in one batch, and pick the soonest-settling response "
+        "within the overshoot bound. Give the vehicle's thrust limits: without them the "
+        "largest gains always win. Writes tune.csv, tune.json, tune.png (settling over c "
+        "and Kd) and response.png (the pick).",
+    )
+    step_arguments(tune, gains=False)
+    tune.add_argument("--c", type=_range, default=_range("5:40:8"), help="c values [5:40:8]")
+    tune.add_argument("--kd", type=_range, default=_range("1:15:8"), help="Kd values [1:15:8]")
+    tune.add_argument("--kx", type=_range, default=None,
+                      help="Kx values [0 for attitude steps, 5:40:8 for position steps]")
+    tune.add_argument("--max-overshoot", type=_finite_float, default=2.0, help="bound, %% of the step [%(default)s]")
+    tune.add_argument("--max-force", type=_positive, help="thrust limit: largest |(X, Y, Z)|, N")
+    tune.add_argument("--max-torque", type=_positive, help="thrust limit: largest |(K, M, N)|, N m")
+    tune.add_argument("--out", type=Path, help="output directory [runs/tune-<timestamp>]")
+    tune.set_defaults(func=cmd_tune)
 
     for verb, (_, text) in ROS_VERBS.items():
         sub.add_parser(verb, help=f"run {text} [--ros-args ...]", add_help=False)
@@ -174,9 +209,89 @@ def _vehicle(args, parser):
         parser.error(f"--vehicle: {exc}")
 
 
+def _target_step(args, parser):
+    """The step of --roll/--pitch/--yaw/--x/--y/--z (yaw 90 if none is given)."""
+    from .sim.scenarios import Step
+
+    yaw = args.yaw
+    if yaw is None:
+        yaw = 0.0 if (args.roll or args.pitch or args.x or args.y or args.z) else 90.0
+    step = Step(
+        f"roll {args.roll:g} pitch {args.pitch:g} yaw {yaw:g}"
+        + (f" to ({args.x:g}, {args.y:g}, {args.z:g}) m" if (args.x or args.y or args.z) else ""),
+        roll=args.roll, pitch=args.pitch, yaw=yaw, position=(args.x, args.y, args.z),
+    )
+    if step.is_attitude and not any((args.roll, args.pitch, yaw)):
+        parser.error("the step is empty: give a target attitude or position")
+    return step
+
+
+def cmd_tune(args, parser) -> int:
+    from .core.control import Limits
+    from .io import plots
+    from .sim import tuning
+
+    vehicle = _vehicle(args, parser)
+    step = _target_step(args, parser)
+    mode = _mode(args.mode, step.is_attitude)
+    kx = args.kx if args.kx is not None else ((0.0,) if step.is_attitude else tuning.parse_range("5:40:8"))
+    limits = Limits(args.max_force, args.max_torque)
+    if len(kx) * len(args.c) * len(args.kd) > 20_000:
+        parser.error("the grid has more than 20,000 combinations")
+    try:
+        result = tuning.sweep(vehicle, step, args.c, args.kd, kx, mode, args.duration, args.dt, args.rate,
+                              limits, args.max_overshoot)
+    except ValueError as exc:
+        parser.error(str(exc))
+    out = args.out or Path("runs") / time.strftime("tune-%Y%m%d-%H%M%S")
+    rows = [cand.as_dict(result.angular) for cand in result.candidates]
+    pick = None if result.best is None else result.candidates[result.best]
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        with open(out / "tune.csv", "w", newline="") as fh:
+            writer = csv.DictWriter(fh, fieldnames=list(rows[0]))
+            writer.writeheader()
+            writer.writerows(rows)
+        doc = {"vehicle": vehicle.name, "step": step.name, "mode": mode.name, "control_rate_hz": args.rate,
+               "duration_s": args.duration, "max_overshoot_pct": args.max_overshoot,
+               "thrust_limits": {"force_N": args.max_force, "torque_Nm": args.max_torque},
+               "combinations": len(rows), "meeting_the_bounds": sum(r["meets_bounds"] for r in rows),
+               "pick": None if pick is None else rows[result.best]}
+        (out / "tune.json").write_text(json.dumps(doc, indent=2) + "\n")
+        kx_pick = pick.Kx if pick is not None else kx[0]
+        settle = np.full((len(args.c), len(args.kd)), np.nan)
+        for cand in result.candidates:
+            if cand.Kx == kx_pick and cand.meets:
+                settle[args.c.index(cand.c), args.kd.index(cand.Kd)] = cand.metrics.settling_time_s
+        best_cell = None if pick is None else (args.c.index(pick.c), args.kd.index(pick.Kd))
+        limits_txt = "no thrust limits" if not limits.active else \
+            f"limits {args.max_force or '-'} N, {args.max_torque or '-'} N m"
+        plots.save_gain_map(out / "tune.png", args.c, args.kd, settle, best_cell,
+                            f"{vehicle.name}, {step.name}, Kx = {kx_pick:g}, overshoot <= {args.max_overshoot:g} %, "
+                            f"{limits_txt}")
+        if pick is not None:
+            traj = result.trajectories
+            plots.save_quaternion_response(
+                out / "response.png", traj.t, traj.q[:, result.best], step.q_d,
+                plots.metrics_title(f"Kx {pick.Kx:g}, c {pick.c:g}, Kd {pick.Kd:g}", rows[result.best]))
+    except OSError as exc:
+        print(f"uuvctl tune: cannot write to {out}: {exc}", file=sys.stderr)
+        return 1
+    print(f"{len(rows)} combinations, {doc['meeting_the_bounds']} settle within {args.max_overshoot:g} % overshoot")
+    if pick is None:
+        print("no combination meets the bounds; widen the grid or the bounds")
+    else:
+        print(f"pick: Kx = {pick.Kx:g}, c = {pick.c:g}, Kd = {pick.Kd:g}: "
+              + _summary_line("", rows[result.best]).strip(": ")
+              + f"; peak force {pick.peak_force:.1f} N, peak torque {pick.peak_torque:.1f} N m"
+              + (" (saturated)" if pick.saturated else ""))
+    print(f"wrote {out}")
+    return 0
+
+
 def cmd_step(args, parser) -> int:
     from .core.control import Gains
-    from .sim.scenarios import SCENARIOS, Step, run_step
+    from .sim.scenarios import SCENARIOS, run_step
     from .sim.simulator import Noise
 
     vehicle = _vehicle(args, parser)
@@ -191,17 +306,7 @@ def cmd_step(args, parser) -> int:
             parser.error("--scenario replaces --roll/--pitch/--yaw/--x/--y/--z; give one or the other")
         steps = SCENARIOS[args.scenario]
     else:
-        yaw = args.yaw
-        if yaw is None:
-            yaw = 0.0 if (args.roll or args.pitch or args.x or args.y or args.z) else 90.0
-        step = Step(
-            f"roll {args.roll:g} pitch {args.pitch:g} yaw {yaw:g}"
-            + (f" to ({args.x:g}, {args.y:g}, {args.z:g}) m" if (args.x or args.y or args.z) else ""),
-            roll=args.roll, pitch=args.pitch, yaw=yaw, position=(args.x, args.y, args.z),
-        )
-        if step.is_attitude and not any((args.roll, args.pitch, yaw)):
-            parser.error("the step is empty: give a target attitude or position")
-        steps = (step,)
+        steps = (_target_step(args, parser),)
     out = args.out or Path("runs") / time.strftime("step-%Y%m%d-%H%M%S")
     noise = Noise(attitude=math.radians(args.attitude_noise))
     gains_doc = {"kx": args.kx, "c": args.c, "kd": args.kd}

@@ -123,3 +123,23 @@ def save_path(path: Path, x: np.ndarray, x_d: np.ndarray | None, title: str) -> 
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
+
+
+def save_gain_map(path: Path, c_values, kd_values, settling: np.ndarray, best: tuple[int, int] | None,
+                  title: str) -> None:
+    """Settling time over the (c, Kd) grid; blank where the bounds are not met."""
+    fig, ax = plt.subplots(figsize=(7, 5))
+    masked = np.ma.masked_invalid(np.asarray(settling, dtype=float))
+    mesh = ax.pcolormesh(np.arange(len(kd_values) + 1), np.arange(len(c_values) + 1), masked, cmap="viridis_r")
+    fig.colorbar(mesh, ax=ax, label="2 % settling time [s]")
+    ax.set_xticks(np.arange(len(kd_values)) + 0.5, [f"{v:g}" for v in kd_values], fontsize=7)
+    ax.set_yticks(np.arange(len(c_values)) + 0.5, [f"{v:g}" for v in c_values], fontsize=7)
+    ax.set_xlabel("Kd")
+    ax.set_ylabel("c")
+    if best is not None:
+        ax.plot(best[1] + 0.5, best[0] + 0.5, marker="*", color="red", markersize=14, label="pick")
+        ax.legend(loc="upper right", fontsize=8)
+    ax.set_title(title, fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)

@@ -1,0 +1,128 @@
+"""Gain tuning by step responses (thesis 3.2, Table 3.2), over a whole grid
+at once: every combination of Kx, c and Kd flies the same step in one batch
+through the compiled RK4 kernel, and the fastest response that meets the
+overshoot bound (and the thrust limits, if given) is picked.
+
+Without thrust limits the law can ask for any wrench, so the fastest gains
+are simply the largest; give the vehicle's limits to tune for the real one.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import itertools
+import math
+
+import numpy as np
+
+from ..core.control import ATTITUDE, FULL, Gains, Limits, Mode
+from ..model.vehicle import Vehicle
+from . import metrics as met
+from .dynamics import pack
+from .scenarios import Step
+from .simulator import Simulator, batch_pd_controller
+
+
+@dataclasses.dataclass(frozen=True)
+class Candidate:
+    Kx: float
+    c: float
+    Kd: float
+    metrics: met.StepMetrics
+    peak_force: float  # largest |(X, Y, Z)| asked for, N
+    peak_torque: float  # largest |(K, M, N)| asked for, N m
+    saturated: bool  # the thrust limits cut the wrench at some tick
+    meets: bool  # settles, within the overshoot bound
+
+    def as_dict(self, angular: bool) -> dict:
+        return {"Kx": self.Kx, "c": self.c, "Kd": self.Kd, **self.metrics.as_dict(angular),
+                "peak_force_N": self.peak_force, "peak_torque_Nm": self.peak_torque,
+                "saturated": self.saturated, "meets_bounds": self.meets}
+
+
+@dataclasses.dataclass(frozen=True)
+class Sweep:
+    step: Step
+    mode: Mode
+    angular: bool  # metrics of the attitude (rad) or of the position (m)
+    candidates: tuple[Candidate, ...]  # in grid order: Kx slowest, Kd fastest
+    best: int | None  # index of the pick; None if no candidate meets the bounds
+    trajectories: object  # the batch Trajectory (for plotting the pick)
+
+
+def sweep(
+    vehicle: Vehicle,
+    step: Step,
+    c_values,
+    kd_values,
+    kx_values=(0.0,),
+    mode: Mode | None = None,
+    duration: float = 10.0,
+    dt: float = 1e-3,
+    control_rate: float = 40.0,
+    thrust_limits: Limits | None = None,
+    max_overshoot_pct: float = 2.0,
+    controller_vehicle: Vehicle | None = None,
+) -> Sweep:
+    """Fly ``step`` from rest with every (Kx, c, Kd) of the grid. The pick
+    settles (2 % band) soonest among those whose overshoot is at most
+    ``max_overshoot_pct``; ties go to the smaller gains."""
+    grid = list(itertools.product(*(_values(v, name) for v, name in
+                                    ((kx_values, "Kx"), (c_values, "c"), (kd_values, "Kd")))))
+    if not math.isfinite(max_overshoot_pct) or max_overshoot_pct < 0:
+        raise ValueError(f"max_overshoot_pct: must be >= 0, got {max_overshoot_pct}")
+    mode = mode or (ATTITUDE if step.is_attitude else FULL)
+    kx, c, kd = (np.array([g[i] for g in grid]) for i in range(3))
+    n = len(grid)
+    gains = Gains(Kx=np.repeat(kx[:, None], 3, 1), c=np.repeat(c[:, None], 3, 1), Kd=np.repeat(kd[:, None], 6, 1))
+    sim = Simulator(vehicle, dt, control_rate, thrust_limits)
+    ctl = batch_pd_controller(controller_vehicle or vehicle, gains, step.x_d, step.q_d, mode)
+    asked = []  # the law's wrench before the actuators' limits
+
+    def control(t, s):
+        tau = ctl(t, s)
+        asked.append(np.array(tau))
+        return tau
+
+    s0 = np.tile(pack(np.zeros(3), [1.0, 0.0, 0.0, 0.0], np.zeros(6)), (n, 1))
+    traj = sim.run(control, s0, duration, record_every_step=False)
+    asked = np.stack(asked)  # (ticks, n, 6)
+    peak_f = np.linalg.norm(asked[..., :3], axis=-1).max(axis=0)
+    peak_t = np.linalg.norm(asked[..., 3:], axis=-1).max(axis=0)
+    applied = traj.tau[:-1]
+    saturated = np.any(np.abs(applied - asked) > 1e-9, axis=(0, 2))
+    candidates = []
+    for i in range(n):
+        if step.is_attitude:
+            m = met.attitude_metrics(traj.t, traj.q[:, i], step.q_d)
+        else:
+            m = met.position_metrics(traj.t, traj.x[:, i], step.x_d)
+        meets = math.isfinite(m.settling_time_s) and m.overshoot_pct <= max_overshoot_pct
+        candidates.append(Candidate(float(kx[i]), float(c[i]), float(kd[i]), m, float(peak_f[i]),
+                                    float(peak_t[i]), bool(saturated[i]), meets))
+    ok = [i for i, cand in enumerate(candidates) if cand.meets]
+    best = min(ok, key=lambda i: (candidates[i].metrics.settling_time_s, kx[i] + c[i] + kd[i])) if ok else None
+    return Sweep(step, mode, step.is_attitude, tuple(candidates), best, traj)
+
+
+def _values(v, name: str) -> tuple[float, ...]:
+    vals = tuple(float(x) for x in np.atleast_1d(np.asarray(v, dtype=float)))
+    if not vals or not all(math.isfinite(x) and x >= 0 for x in vals):
+        raise ValueError(f"{name}: must be one or more finite values >= 0, got {v!r}")
+    if len(vals) > 4096:
+        raise ValueError(f"{name}: at most 4096 values")
+    return vals
+
+
+def parse_range(text: str) -> tuple[float, ...]:
+    """``"20"``, ``"5,10,20"`` or ``"lo:hi:n"`` (n values, evenly spaced)."""
+    try:
+        if ":" in text:
+            lo, hi, n = text.split(":")
+            lo, hi, count = float(lo), float(hi), int(n)
+            if count < 1 or not (math.isfinite(lo) and math.isfinite(hi)) or hi < lo:
+                raise ValueError
+            return tuple(float(x) for x in np.linspace(lo, hi, count))
+        return tuple(float(x) for x in text.split(","))
+    except ValueError:
+        raise ValueError(f"not a value list or lo:hi:n range: {text!r}") from None
