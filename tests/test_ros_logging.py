@@ -74,9 +74,11 @@ def test_workbooks_hold_the_published_wrench(controller, tmp_path):
         known = ~np.isnan(q[:, 0])  # ticks before the first odometry have blank state columns
         assert known.any() and np.all(known[np.argmax(known):]), f"{name}: state missing after the first one"
         np.testing.assert_allclose(np.linalg.norm(q[known], axis=1), 1.0, atol=1e-6)
-        tau = data[:, 2:8]
-        # The logged wrenches are, in order, a run of what arrived on desired_wrench
-        # (the session goes on a little after the test stopped listening).
+        tau = data[np.argmax(known):, 2:8]
+        # From the first state on, the logged wrenches are, in order, a run of
+        # what arrived on desired_wrench (the session goes on a little after
+        # the test stopped listening; before the first state the node ticked
+        # on its timer, partly before this test's subscription matched).
         overlap = max(matching_run(tau, published, s) for s in range(len(published)))
         assert overlap >= min(len(tau), len(published)) - 60, (name, overlap, len(tau), len(published))
         if name.startswith("interval"):
