@@ -1,6 +1,7 @@
 """Failsafes of the controller node over real ROS 2: stale odometry, the
 joystick dead-man, and saturation that keeps the wrench's direction."""
 
+import json
 import time
 
 import numpy as np
@@ -94,23 +95,31 @@ def test_arming(controller):
     np.testing.assert_allclose(tau, 0.0)
 
 
-def test_uuvctl_arm_command(controller):
-    """``uuvctl arm``, for installs without the ros2 command line: exit 0
-    and the effect on the wrench, 1 on a refusal, 3 with no controller."""
+def test_uuvctl_arm_and_status_commands(controller):
+    """``uuvctl arm`` and ``uuvctl status``, for installs without the ros2
+    command line: exit 0 and the effect on the wrench and the status, 1 on a
+    refused arming, 3 with no controller."""
     import subprocess
     import sys
 
-    def uuvctl_arm(ns, *args):
-        r = subprocess.run([sys.executable, "-m", "uuvctl.cli", "arm", *args, "--ros-args", "-r", f"__ns:={ns}"],
+    def uuvctl(verb, ns, *args):
+        r = subprocess.run([sys.executable, "-m", "uuvctl.cli", verb, *args, "--ros-args", "-r", f"__ns:={ns}"],
                            capture_output=True, text=True, timeout=60)
         return r.returncode, r.stdout + r.stderr
+
+    def uuvctl_arm(ns, *args):
+        return uuvctl("arm", ns, *args)
 
     proc, h = controller({"rate": 40.0}, armed=False)  # pure teleoperation, the default: disarmed
     h.send_joy(axes={1: 1.0})
     h.spin(0.3)
     assert np.all(wrench_array(h.wrenches[-1]) == 0.0)
+    code, out = uuvctl("status", h.ns)
+    assert code == 0 and out.startswith("disarmed | teleoperation | open loop"), out
     code, out = uuvctl_arm(h.ns)
     assert code == 0 and "armed" in out
+    code, out = uuvctl("status", h.ns, "--json")
+    assert code == 0 and json.loads(out.splitlines()[0])["armed"] is True, out
     h.send_joy(axes={1: 1.0})  # again: the dead-man released the stick while the command started
     assert h.wait_for(lambda: wrench_array(h.wrenches[-1])[0] == 40.0, 2.0)  # full surge stick
     code, out = uuvctl_arm(h.ns, "--off")
@@ -122,6 +131,8 @@ def test_uuvctl_arm_command(controller):
     assert code == 1 and "stale" in out
     code, out = uuvctl_arm(h2.ns + "_nobody", "--timeout", "1")
     assert code == 3 and "no controller" in out
+    code, out = uuvctl("status", h2.ns + "_nobody", "--timeout", "1")
+    assert code == 3 and "no status" in out
 
 
 def test_bad_messages_are_rejected_over_dds_and_the_wrench_stays_finite(controller):

@@ -8,6 +8,7 @@
 ``uuvctl demo``        simulator + controller, driven through the thesis' results
 ``uuvctl record``      a rosbag2 (MCAP) bag of the controller's topics
 ``uuvctl arm``         arm (or ``--off`` disarm) a running controller
+``uuvctl status``      what a running controller is doing (armed, mode, freshness)
 ``uuvctl plot``        thesis-style figures of a log
 ``uuvctl compare``     replay a logged step in the simulator (realism test)
 ``uuvctl vehicles``    list the shipped vehicle profiles
@@ -132,6 +133,7 @@ def build_parser() -> argparse.ArgumentParser:
                    add_help=False)
     sub.add_parser("record", help="record topics to a rosbag2 MCAP bag (see uuvctl record -h)", add_help=False)
     sub.add_parser("arm", help="arm or disarm a running controller (see uuvctl arm -h)", add_help=False)
+    sub.add_parser("status", help="a running controller's status (see uuvctl status -h)", add_help=False)
 
     def log_command(name: str, text: str, func):
         cmd = sub.add_parser(name, help=text)
@@ -427,7 +429,7 @@ ROS_VERBS = {
 
 def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
-    if argv and argv[0] in ("demo", "record", "arm"):
+    if argv and argv[0] in ("demo", "record", "arm", "status"):
         module = importlib.import_module(f"uuvctl.ros.{argv[0]}")
         return module.main(argv[1:])
     if argv and argv[0] in ROS_VERBS:

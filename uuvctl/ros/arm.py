@@ -59,9 +59,12 @@ def call_arm(node, want: bool, timeout: float = 10.0, wait: float = 0.0, service
 
 
 def main(argv: list[str] | None = None) -> int:
+    import rclpy
+
+    from . import runtime
+
     argv = list(sys.argv[1:] if argv is None else argv)
-    ros_args = argv[argv.index("--ros-args"):] if "--ros-args" in argv else []
-    own = argv[: len(argv) - len(ros_args)]
+    own, ros_args = runtime.split_ros_args(argv)
     ap = argparse.ArgumentParser(prog="uuvctl arm", description=__doc__.split("\n\n")[0])
     ap.add_argument("--off", action="store_true", help="disarm (always allowed, immediate)")
     ap.add_argument("--wait", type=float, default=0.0, metavar="S",
@@ -71,11 +74,6 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(own)
     if not (args.wait >= 0 and args.timeout > 0):
         ap.error("--wait must be >= 0 and --timeout > 0")
-
-    import rclpy
-
-    from . import runtime
-
     runtime.init(["uuvctl arm", *ros_args])
     try:
         node = rclpy.create_node("uuvctl_arm")

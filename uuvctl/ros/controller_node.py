@@ -100,6 +100,9 @@ class ControllerNode(Node):
             f"{'enabled' if self.config.operator.enabled else 'pure teleoperation'}, "
             f"frames {self.config.frame_convention}, pad {self.config.pad.name}"
         )
+        if not self.armed:
+            self.get_logger().warning("disarmed: zero wrench until armed (`arm` service, `uuvctl arm`, "
+                                      "or the pad's arm combination)")
 
     # -- helpers ----------------------------------------------------------------
     def _now(self) -> float:

@@ -109,11 +109,10 @@ def main(argv: list[str] | None = None) -> int:
 
     import rclpy
 
-    from .runtime import init, spin
+    from .runtime import init, spin, split_ros_args
 
     argv = list(sys.argv[1:] if argv is None else argv)
-    ros_args = argv[argv.index("--ros-args"):] if "--ros-args" in argv else []
-    own = argv[: len(argv) - len(ros_args)]
+    own, ros_args = split_ros_args(argv)
     ap = argparse.ArgumentParser(prog="uuvctl record", description=__doc__.split("\n\n")[0])
     ap.add_argument("topics", nargs="*", help=f"topics to record [{' '.join(DEFAULT_TOPICS)}]")
     ap.add_argument("--out", type=Path, help="bag directory to create [bags/<timestamp>]")

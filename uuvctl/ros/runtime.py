@@ -12,6 +12,12 @@ import rclpy.executors
 from rclpy.signals import SignalHandlerOptions
 
 
+def split_ros_args(argv: list[str]) -> tuple[list[str], list[str]]:
+    """(the command's own arguments, ``--ros-args ...``)."""
+    i = argv.index("--ros-args") if "--ros-args" in argv else len(argv)
+    return argv[:i], argv[i:]
+
+
 def init(args: list[str] | None) -> None:
     """rclpy.init without rclpy's signal handlers: :func:`spin` handles
     SIGINT and SIGTERM itself, so the context is never shut down under a
