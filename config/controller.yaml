@@ -25,6 +25,8 @@
     teleop.scale_linear: 40.0        # N at full stick
     teleop.scale_angular: 20.0       # N m at full stick
     teleop.deadzone: 0.05
+    teleop.expo: 0.0                 # 0 = linear; 0.5: finer near the centre, same full deflection
+    teleop.gain: 1.0                 # stick gain at start; the pad's gain buttons step it by 0.1
     teleop.mapping: xbox             # xbox, dualshock4, or a YAML layout
     teleop.release: stopped          # stopped (hold where the vehicle stopped) or pose (at release, thesis)
 

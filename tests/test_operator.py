@@ -25,8 +25,43 @@ def test_shipped_pads_load_and_agree_on_functions():
     assert {"xbox", "dualshock4"} <= set(pad_names())
     for name in pad_names():
         pad = load_pad(name)
-        assert set(pad.buttons) == {"reset_attitude", "log_interval", "arm"}
+        assert set(pad.buttons) == {"reset_attitude", "log_interval", "arm", "gain_up", "gain_down"}
         assert pad.n_axes == 6
+
+
+def test_expo_is_finer_near_the_centre_and_keeps_full_deflection():
+    lin = JoyDecoder(load_pad("xbox"), deadzone=0.0)
+    expo = JoyDecoder(load_pad("xbox"), deadzone=0.0, expo=0.5)
+    buttons = [0] * 11
+    for ly in (0.2, 0.5, -0.5, 1.0, -1.0):
+        a = expo.action(xbox_axes(ly=ly, lt=1.0, rt=1.0), buttons)[0]
+        assert a == pytest.approx(0.5 * ly + 0.5 * ly**3)  # the RC expo curve
+        assert abs(a) <= abs(lin.action(xbox_axes(ly=ly, lt=1.0, rt=1.0), buttons)[0])
+    assert expo.action(xbox_axes(ly=1.0, lt=1.0, rt=1.0), buttons)[0] == 1.0
+    with pytest.raises(ConfigError):
+        build_config(dict(defaults(), **{"teleop.expo": 1.5}))
+
+
+def test_gain_buttons_step_the_stick_gain_within_bounds():
+    settings = OperatorSettings(gain=0.5)
+    op, ctl = Operator(), PDController(ROV.g, Gains(), ATTITUDE)
+    stick = np.array([1.0, 0, 0, 0, 0, 0.5])
+    res = op.tick(settings, ctl, None, stick)
+    np.testing.assert_allclose(res.tau, [20.0, 0, 0, 0, 0, 5.0])  # half of 40 N and of 0.5 x 20 N m
+    res = op.tick(settings, ctl, None, stick, {"gain_up"})
+    assert res.gain == pytest.approx(0.6) and "gain" in res.events
+    np.testing.assert_allclose(res.tau[0], 24.0)
+    for _ in range(10):
+        res = op.tick(settings, ctl, None, stick, {"gain_up"})
+    assert res.gain == 1.0  # never above full scale
+    for _ in range(20):
+        res = op.tick(settings, ctl, None, stick, {"gain_down"})
+    assert res.gain == pytest.approx(0.1)  # never down to nothing
+    np.testing.assert_allclose(res.tau[0], 4.0)
+    res = op.tick(OperatorSettings(gain=0.8), ctl, None, stick)  # a new teleop.gain takes over
+    assert res.gain == 0.8
+    with pytest.raises(ConfigError):
+        build_config(dict(defaults(), **{"teleop.gain": 0.0}))
 
 
 def test_xbox_layout_of_fig_3_2():
@@ -149,11 +184,15 @@ def test_arm_combination_is_configurable():
     pressed = [0] * 11
     pressed[6] = pressed[7] = 1  # Back + Start: the Xbox default
     assert "arm" in build_config(defaults()).make_decoder().edges(pressed)
-    decoder = build_config(dict(defaults(), **{"arming.buttons": [2, 3]})).make_decoder()  # X + Y
+    decoder = build_config(dict(defaults(), **{"arming.buttons": [9, 10]})).make_decoder()  # both stick clicks
     assert "arm" not in decoder.edges(pressed)
     both = [0] * 11
-    both[2] = both[3] = 1
+    both[9] = both[10] = 1
     assert decoder.edges(both) == {"arm"}
+    # A combination that would also reset the attitude (A) or roll (RB) is refused.
+    for combo in ([0, 7], [5, 6]):
+        with pytest.raises(ConfigError, match="already serve"):
+            build_config(dict(defaults(), **{"arming.buttons": combo}))
 
 
 def test_shipped_parameter_file_lists_every_parameter_with_its_default():

@@ -18,7 +18,7 @@ import numpy as np
 
 from ..model.vehicle import ProfileError, Vehicle, load_vehicle
 from .control import Gains, Integrator, Limits, Mode, PDController
-from .operator import RELEASE_MODES, OperatorSettings
+from .operator import GAIN_MIN, RELEASE_MODES, OperatorSettings
 from .teleop import JoyDecoder, PadError, PadMapping, load_pad
 
 # name: (default, description). None means "not set" (dynamic type).
@@ -43,6 +43,8 @@ PARAMETERS: dict[str, tuple[Any, str]] = {
     "teleop.scale_linear": (40.0, "force at full stick [N]"),
     "teleop.scale_angular": (20.0, "torque at full stick [N m]"),
     "teleop.deadzone": (0.05, "stick deadzone, fraction of full deflection"),
+    "teleop.expo": (0.0, "stick expo in [0, 1]: (1 - e) a + e a^3, finer near the centre; 0 = linear"),
+    "teleop.gain": (1.0, "stick gain at start in [0.1, 1]; the pad's gain buttons step it by 0.1"),
     "teleop.mapping": ("xbox", "pad layout: xbox, dualshock4 or a YAML path"),
     "teleop.release": ("stopped", "setpoint a released stick leaves: stopped (the pose at release while the "
                                   "vehicle brakes, then where the DOF stopped: no spring back) or pose (the "
@@ -78,6 +80,7 @@ class ControllerConfig:
     operator: OperatorSettings
     pad: PadMapping
     deadzone: float
+    expo: float
     integrator: tuple[np.ndarray, np.ndarray] | None  # (Ki, limit)
     sign_hysteresis: float
     frame_convention: str
@@ -90,7 +93,7 @@ class ControllerConfig:
         return PDController(self.vehicle.g, self.gains, self.mode, self.operator.limits, integ, self.sign_hysteresis)
 
     def make_decoder(self) -> JoyDecoder:
-        return JoyDecoder(self.pad, self.deadzone)
+        return JoyDecoder(self.pad, self.deadzone, self.expo)
 
 
 # Checks of one value in a mapping of parameter values; each raises
@@ -190,6 +193,7 @@ def build_config(values: Mapping[str, Any], vehicle_cache: dict | None = None) -
         scale_angular=number(values, "teleop.scale_angular", 0.0),
         limits=limits,
         release=choice(values, "teleop.release", RELEASE_MODES),
+        gain=number(values, "teleop.gain", GAIN_MIN, 1.0),
     )
     if not isinstance(values["teleop.mapping"], str):
         raise ConfigError("teleop.mapping", "must be a pad name or a YAML path")
@@ -203,10 +207,18 @@ def build_config(values: Mapping[str, Any], vehicle_cache: dict | None = None) -
                 and all(isinstance(b, int) and not isinstance(b, bool) and 0 <= b < 64 for b in combo)
                 and len(set(combo)) == len(combo)):
             raise ConfigError("arming.buttons", f"must be 1 to 4 distinct button indices, got {combo!r}")
+        # Arming must do nothing else: no button of the combination may serve another role.
+        taken = {b: role for role, c in pad.buttons.items() if role != "arm" for b in c}
+        taken.update({t.index: "a stick DOF" for dof in pad.dofs for t in dof if t.source == "button"})
+        clash = sorted(f"{b} ({taken[b]})" for b in combo if b in taken)
+        if clash:
+            raise ConfigError("arming.buttons", f"button(s) {', '.join(clash)} already serve the "
+                                                f"'{pad.name}' layout; choose others")
         pad = dataclasses.replace(pad, buttons={**pad.buttons, "arm": tuple(int(b) for b in combo)})
     deadzone = number(values, "teleop.deadzone", 0.0)
     if deadzone >= 1.0:
         raise ConfigError("teleop.deadzone", f"must be below 1, got {deadzone}")
+    expo = number(values, "teleop.expo", 0.0, 1.0)
     integrator = None
     if boolean(values, "enable_integrator"):
         integrator = (vector(values, "integrator.gain", 6), vector(values, "integrator.limit", 6))
@@ -226,6 +238,7 @@ def build_config(values: Mapping[str, Any], vehicle_cache: dict | None = None) -
         operator=settings,
         pad=pad,
         deadzone=deadzone,
+        expo=expo,
         integrator=integrator,
         sign_hysteresis=hysteresis,
         frame_convention=convention,

@@ -39,6 +39,7 @@ RELEASE_MODES = ("pose", "stopped")
 STOP_SPEED = 0.02  # m/s: a released linear DOF has stopped ("stopped" release)
 STOP_RATE = 0.02  # rad/s: likewise for a released angular DOF
 STOP_WAIT = 3.0  # s: still moving after this long (a current): keep the pose at release
+GAIN_STEP, GAIN_MIN = 0.1, 0.1  # the pilot's gain buttons: steps, and the lowest gain
 
 
 @dataclasses.dataclass(frozen=True)
@@ -54,10 +55,15 @@ class OperatorSettings:
     # brakes, then the pose where the DOF stopped (speed below STOP_SPEED /
     # STOP_RATE, or reversed), so it does not spring back.
     release: str = "stopped"
+    # The pilot's gain on the sticks at start, in [GAIN_MIN, 1]; the gain_up
+    # and gain_down buttons step it by GAIN_STEP (as ArduSub pilots know).
+    gain: float = 1.0
 
     def __post_init__(self):
         if self.release not in RELEASE_MODES:
             raise ValueError(f"release: must be one of {', '.join(RELEASE_MODES)}, got {self.release!r}")
+        if not (GAIN_MIN <= self.gain <= 1.0):
+            raise ValueError(f"gain: must be in [{GAIN_MIN}, 1], got {self.gain}")
 
 
 @dataclasses.dataclass
@@ -68,7 +74,8 @@ class TickResult:
     x_d: np.ndarray | None
     q_d: np.ndarray | None
     closed_loop: bool  # the PD law contributed
-    events: set  # "reset_attitude", "toggle_logging", "captured", "resumed"
+    events: set  # "reset_attitude", "toggle_logging", "captured", "resumed", "stale", "gain"
+    gain: float = 1.0  # the pilot's stick gain in use
 
 
 def release_attitude(q_d, q, axes) -> np.ndarray:
@@ -99,6 +106,8 @@ class Operator:
         self._brake_time = np.zeros(6)
         self._v_release = np.zeros(6)  # the DOF's velocity at release (world linear, body angular)
         self._topic_seq = -1
+        self.gain: float | None = None  # the pilot's stick gain (None: take the settings')
+        self._gain_setting: float | None = None
 
     def _capture_all(self, x, q) -> None:
         self.x_d, self.q_d = np.array(x, dtype=float), np.array(q, dtype=float)
@@ -116,8 +125,14 @@ class Operator:
         action = np.asarray(action, dtype=float)
         override = action != 0.0
         moving = bool(override.any())
-        tau_joy = action * np.array([settings.scale_linear] * 3 + [settings.scale_angular] * 3)
         events = set()
+        if self.gain is None or settings.gain != self._gain_setting:
+            self.gain = self._gain_setting = settings.gain  # at start, or a new `teleop.gain`
+        step = ("gain_up" in edges) - ("gain_down" in edges)
+        if step:
+            self.gain = float(np.clip(round(self.gain + step * GAIN_STEP, 6), GAIN_MIN, 1.0))
+            events.add("gain")
+        tau_joy = self.gain * action * np.array([settings.scale_linear] * 3 + [settings.scale_angular] * 3)
         if "log_interval" in edges:
             events.add("toggle_logging")
 
@@ -127,7 +142,7 @@ class Operator:
                 events.add("stale")
             self._was_closed = False
             tau = saturate(tau_joy, settings.limits)[0] if settings.limits.active else tau_joy
-            return TickResult(tau, np.zeros(6), override, self.x_d, self.q_d, False, events)
+            return TickResult(tau, np.zeros(6), override, self.x_d, self.q_d, False, events, self.gain)
 
         x, q, nu = state
         if not self._was_closed or self.x_d is None:
@@ -183,4 +198,4 @@ class Operator:
         tau = np.where(override, tau_joy, out.tau) if moving else out.tau
         if moving and settings.limits.active:
             tau, _ = saturate(tau, settings.limits)
-        return TickResult(tau, out.z, override, self.x_d, self.q_d, True, events)
+        return TickResult(tau, out.z, override, self.x_d, self.q_d, True, events, self.gain)

@@ -18,7 +18,7 @@ import numpy as np
 import yaml
 
 DOF_NAMES = ("surge", "sway", "heave", "roll", "pitch", "yaw")
-BUTTON_ROLES = ("reset_attitude", "log_interval", "arm")
+BUTTON_ROLES = ("reset_attitude", "log_interval", "arm", "gain_up", "gain_down")
 MAX_AXIS = 1.5  # joy axes are in [-1, 1]; beyond this the message is garbage
 
 
@@ -141,6 +141,13 @@ def apply_deadzone(v: np.ndarray, deadzone: float) -> np.ndarray:
     return np.sign(v) * mag
 
 
+def apply_expo(v: np.ndarray, expo: float) -> np.ndarray:
+    """RC-style expo: (1 - e) v + e v^3. Finer near the centre, still +-1 at
+    full deflection; e = 0 is linear."""
+    v = np.asarray(v, dtype=float)
+    return v if expo <= 0 else (1.0 - expo) * v + expo * v**3
+
+
 class JoyDecoder:
     """Turns Joy (axes, buttons) into a 6-DOF action and button edges.
 
@@ -149,11 +156,14 @@ class JoyDecoder:
     button roles for edge detection.
     """
 
-    def __init__(self, pad: PadMapping, deadzone: float = 0.05):
+    def __init__(self, pad: PadMapping, deadzone: float = 0.05, expo: float = 0.0):
         if not (0.0 <= deadzone < 1.0):
             raise ValueError(f"deadzone: must be in [0, 1), got {deadzone}")
+        if not (0.0 <= expo <= 1.0):
+            raise ValueError(f"expo: must be in [0, 1], got {expo}")
         self.pad = pad
         self.deadzone = float(deadzone)
+        self.expo = float(expo)
         self._seen_triggers: set[int] = set()
         self._held: dict[str, bool] = {role: False for role in pad.buttons}
 
@@ -183,7 +193,7 @@ class JoyDecoder:
                 for dof in self.pad.dofs
             ]
         )
-        return apply_deadzone(np.clip(raw, -1.0, 1.0), self.deadzone)
+        return apply_expo(apply_deadzone(np.clip(raw, -1.0, 1.0), self.deadzone), self.expo)
 
     def edges(self, buttons: Sequence[int]) -> set[str]:
         """Roles whose button combination went from released to pressed."""

@@ -161,7 +161,7 @@ class ControllerNode(Node):
         self.config = config
         self._sync_recorder(old)
         self.controller = config.make_controller()
-        if (config.pad, config.deadzone) != (old.pad, old.deadzone):
+        if (config.pad, config.deadzone, config.expo) != (old.pad, old.deadzone, old.expo):
             self.decoder = config.make_decoder()
         if config.rate != old.rate:
             self.timer.cancel()
@@ -273,6 +273,8 @@ class ControllerNode(Node):
         if "stale" in res.events:
             self.get_logger().warning(
                 f"odometry stale (> {cfg.odometry_timeout} s): closed loop off, joystick only")
+        if "gain" in res.events:
+            self.get_logger().info(f"stick gain {res.gain:.0%}")
         if "resumed" in res.events and self._last_status is not None:
             self.get_logger().info("closed loop on: holding the current pose")
         if "toggle_logging" in res.events:
@@ -322,6 +324,7 @@ class ControllerNode(Node):
             "override": [n for n, o in zip(DOF_NAMES, res.override) if o],
             "logging_interval": self._logging_interval,
             "armed": self.armed,
+            "gain": round(res.gain, 3),
             "frame_convention": cfg.frame_convention,
         }
         if res.x_d is not None:

@@ -22,6 +22,8 @@ def describe(status: dict) -> str:
     parts.append("closed loop" if status.get("closed_loop") else "open loop")
     parts.append("odometry " + ("fresh" if status.get("state_fresh") else "STALE"))
     parts.append("joy " + ("fresh" if status.get("joy_fresh") else "silent"))
+    if "gain" in status:
+        parts.append(f"stick gain {status['gain']:.0%}")
     if status.get("override"):
         parts.append("stick: " + ", ".join(status["override"]))
     sp = status.get("setpoint")

@@ -21,3 +21,5 @@ buttons:
   reset_attitude: 0    # cross
   log_interval: 1      # circle
   arm: [9, 8]          # options + share
+  gain_up: 2           # triangle: joystick gain +10 %
+  gain_down: 3         # square: joystick gain -10 %

@@ -22,3 +22,5 @@ buttons:
   reset_attitude: 0    # A
   log_interval: 1      # B
   arm: [7, 6]          # Start + Back, pressed together
+  gain_up: 3           # Y: joystick gain +10 %
+  gain_down: 2         # X: joystick gain -10 %
