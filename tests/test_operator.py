@@ -321,3 +321,50 @@ def test_bounce_back_after_a_dive():
     assert travel_pose > 0.1 and back_pose > 0.8 * travel_pose  # springs back most of the way
     assert back_stopped < 0.05
     assert abs(travel_stopped - travel_pose) < 0.02
+
+
+def _released_yaw_while_turning(op, settings, ctl, q, rate=0.4):
+    """Yaw stick moved, then released while the vehicle still turns at ``rate``."""
+    nu = np.array([0, 0, 0, 0, 0, rate])
+    op.tick(settings, ctl, (np.zeros(3), q, np.zeros(6)), np.zeros(6))
+    op.tick(settings, ctl, (np.zeros(3), q, nu), np.array([0, 0, 0, 0, 0, 0.5]), dt=0.02)
+    return op.tick(settings, ctl, (np.zeros(3), q, nu), np.zeros(6), dt=0.02)
+
+
+def test_stopped_release_of_an_attitude_dof_holds_where_it_stopped():
+    settings = OperatorSettings(enabled=True, mode=ATTITUDE, release="stopped")
+    ctl, op = PDController(ROV.g, Gains(), ATTITUDE), Operator()
+    q0 = quat.from_euler(0, 0, 0.3)
+    res = _released_yaw_while_turning(op, settings, ctl, q0)
+    np.testing.assert_allclose(res.q_d, q0)  # braking towards the yaw at release
+    q1 = quat.from_euler(0, 0, 0.45)
+    res = op.tick(settings, ctl, (np.zeros(3), q1, np.array([0, 0, 0, 0, 0, 0.005])), np.zeros(6), dt=0.02)
+    assert quat.error_angle(res.q_d, q1) < 1e-12  # stopped: held at 0.45 rad
+    res = op.tick(settings, ctl, (np.zeros(3), quat.from_euler(0, 0, 0.47), np.zeros(6)), np.zeros(6), dt=0.02)
+    assert quat.error_angle(res.q_d, q1) < 1e-12
+
+
+def test_A_during_braking_is_not_undone_by_the_stop():
+    settings = OperatorSettings(enabled=True, mode=ATTITUDE, release="stopped")
+    ctl, op = PDController(ROV.g, Gains(), ATTITUDE), Operator()
+    q0 = quat.from_euler(0, 0, 0.6)
+    _released_yaw_while_turning(op, settings, ctl, q0)
+    res = op.tick(settings, ctl, (np.zeros(3), q0, np.array([0, 0, 0, 0, 0, 0.3])), np.zeros(6), {"reset_attitude"},
+                  dt=0.02)
+    np.testing.assert_allclose(res.q_d, [1, 0, 0, 0])
+    res = op.tick(settings, ctl, (np.zeros(3), q0, np.array([0, 0, 0, 0, 0, 0.001])), np.zeros(6), dt=0.02)
+    np.testing.assert_allclose(res.q_d, [1, 0, 0, 0])  # the yaw's stop does not capture over A
+
+
+def test_a_stale_period_during_braking_resumes_at_the_current_pose():
+    settings = OperatorSettings(enabled=True, mode=FULL, release="stopped")
+    ctl, op = PDController(ROV.g, Gains(Kx=10.0), FULL), Operator()
+    q = np.array([1.0, 0, 0, 0])
+    op.tick(settings, ctl, (np.zeros(3), q, np.zeros(6)), np.zeros(6))
+    op.tick(settings, ctl, (np.array([1.0, 0, 0]), q, np.array([0.4, 0, 0, 0, 0, 0])), np.array([1.0, 0, 0, 0, 0, 0]))
+    op.tick(settings, ctl, (np.array([1.1, 0, 0]), q, np.array([0.4, 0, 0, 0, 0, 0])), np.zeros(6), dt=0.02)
+    op.tick(settings, ctl, None, np.zeros(6), dt=0.02)  # stale
+    res = op.tick(settings, ctl, (np.array([2.0, 0, 0]), q, np.array([0.3, 0, 0, 0, 0, 0])), np.zeros(6), dt=0.02)
+    assert res.x_d[0] == 2.0 and "resumed" in res.events
+    res = op.tick(settings, ctl, (np.array([2.3, 0, 0]), q, np.array([0.01, 0, 0, 0, 0, 0])), np.zeros(6), dt=0.02)
+    assert res.x_d[0] == 2.0  # the braking from before the gap is forgotten: no capture at 2.3

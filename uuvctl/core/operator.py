@@ -100,17 +100,23 @@ class Operator:
         self.x_d: np.ndarray | None = None
         self.q_d: np.ndarray | None = None
         self._was_closed = False
+        self._forget_sticks()
+        self._topic_seq = -1
+        self.gain: float | None = None  # the pilot's stick gain (None: take the settings')
+        self._gain_setting: float | None = None
+
+    def _forget_sticks(self) -> None:
+        """No stick history (moved, braking after a release): the setpoint was
+        just set by something else (a capture of the whole pose, the topic)."""
         self._world_moved = np.zeros(3, dtype=bool)
         self._angular_moved = np.zeros(3, dtype=bool)
         self._braking = np.zeros(6, dtype=bool)  # released, still moving ("stopped" release)
         self._brake_time = np.zeros(6)
         self._v_release = np.zeros(6)  # the DOF's velocity at release (world linear, body angular)
-        self._topic_seq = -1
-        self.gain: float | None = None  # the pilot's stick gain (None: take the settings')
-        self._gain_setting: float | None = None
 
     def _capture_all(self, x, q) -> None:
         self.x_d, self.q_d = np.array(x, dtype=float), np.array(q, dtype=float)
+        self._forget_sticks()
 
     def tick(
         self,
@@ -157,6 +163,8 @@ class Operator:
                 self._topic_seq = topic_setpoint[0]
                 self.x_d, self.q_d = np.array(topic_setpoint[1]), np.array(topic_setpoint[2])
                 controller.sign.reset()  # a new error: choose the short way again
+            if self._braking.any() or self._world_moved.any() or self._angular_moved.any():
+                self._forget_sticks()  # the topic owns the setpoint
         elif moving or self._world_moved.any() or self._angular_moved.any() or self._braking.any():
             R = quat.R(q)
             world_moved = np.abs(R @ action[:3]) > WORLD_AXIS_EPS
@@ -164,7 +172,9 @@ class Operator:
             moved = np.concatenate([world_moved, angular_moved])
             released = np.concatenate([self._world_moved & ~world_moved, self._angular_moved & ~angular_moved])
             captured_now = released
-            if settings.release == "stopped":
+            if settings.release != "stopped":
+                self._braking[:] = False
+            else:
                 # The pose at release brakes the vehicle (the PD's pull); once
                 # the DOF has stopped or starts back, hold where it is instead.
                 v = np.concatenate([R @ nu[:3], nu[3:]])
@@ -188,6 +198,7 @@ class Operator:
         if "reset_attitude" in edges:
             self.q_d = np.array([1.0, 0.0, 0.0, 0.0])
             controller.sign.reset()
+            self._braking[3:] = False  # a braking attitude DOF must not capture over the reset
             events.add("reset_attitude")
         if not settings.setpoint_from_topic:
             # Open-loop linear axes: the setpoint follows the vehicle (3.1.3:
