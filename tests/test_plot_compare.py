@@ -130,3 +130,43 @@ def test_last_step_skips_a_setpoint_that_follows_the_vehicle():
               source="synthetic")
     step = log.last_step()
     np.testing.assert_allclose(step.t[[0, -1]], t[[10, 49]])
+
+
+def test_last_step_ends_at_a_slow_follow_with_a_residual_error_elsewhere():
+    """At 100 Hz a stick turning the vehicle at 5 deg/s moves the setpoint by
+    0.05 deg a tick, while a 1.5 deg pitch error stays: those ticks are not
+    steps, and the 90 deg step before them ends where they begin."""
+    from uuvctl.io.logs import Log
+
+    K, rate = 600, 100.0
+    t = np.arange(K) / rate
+    k = np.arange(K)
+    yaw = np.where(k < 100, 0.0, np.radians(90.0) * np.minimum(1.0, (k - 100) / 150))  # the step's flight
+    yaw = np.where(k >= 300, np.radians(90.0) + np.radians(5.0) * (k - 300) / rate, yaw)  # then the stick
+    q = np.array([quat.from_euler(0, np.radians(1.5), y) for y in yaw])  # 1.5 deg pitch error throughout
+    q_d = np.array([quat.from_euler(0, 0, 0.0 if i < 100 else (np.pi / 2 if i < 300 else y)) for i, y in enumerate(yaw)])
+    nan3 = np.full((K, 3), np.nan)
+    log = Log(t=t, x=np.zeros((K, 3)), q=q, nu=np.zeros((K, 6)), x_d=nan3, q_d=q_d, tau=np.zeros((K, 6)),
+              source="synthetic")
+    step = log.last_step()
+    np.testing.assert_allclose(step.t[[0, -1]], t[[100, 300]])  # tick 300 still holds 90 deg; 301 moves
+
+
+def test_plot_draws_a_log_that_starts_without_state(tmp_path):
+    """Ticks before the first estimate have NaN state (pure teleoperation logs
+    may have no state at all): the figures are still drawn."""
+    from uuvctl.io.logs import Log
+    from uuvctl.io.report import plot_log
+
+    K = 50
+    q = np.tile([1.0, 0, 0, 0], (K, 1))
+    x = np.zeros((K, 3))
+    q[:20], x[:20] = np.nan, np.nan
+    tau = np.zeros((K, 6))
+    tau[:, 0] = 20.0
+    for xs, qs in ((x, q), (np.full((K, 3), np.nan), np.full((K, 4), np.nan))):
+        log = Log(t=np.arange(K) * 0.025, x=xs, q=qs, nu=np.zeros((K, 6)), x_d=np.full((K, 3), np.nan),
+                  q_d=np.full((K, 4), np.nan), tau=tau, source="teleop.xlsx")
+        out = tmp_path / ("some" if np.isfinite(xs).any() else "none")
+        written = plot_log(log, out)
+        assert {p.name for p in written} == {"quaternion.png", "position.png", "tau.png"}

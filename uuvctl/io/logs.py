@@ -16,7 +16,8 @@ from ..core import quaternion as quat
 from .recorder import COLUMNS, JOURNAL_SUFFIX, N_NUMERIC, read_journal
 
 
-STEP_MIN_DEG = 1.0  # a setpoint change smaller than this from the attitude is not a step
+STEP_MIN_DEG = 1.0  # a setpoint change that raises the attitude error by less is not a step
+CHANGE_MIN = 1e-9  # |eps~| between ticks: the setpoint changed (above rounding, below any follow)
 
 
 @dataclasses.dataclass
@@ -33,15 +34,17 @@ class Log:
 
     def last_step(self) -> "Log":
         """From the last step of the attitude setpoint on: one step response.
-        A step is a setpoint change that leaves an attitude error of more than
-        STEP_MIN_DEG; a setpoint that follows the vehicle (a moved stick, a
-        capture where it stopped) is not one. Without a step: the last change.
-        The response ends where the setpoint next changes."""
-        dq = np.abs(np.abs(np.sum(self.q_d[1:] * self.q_d[:-1], axis=1)) - 1.0)
-        changes = np.flatnonzero(np.nan_to_num(dq, nan=0.0) > 1e-6) + 1
+        A step is a setpoint change that raises the attitude error by more
+        than STEP_MIN_DEG; a setpoint that follows the vehicle (a moved stick,
+        a capture where it stopped) lowers it or leaves it. Without a step:
+        the last change. The response ends where the setpoint next changes."""
         with np.errstate(invalid="ignore"):
-            error = np.degrees(quat.error_angle(self.q_d[changes], self.q[changes])) if changes.size else changes
-        steps = changes[np.nan_to_num(error, nan=0.0) > STEP_MIN_DEG]
+            # sin(angle / 2) = |eps~|: exact for the tiny rotations of a slow follow.
+            jump = np.linalg.norm(quat.error(self.q_d[1:], self.q_d[:-1])[:, 1:], axis=1)
+            changes = np.flatnonzero(np.nan_to_num(jump, nan=0.0) > CHANGE_MIN) + 1
+            before = np.degrees(quat.error_angle(self.q_d[changes - 1], self.q[changes]))
+            after = np.degrees(quat.error_angle(self.q_d[changes], self.q[changes]))
+        steps = changes[np.nan_to_num(after - np.nan_to_num(before, nan=0.0), nan=0.0) > STEP_MIN_DEG]
         start = int(steps[-1]) if steps.size else int(changes[-1]) if changes.size else 0
         later = changes[changes > start]
         end = int(later[0]) if later.size else len(self.t)

@@ -113,8 +113,10 @@ def save_path(path: Path, x: np.ndarray, x_d: np.ndarray | None, title: str) -> 
         ax.plot(x_d[:, 0], x_d[:, 1], x_d[:, 2], "--", label="setpoint")
     ax.invert_zaxis()
     for setter, col in ((ax.set_xlim, 0), (ax.set_ylim, 1)):  # no zoom onto millimetre wiggles
-        mid, half = (x[:, col].max() + x[:, col].min()) / 2, max(np.ptp(x[:, col]) / 2, 1.0)
-        setter(mid - half, mid + half)
+        known = x[np.isfinite(x[:, col]), col]  # no position before the first state estimate
+        if known.size:
+            mid, half = (known.max() + known.min()) / 2, max(np.ptp(known) / 2, 1.0)
+            setter(mid - half, mid + half)
     ax.set_xlabel("north [m]")
     ax.set_ylabel("east [m]")
     ax.set_zlabel("depth [m]")
