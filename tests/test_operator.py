@@ -368,3 +368,13 @@ def test_a_stale_period_during_braking_resumes_at_the_current_pose():
     assert res.x_d[0] == 2.0 and "resumed" in res.events
     res = op.tick(settings, ctl, (np.array([2.3, 0, 0]), q, np.array([0.01, 0, 0, 0, 0, 0])), np.zeros(6), dt=0.02)
     assert res.x_d[0] == 2.0  # the braking from before the gap is forgotten: no capture at 2.3
+
+
+def test_an_arm_combination_beyond_the_pad_does_not_silence_the_sticks():
+    """arming.buttons may name buttons a smaller pad lacks: the sticks and the
+    other buttons still work; that pad simply cannot arm (the service can)."""
+    decoder = build_config(dict(defaults(), **{"arming.buttons": [20, 21]})).make_decoder()
+    buttons = [0] * 11
+    buttons[0] = 1  # A
+    np.testing.assert_allclose(decoder.action(xbox_axes(ly=1.0, lt=1.0, rt=1.0), buttons)[0], 1.0)
+    assert decoder.edges(buttons) == {"reset_attitude"}

@@ -48,8 +48,10 @@ class PadMapping:
 
     @property
     def n_buttons(self) -> int:
+        """Buttons a Joy message must carry. The arm combination does not
+        count: a pad without those buttons still flies (arm by service)."""
         idx = [t.index for dof in self.dofs for t in dof if t.source == "button"]
-        idx += [i for combo in self.buttons.values() for i in combo]
+        idx += [i for role, combo in self.buttons.items() if role != "arm" for i in combo]
         return max(idx, default=-1) + 1
 
 
@@ -199,7 +201,7 @@ class JoyDecoder:
         """Roles whose button combination went from released to pressed."""
         fired = set()
         for role, combo in self.pad.buttons.items():
-            held = all(bool(buttons[i]) for i in combo)
+            held = all(i < len(buttons) and bool(buttons[i]) for i in combo)
             if held and not self._held[role]:
                 fired.add(role)
             self._held[role] = held
