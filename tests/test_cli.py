@@ -73,3 +73,11 @@ def test_console_script_runs(tmp_path):
     """The installed entry point, as a user runs it."""
     res = subprocess.run([sys.executable, "-m", "uuvctl.cli", "vehicles"], capture_output=True, text=True)
     assert res.returncode == 0 and "bluerov2_heavy_vonbenzon" in res.stdout
+
+
+@pytest.mark.parametrize("verb", ["controller", "simulator", "arm", "status", "record"])
+def test_malformed_ros_arguments_exit_2_with_rcls_reason(verb, tmp_path):
+    res = subprocess.run([sys.executable, "-m", "uuvctl.cli", verb, "--ros-args", "-r"], capture_output=True,
+                         text=True, timeout=60, cwd=tmp_path)
+    assert res.returncode == 2, res.stderr
+    assert f"uuvctl {verb}: invalid ROS arguments" in res.stderr and "Traceback" not in res.stderr

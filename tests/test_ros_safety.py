@@ -117,7 +117,7 @@ def test_uuvctl_arm_and_status_commands(controller):
     code, out = uuvctl("status", h.ns)
     assert code == 0 and out.startswith("disarmed | teleoperation | open loop"), out
     code, out = uuvctl_arm(h.ns)
-    assert code == 0 and "armed" in out
+    assert code == 0 and out.strip().endswith("armed") and "disarmed" not in out, out
     code, out = uuvctl("status", h.ns, "--json")
     assert code == 0 and json.loads(out.splitlines()[0])["armed"] is True, out
     h.send_joy(axes={1: 1.0})  # again: the dead-man released the stick while the command started

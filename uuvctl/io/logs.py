@@ -105,11 +105,9 @@ def load_bag(path: Path, ns: str | None = None, convention: str = "ned") -> Log:
 
     odom, held, wrench = [], [], []
     with AnyReader([path], default_typestore=get_typestore(Stores.ROS2_JAZZY)) as reader:
-        vehicles = sorted({c.topic[: -len("odometry")].rstrip("/") or "/" for c in reader.connections
-                           if c.topic.endswith("odometry")})
-        if ns is None and len(vehicles) > 1:
-            raise ValueError(f"{path}: the bag holds several vehicles ({', '.join(vehicles)}); choose one with --ns")
-        prefix = None if ns is None else ns.rstrip("/") + "/"
+        vehicles = sorted({c.topic[: -len("odometry")] or "/" for c in reader.connections
+                           if c.topic == "odometry" or c.topic.endswith("/odometry")})
+        prefix = _pick_vehicle(path, vehicles, ns)
         for conn, stamp, raw in reader.messages():
             topic = conn.topic
             if prefix and not topic.startswith(prefix):
@@ -152,11 +150,27 @@ def _read_csv(path: Path, width: int) -> np.ndarray:
     return np.array(rows, dtype=float).reshape(-1, width)
 
 
-def load_demo(path: Path, vehicle: str = "rov1", convention: str = "ned") -> Log:
+def _pick_vehicle(path: Path, vehicles: list[str], ns: str | None) -> str | None:
+    """The topic prefix ("/rov2/") of the vehicle ``ns`` among ``vehicles``
+    (prefixes as found); None for the only one. Several and no ``ns``, or an
+    ``ns`` that is not there, is an error naming the vehicles."""
+    listed = ", ".join(v.rstrip("/") or "/" for v in vehicles) or "none"
+    if ns is None:
+        if len(vehicles) > 1:
+            raise ValueError(f"{path}: holds several vehicles ({listed}); choose one with --ns")
+        return None
+    prefix = "/" + ns.strip("/") + "/" if ns.strip("/") else "/"
+    if prefix not in vehicles:
+        raise ValueError(f"{path}: no vehicle {ns!r} (it has {listed})")
+    return prefix
+
+
+def load_demo(path: Path, ns: str | None = None, convention: str = "ned") -> Log:
     logs = path / "logs"
-    if not (logs / f"{vehicle}_odometry.csv").exists():
-        found = sorted(p.name[: -len("_odometry.csv")] for p in logs.glob("*_odometry.csv"))
-        raise ValueError(f"{path}: no vehicle {vehicle!r} in this demo output (it has {', '.join(found)})")
+    found = sorted(f"/{p.name[: -len('_odometry.csv')]}/" for p in logs.glob("*_odometry.csv"))
+    if not found:
+        raise ValueError(f"{path}: the demo output has no odometry in logs/")
+    vehicle = (_pick_vehicle(path, found, ns) or found[0]).strip("/")
     return _assemble_topics(_read_csv(logs / f"{vehicle}_odometry.csv", 14),
                             _read_csv(logs / f"{vehicle}_controller_setpoint.csv", 8),
                             _read_csv(logs / f"{vehicle}_desired_wrench.csv", 7), str(path), convention)
@@ -172,14 +186,14 @@ def load_log(path: str | Path, convention: str = "ned", ns: str | None = None) -
         raise FileNotFoundError(f"no such log: {path}")
     if path.is_dir():
         if (path / "logs").is_dir() and (path / "summary.json").exists():
-            return load_demo(path, (ns or "/rov1").strip("/"), convention)
+            return load_demo(path, ns, convention)
         if (path / "metadata.yaml").exists():
             return load_bag(path, ns, convention)
         raise ValueError(f"{path}: neither a demo output directory nor a rosbag2 bag")
-    if path.suffix == ".xlsx":
-        return load_xlsx(path)
-    if path.name.endswith(JOURNAL_SUFFIX):
-        return load_journal(path)
+    if path.suffix == ".xlsx" or path.name.endswith(JOURNAL_SUFFIX):
+        if ns is not None:
+            raise ValueError(f"{path}: --ns picks a vehicle in a bag or demo output; a controller log is one vehicle's")
+        return load_xlsx(path) if path.suffix == ".xlsx" else load_journal(path)
     if path.suffix == ".mcap":
         return load_bag(path.parent, ns, convention)
     raise ValueError(f"{path}: unknown log format (use .xlsx, {JOURNAL_SUFFIX}, a bag or a demo directory)")

@@ -251,7 +251,9 @@ class ControllerNode(Node):
         action = self._action if joy_fresh else np.zeros(6)
         edges, self._edges = self._edges, set()
         if "arm" in edges:  # the pad's arm combination toggles
-            self._arm(not self.armed)
+            ok, message = self._arm(not self.armed)
+            if not ok:
+                self.get_logger().warning(f"arm combination: {message}")
         if not self.armed:
             # Disarmed: the operator sees the controller as off (so arming
             # captures the pose bumplessly), and the wrench is zero.

@@ -21,8 +21,15 @@ def split_ros_args(argv: list[str]) -> tuple[list[str], list[str]]:
 def init(args: list[str] | None) -> None:
     """rclpy.init without rclpy's signal handlers: :func:`spin` handles
     SIGINT and SIGTERM itself, so the context is never shut down under a
-    running executor (which made rclpy raise, or crash, on the way out)."""
-    rclpy.init(args=args if args is not None else sys.argv, signal_handler_options=SignalHandlerOptions.NO)
+    running executor (which made rclpy raise, or crash, on the way out).
+    Malformed ``--ros-args`` exit with code 2 and rcl's reason."""
+    args = args if args is not None else sys.argv
+    try:
+        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    except Exception as exc:  # noqa: BLE001 - RCLError, UnknownROSArgsError: both mean bad arguments
+        reason = str(exc).split(", at /")[0]  # rcl appends its source location
+        print(f"{args[0] if args else 'uuvctl'}: invalid ROS arguments: {reason}", file=sys.stderr)
+        raise SystemExit(2) from None
 
 
 def spin(*nodes, stop: threading.Event | None = None) -> None:

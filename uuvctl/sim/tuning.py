@@ -15,12 +15,16 @@ import math
 
 import numpy as np
 
-from ..core.control import ATTITUDE, FULL, Gains, Limits, Mode
+from ..core.control import ATTITUDE, FULL, Gains, Limits, Mode, saturate
 from ..model.vehicle import Vehicle
 from . import metrics as met
 from .dynamics import pack
 from .scenarios import Step
 from .simulator import Simulator, batch_pd_controller
+
+
+MAX_VALUES = 4096  # per gain
+MAX_VEHICLE_TICKS = 2_000_000  # combinations x control ticks: the batch's recorded states stay < 0.5 GB
 
 
 @dataclasses.dataclass(frozen=True)
@@ -75,22 +79,23 @@ def sweep(
     kx, c, kd = (np.array([g[i] for g in grid]) for i in range(3))
     n = len(grid)
     gains = Gains(Kx=np.repeat(kx[:, None], 3, 1), c=np.repeat(c[:, None], 3, 1), Kd=np.repeat(kd[:, None], 6, 1))
+    if n * duration * control_rate > MAX_VEHICLE_TICKS:
+        raise ValueError(f"{n} combinations x {duration * control_rate:.0f} ticks is more than "
+                         f"{MAX_VEHICLE_TICKS:,}; use a coarser grid or a shorter --duration")
     sim = Simulator(vehicle, dt, control_rate, thrust_limits)
     ctl = batch_pd_controller(controller_vehicle or vehicle, gains, step.x_d, step.q_d, mode)
-    asked = []  # the law's wrench before the actuators' limits
+    peak_f, peak_t, saturated = np.zeros(n), np.zeros(n), np.zeros(n, dtype=bool)
 
     def control(t, s):
-        tau = ctl(t, s)
-        asked.append(np.array(tau))
+        tau = ctl(t, s)  # what the law asks for, before the actuators' limits
+        peak_f[:] = np.maximum(peak_f, np.linalg.norm(tau[:, :3], axis=1))
+        peak_t[:] = np.maximum(peak_t, np.linalg.norm(tau[:, 3:], axis=1))
+        if sim.thrust_limits is not None:
+            saturated[:] |= saturate(tau, sim.thrust_limits)[1]
         return tau
 
     s0 = np.tile(pack(np.zeros(3), [1.0, 0.0, 0.0, 0.0], np.zeros(6)), (n, 1))
     traj = sim.run(control, s0, duration, record_every_step=False)
-    asked = np.stack(asked)  # (ticks, n, 6)
-    peak_f = np.linalg.norm(asked[..., :3], axis=-1).max(axis=0)
-    peak_t = np.linalg.norm(asked[..., 3:], axis=-1).max(axis=0)
-    applied = traj.tau[:-1]
-    saturated = np.any(np.abs(applied - asked) > 1e-9, axis=(0, 2))
     candidates = []
     for i in range(n):
         if step.is_attitude:
@@ -109,18 +114,19 @@ def _values(v, name: str) -> tuple[float, ...]:
     vals = tuple(float(x) for x in np.atleast_1d(np.asarray(v, dtype=float)))
     if not vals or not all(math.isfinite(x) and x >= 0 for x in vals):
         raise ValueError(f"{name}: must be one or more finite values >= 0, got {v!r}")
-    if len(vals) > 4096:
-        raise ValueError(f"{name}: at most 4096 values")
+    if len(vals) > MAX_VALUES:
+        raise ValueError(f"{name}: at most {MAX_VALUES} values")
     return vals
 
 
 def parse_range(text: str) -> tuple[float, ...]:
-    """``"20"``, ``"5,10,20"`` or ``"lo:hi:n"`` (n values, evenly spaced)."""
+    """``"20"``, ``"5,10,20"`` or ``"lo:hi:n"`` (n values, evenly spaced,
+    1 <= n <= MAX_VALUES)."""
     try:
         if ":" in text:
             lo, hi, n = text.split(":")
             lo, hi, count = float(lo), float(hi), int(n)
-            if count < 1 or not (math.isfinite(lo) and math.isfinite(hi)) or hi < lo:
+            if not 1 <= count <= MAX_VALUES or not (math.isfinite(lo) and math.isfinite(hi)) or hi < lo:
                 raise ValueError
             return tuple(float(x) for x in np.linspace(lo, hi, count))
         return tuple(float(x) for x in text.split(","))
