@@ -34,7 +34,7 @@ def measure(n: int, seconds: float) -> dict:
     out = Path(tempfile.mkdtemp(prefix=f"uuvctl-fleet{n}-"))
     demo = Demo(out, 1.0, max(n, 2), progress=lambda *_: None)
     demo.vehicles = demo.vehicles[:n]
-    demo.fleet = True
+    demo.wall_clock = True  # a simulator per vehicle, paced by the wall clock
     demo.record_bag = False
     demo.start_armed = True  # no demo node here to call `arm`
     # Start-up (imports, compilation from cache, discovery) loads the CPUs:

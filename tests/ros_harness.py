@@ -15,6 +15,7 @@ import numpy as np
 import yaml
 
 _ns_counter = itertools.count()
+ANSWER_WINDOW = 0.01  # s: well under the timer's 0.9 / rate hold-off at the tests' rates (<= 40 Hz)
 
 
 def unique_ns(prefix: str = "t") -> str:
@@ -159,11 +160,15 @@ class Harness:
         self.setpoint.publish(m)
 
     def wrench_after(self, msg, timeout: float = 5.0) -> np.ndarray:
-        """Publish odometry ``msg`` and return the next wrench that arrives."""
+        """Publish odometry ``msg`` and return the wrench that answers it. A
+        timer tick may publish just before the answer; the node skips its
+        timer for most of a period after any tick, so the last wrench within
+        ANSWER_WINDOW of the first one is the answer."""
         n = len(self.wrenches)
         self.odom.publish(msg)
         assert self.wait_for(lambda: len(self.wrenches) > n, timeout), "no wrench after odometry"
-        return wrench_array(self.wrenches[n])
+        self.spin(ANSWER_WINDOW)
+        return wrench_array(self.wrenches[-1])
 
     def settle(self, msg, expected, tol=1e-6, timeout: float = 5.0):
         """Publish ``msg`` repeatedly until the answer equals ``expected`` (input

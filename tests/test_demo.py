@@ -254,3 +254,43 @@ def test_simulator_honours_the_frame_convention(ros_node, tmp_path, convention, 
     assert odom[-1].header.frame_id == f"world_{convention}" and odom[-1].child_frame_id == "base_link"
     # The body z velocity points the other way in FRD (down) and FLU (up).
     assert odom[-1].twist.twist.linear.z * up > 0
+
+
+def test_one_simulator_node_flies_a_fleet_on_one_clock(ros_node, tmp_path):
+    """``vehicles``: each vehicle of the batch has its own wrench and odometry
+    topics; a yaw torque on one turns only that one, while both rise on the
+    same 2 N of net buoyancy, all under one /clock."""
+    import rclpy
+    from geometry_msgs.msg import Wrench
+    from nav_msgs.msg import Odometry
+    from rosgraph_msgs.msg import Clock
+
+    from ros_harness import NodeProcess, unique_ns
+
+    a, b = unique_ns("fa"), unique_ns("fb")
+    odom = {a: [], b: []}
+    clock = []
+    for ns in (a, b):
+        ros_node.create_subscription(Odometry, f"{ns}/odometry", lambda m, ns=ns: odom[ns].append(m), 50)
+    ros_node.create_subscription(Clock, "/clock", lambda m: clock.append(m), 50)
+    pubs = {ns: ros_node.create_publisher(Wrench, f"{ns}/desired_wrench", 10) for ns in (a, b)}
+    turn, idle = Wrench(), Wrench()
+    turn.torque.z = 2.0
+    r_ss = (-0.07 + np.sqrt(0.07**2 + 4 * 1.55 * 2.0)) / (2 * 1.55)  # as in the single-vehicle test
+    with NodeProcess("simulator", tmp_path, unique_ns("fleet"), {"vehicles": f"{a} {b}", "lockstep": True,
+                                                                 "real_time_factor": 4.0}) as sim:
+        end = time.monotonic() + 30
+        while time.monotonic() < end and not (len(odom[a]) > 400 and len(odom[b]) > 400):
+            if odom[a] and odom[b]:  # lock step: answer each odometry, as two controllers would
+                pubs[a].publish(turn)
+                pubs[b].publish(idle)
+            else:
+                for ns, w in ((a, turn), (b, idle)):
+                    pubs[ns].publish(w)
+            rclpy.spin_once(ros_node, timeout_sec=0.005)
+        assert len(odom[a]) > 400 and len(odom[b]) > 400, sim.log()
+    ta, tb = odom[a][-1].twist.twist, odom[b][-1].twist.twist
+    assert ta.angular.z == pytest.approx(r_ss, abs=1e-3) and abs(tb.angular.z) < 1e-9
+    assert ta.linear.z == pytest.approx(tb.linear.z, abs=1e-6) and tb.linear.z < -0.05  # rising alike
+    stamps = [m.header.stamp.sec + m.header.stamp.nanosec * 1e-9 for m in odom[b][-50:]]
+    assert np.allclose(np.diff(stamps), 0.02) and clock  # 50 Hz of simulated time, from the /clock owner

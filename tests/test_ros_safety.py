@@ -169,7 +169,7 @@ def test_bad_messages_are_rejected_over_dds_and_the_wrench_stays_finite(controll
     # Zero stamp: "unknown", accepted. A new pose gives the P term of eq. 2.11.
     x2 = x + np.array([0.5, -0.2, 0.1])
     expected, _ = reference_tau(x2, q, nu, x, q, Kx, 20.0, 5.0, ROV.g(q), True, True)
-    tau = h.wrench_after(h.odometry_msg(x2, q, nu, stamp_ns=0))
+    tau = h.settle(h.odometry_msg(x2, q, nu, stamp_ns=0), expected, tol=1e-9)  # a timer tick may come first
     np.testing.assert_allclose(tau, expected, atol=1e-9)
     # Older than the last accepted stamp: dropped, the timer keeps answering from x2.
     h.odom.publish(h.odometry_msg(x + 5.0, q, nu, stamp_ns=t0 - 10**9))
@@ -177,5 +177,5 @@ def test_bad_messages_are_rejected_over_dds_and_the_wrench_stays_finite(controll
     np.testing.assert_allclose(wrench_array(h.wrenches[-1]), expected, atol=1e-9)
     assert "older than the last accepted" in proc.log()
     # Norm 1.5: normalised, same wrench as the unit quaternion.
-    tau = h.wrench_after(h.odometry_msg(x2, 1.5 * q, nu, stamp_ns=t0 + 10**9))
+    tau = h.settle(h.odometry_msg(x2, 1.5 * q, nu, stamp_ns=t0 + 10**9), expected, tol=1e-9)
     np.testing.assert_allclose(tau, expected, atol=1e-9)

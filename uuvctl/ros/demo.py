@@ -79,7 +79,9 @@ class Demo:
     def __init__(self, out: Path, rtf: float, n_vehicles: int, progress=print):
         self.out = out
         self.rtf = rtf
-        self.fleet = n_vehicles > 1
+        # A fleet is simulated by one simulator node on one /clock; the fleet
+        # benchmark instead runs a simulator per vehicle on the wall clock.
+        self.wall_clock = False
         self.progress = progress
         self.procs: list[tuple[str, subprocess.Popen]] = []
         self.vehicles = [Pair(f"/rov{i + 1}") for i in range(n_vehicles)]
@@ -101,14 +103,21 @@ class Demo:
         )
         self.procs.append((f"{verb} {ns}", proc))
 
+    @property
+    def rtf_used(self) -> float:
+        return 1.0 if self.wall_clock else self.rtf
+
     def start_nodes(self, sim_extra=lambda ns: {}) -> None:
-        sim_time = not self.fleet  # one /clock; a fleet runs on wall time
+        sim_time = not self.wall_clock
+        # On simulated time the loop runs in lock step, so the results do not
+        # depend on how busy the machine is.
+        sim_params = {"real_time_factor": self.rtf_used, "publish_clock": sim_time, "rate": 50.0,
+                      "lockstep": sim_time}
+        if sim_time and len(self.vehicles) > 1:
+            self._start("simulator", "/fleet", {**sim_params, "vehicles": [v.ns for v in self.vehicles]})
         for v in self.vehicles:
-            self._start("simulator", v.ns, {
-                "real_time_factor": self.rtf if sim_time else 1.0, "publish_clock": sim_time, "rate": 50.0,
-                # On simulated time the loop runs in lock step, so the results do
-                # not depend on how busy the machine is; a fleet runs on the wall clock.
-                "lockstep": sim_time, **sim_extra(v.ns)})
+            if not (sim_time and len(self.vehicles) > 1):
+                self._start("simulator", v.ns, {**sim_params, **sim_extra(v.ns)})
             self._start("controller", v.ns, {
                 "use_sim_time": sim_time, "enable_controller": True, "setpoint_from_topic": True,
                 "odometry_timeout": 0.5, "joy_timeout": 0.5, "arming.required": not self.start_armed, **STEP_GAINS,
@@ -152,7 +161,7 @@ class Demo:
         from sensor_msgs.msg import Joy
 
         self.node = rclpy.create_node(
-            "uuvctl_demo", parameter_overrides=[Parameter("use_sim_time", value=not self.fleet)])
+            "uuvctl_demo", parameter_overrides=[Parameter("use_sim_time", value=not self.wall_clock)])
         qos = QoSProfile(depth=100)
         self.pubs = {}
         for v in self.vehicles:
@@ -413,8 +422,8 @@ class Demo:
                         f"{a['path']['final_error_m'] * 100:.1f} cm")
         (self.out / "summary.json").write_text(json.dumps(
             {"vehicles": analyses, "step_gains": STEP_GAINS, "path_gains": PATH_GAINS,
-             "real_time_factor": self.rtf if not self.fleet else 1.0}, indent=2) + "\n")
-        (self.out / "summary.md").write_text(summary_markdown(analyses, self.rtf if not self.fleet else 1.0))
+             "real_time_factor": self.rtf_used}, indent=2) + "\n")
+        (self.out / "summary.md").write_text(summary_markdown(analyses, self.rtf_used))
         return analyses
 
 
@@ -468,8 +477,7 @@ def run_demo(out: Path, rtf: float = 4.0, n_vehicles: int = 1) -> int:
     t_wall = time.monotonic()
     rclpy.init()
     try:
-        demo.progress(f"[demo] starting {n_vehicles} simulator + controller pair(s) "
-                      f"({'wall-clock time' if demo.fleet else f'x{rtf:g} real time'}) ...")
+        demo.progress(f"[demo] starting the simulator and {n_vehicles} controller(s) (x{rtf:g} real time) ...")
         demo.start_nodes()
         demo.connect()
         demo.wait_ready()

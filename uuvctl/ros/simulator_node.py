@@ -9,6 +9,11 @@ simulation runs faster than real time.
 
 A Wrench with a NaN or an infinity is refused: the previous one stays and a
 throttled warning is logged.
+
+With ``vehicles`` (namespaces, e.g. ``/rov1 /rov2``) one node simulates a
+fleet in one batch under one simulated clock: vehicle i publishes
+``<ns_i>/odometry`` and listens on ``<ns_i>/desired_wrench``, and lock step
+waits for every vehicle's answer.
 """
 
 from __future__ import annotations
@@ -64,6 +69,8 @@ PARAMETERS = {
     "lockstep": (False, "wait for the wrench answering each odometry before simulating on (deterministic "
                         "closed loop whatever the CPU load; real_time_factor becomes an upper bound)"),
     "lockstep_timeout": (0.5, "wall seconds to wait for that wrench before going on with the last one"),
+    "vehicles": ("", "namespaces of a fleet simulated by this node (\"/rov1 /rov2\", or a list); "
+                     "empty: one vehicle on this node's own topics"),
 }
 WARN_PERIOD = 2.0
 MAX_LAG_STEPS = 2  # odometry periods the simulator may fall behind before it slows time
@@ -94,8 +101,10 @@ class SimulatorNode(Node):
         q0 = quat.from_euler(*np.radians(vector(v, "initial_rpy_deg", 3, allow_scalar=False, nonneg=False)))
         if self.convention == "enu":
             x0, q0 = frames.pose_enu_to_ned(x0, q0)
-        self.s = pack(x0, q0, np.zeros(6))
-        self.tau = np.zeros(6)
+        self.names = _fleet(v["vehicles"])  # topic prefixes; [""] for this node's own
+        n = len(self.names)
+        self.s = np.tile(pack(x0, q0, np.zeros(6)), (n, 1))
+        self.tau = np.zeros((n, 6))
         self.P = kernel.params(self.vehicle)
         self.rng = np.random.default_rng(int(number(v, "seed", 0.0)))
         self.world_frame = str(v["world_frame"])
@@ -104,35 +113,36 @@ class SimulatorNode(Node):
         kernel.rk4_hold(self.s, self.tau, self.P, self.dt, 1)  # compile before time starts
 
         qos = QoSProfile(depth=10)
-        self.pub_odom = self.create_publisher(Odometry, "odometry", qos)
+        self.pub_odom = [self.create_publisher(Odometry, f"{ns}odometry", qos) for ns in self.names]
         self.pub_clock = self.create_publisher(ClockMsg, "/clock", QoSProfile(depth=10)) if self.publish_clock else None
-        self.create_subscription(Wrench, "desired_wrench", self._on_wrench, qos)
+        for i, ns in enumerate(self.names):
+            self.create_subscription(Wrench, f"{ns}desired_wrench", lambda m, i=i: self._on_wrench(i, m), qos)
         self._last_warn = -1e9
         self.rejected = 0
-        self.responses: list[float] = []  # wall seconds from an odometry to the next wrench
-        self.unanswered = 0
+        self.responses: list[list[float]] = [[] for _ in self.names]  # wall s from an odometry to the wrench
+        self.unanswered = [0] * n
         self.sent_measured = 0
-        self._pending: collections.deque = collections.deque()
+        self._pending = [collections.deque() for _ in self.names]
         self.stats_delay = number(v, "stats_delay", 0.0)
         self.stats_file = str(v["stats_file"])
         self.lockstep = boolean(v, "lockstep")
         self.lockstep_timeout = number(v, "lockstep_timeout", 0.0, lo_open=True)
-        self._answered = True
+        self._answered = np.ones(n, dtype=bool)
         self._sent_at = 0.0
         self.lockstep_misses = 0
         self.steps = 0  # odometry periods simulated
         self._wall0 = self._first_wrench = None
         self.slowed = 0
         self.wait_for_controller = boolean(v, "wait_for_controller")
-        self.wrench_topic = self.resolve_topic_name("desired_wrench")
+        self.wrench_topics = [self.resolve_topic_name(f"{ns}desired_wrench") for ns in self.names]
         # Pace on the steady wall clock: simulated time is ours to make.
         period = 1.0 / (self.rate * self.rtf)
         self.timer = self.create_timer(min(period, 0.02), self._on_timer, clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.get_logger().info(
-            f"simulating {self.vehicle.name} at {self.rate:g} Hz odometry, x{self.rtf:g} real time, "
-            f"frames {self.convention}")
+            f"simulating {self.vehicle.name}" + (f" x{n} ({', '.join(self.names)})" if self.names != [""] else "")
+            + f" at {self.rate:g} Hz odometry, x{self.rtf:g} real time, frames {self.convention}")
 
-    def _on_wrench(self, msg: Wrench) -> None:
+    def _on_wrench(self, i: int, msg: Wrench) -> None:
         tau = convert.wrench_to_tau(msg, self.convention)
         if not np.all(np.isfinite(tau)):
             self.rejected += 1
@@ -142,14 +152,14 @@ class SimulatorNode(Node):
                 self.get_logger().warning(
                     f"refused a wrench with NaN or infinite values ({self.rejected} so far); keeping the previous one")
             return
-        self.tau = saturate(tau, self.limits)[0] if self.limits.active else tau
-        self._answered = True
-        if self.lockstep:
-            self._on_timer()  # go on at once, rather than at the next timer tick
+        self.tau[i] = saturate(tau, self.limits)[0] if self.limits.active else tau
+        self._answered[i] = True
         if self._first_wrench is None:
             self._first_wrench = time.monotonic()
-        if self._pending:  # answers the oldest odometry still waiting, as the vehicle sees it
-            self.responses.append(time.monotonic() - self._pending.popleft())
+        if self._pending[i]:  # answers the oldest odometry still waiting, as the vehicle sees it
+            self.responses[i].append(time.monotonic() - self._pending[i].popleft())
+        if self.lockstep and self._answered.all():
+            self._on_timer()  # go on at once, rather than at the next timer tick
 
     @property
     def sim_time(self) -> float:
@@ -160,7 +170,7 @@ class SimulatorNode(Node):
         if self._wall0 is None:
             # Time starts once a controller is there: a vehicle left without a
             # wrench would drift before anyone could catch it.
-            if self.wait_for_controller and self.count_publishers(self.wrench_topic) == 0:
+            if self.wait_for_controller and any(self.count_publishers(t) == 0 for t in self.wrench_topics):
                 return
             self._wall0 = now
         due = int((now - self._wall0) * self.rtf * self.rate) - self.steps
@@ -174,7 +184,7 @@ class SimulatorNode(Node):
                 self.get_logger().warning(
                     f"cannot keep x{self.rtf:g} real time; simulated time runs slower ({self.slowed} slips)")
         for _ in range(max(0, due)):
-            if self.lockstep and not self._answered:
+            if self.lockstep and not self._answered.all():
                 if now - self._sent_at < self.lockstep_timeout:
                     # Hold simulated time until the controller has answered.
                     self._wall0 = now - self.steps / (self.rtf * self.rate)
@@ -187,7 +197,7 @@ class SimulatorNode(Node):
             self.s = kernel.rk4_hold(self.s, self.tau, self.P, self.dt, self.substeps, self.current)
             self.steps += 1
             self._publish()
-            self._answered, self._sent_at = False, now
+            self._answered[:], self._sent_at = False, now
 
     def _stamp(self) -> TimeMsg:
         if self.pub_clock is None:
@@ -201,36 +211,43 @@ class SimulatorNode(Node):
         stamp = self._stamp()
         if self.pub_clock is not None:
             self.pub_clock.publish(ClockMsg(clock=stamp))
-        s = self.noise.apply(self.s, self.rng) if self.noise.active else self.s
-        x, q, nu = s[0:3], s[3:7], s[7:13]
-        if self.convention == "enu":
-            x, q = frames.pose_ned_to_enu(x, q)
-            nu = frames.twist_frd_to_flu(nu)
-        msg = Odometry()
-        msg.header.stamp = stamp
-        msg.header.frame_id = self.world_frame
-        msg.child_frame_id = self.body_frame
-        convert.fill_pose(msg.pose.pose, x, q, "ned")  # already converted
-        t = msg.twist.twist
-        t.linear.x, t.linear.y, t.linear.z, t.angular.x, t.angular.y, t.angular.z = np.asarray(nu).tolist()
-        self.pub_odom.publish(msg)
-        now = time.monotonic()
-        if self._first_wrench is None or now - self._first_wrench < self.stats_delay:
-            return  # timing starts once the controller answers, after the delay
-        while self._pending and now - self._pending[0] > 1.0 / self.rate:
-            self._pending.popleft()  # not answered within an odometry period
-            self.unanswered += 1
-        self.sent_measured += 1
-        self._pending.append(now)
+        states = self.noise.apply(self.s, self.rng) if self.noise.active else self.s
+        timed = self._first_wrench is not None and time.monotonic() - self._first_wrench >= self.stats_delay
+        if timed:  # timing starts once the controller answers, after the delay
+            self.sent_measured += 1
+        for i, s in enumerate(states):
+            x, q, nu = s[0:3], s[3:7], s[7:13]
+            if self.convention == "enu":
+                x, q = frames.pose_ned_to_enu(x, q)
+                nu = frames.twist_frd_to_flu(nu)
+            msg = Odometry()
+            msg.header.stamp = stamp
+            msg.header.frame_id = self.world_frame
+            msg.child_frame_id = self.body_frame
+            convert.fill_pose(msg.pose.pose, x, q, "ned")  # already converted
+            t = msg.twist.twist
+            t.linear.x, t.linear.y, t.linear.z, t.angular.x, t.angular.y, t.angular.z = np.asarray(nu).tolist()
+            self.pub_odom[i].publish(msg)
+            if timed:
+                now, pending = time.monotonic(), self._pending[i]
+                while pending and now - pending[0] > 1.0 / self.rate:
+                    pending.popleft()  # not answered within an odometry period
+                    self.unanswered[i] += 1
+                pending.append(now)
 
     def response_stats(self) -> dict:
-        lat = np.array(self.responses) * 1e3
-        return {
-            "odometry_sent": self.sent_measured, "answered": int(lat.size), "unanswered": self.unanswered,
-            "p50_ms": float(np.percentile(lat, 50)) if lat.size else None,
-            "p99_ms": float(np.percentile(lat, 99)) if lat.size else None,
-            "max_ms": float(lat.max()) if lat.size else None, "slips": self.slowed,
-        }
+        """The controllers' response times; one vehicle's figures, or one
+        entry per namespace for a fleet."""
+        per = {}
+        for name, responses, unanswered in zip(self.names, self.responses, self.unanswered):
+            lat = np.array(responses) * 1e3
+            per[name.rstrip("/")] = {
+                "odometry_sent": self.sent_measured, "answered": int(lat.size), "unanswered": unanswered,
+                "p50_ms": float(np.percentile(lat, 50)) if lat.size else None,
+                "p99_ms": float(np.percentile(lat, 99)) if lat.size else None,
+                "max_ms": float(lat.max()) if lat.size else None, "slips": self.slowed,
+            }
+        return per[""] if self.names == [""] else per
 
     def destroy_node(self):
         path = self.stats_file
@@ -240,6 +257,18 @@ class SimulatorNode(Node):
             with open(path, "w") as fh:
                 json.dump(self.response_stats(), fh)
         return super().destroy_node()
+
+
+def _fleet(value) -> list[str]:
+    """Topic prefixes ("/rov1/", ...) from the ``vehicles`` parameter; [""]
+    (this node's own namespace) when it is empty."""
+    names = value.replace(",", " ").split() if isinstance(value, str) else value
+    if not isinstance(names, (list, tuple)) or not all(isinstance(n, str) for n in names):
+        raise ValueError(f"vehicles: must be namespaces (\"/rov1 /rov2\" or a list), got {value!r}")
+    prefixes = ["/" + n.strip("/") + "/" for n in names]
+    if any(p == "//" or " " in p for p in prefixes) or len(set(prefixes)) != len(prefixes):
+        raise ValueError(f"vehicles: must be distinct, non-empty namespaces, got {value!r}")
+    return prefixes or [""]
 
 
 def main(args: list[str] | None = None) -> int:
