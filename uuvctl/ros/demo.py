@@ -509,7 +509,8 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="uuvctl demo", description=__doc__.split("\n\n")[0])
     ap.add_argument("--out", type=Path, help="output directory [runs/<timestamp>]")
     ap.add_argument("--rtf", type=float, default=4.0, help="real-time factor of the simulation [%(default)s]")
-    ap.add_argument("--vehicles", type=int, default=1, help="vehicles, each with its own controller, in one simulated fleet [%(default)s]")
+    ap.add_argument("--vehicles", type=int, default=1,
+                    help="vehicles, each with its own controller, in one simulated fleet [%(default)s]")
     args = ap.parse_args(argv)
     if not (math.isfinite(args.rtf) and 0 < args.rtf <= 100):
         ap.error("--rtf: must be in (0, 100]")
