@@ -144,7 +144,8 @@ def test_last_step_ends_at_a_slow_follow_with_a_residual_error_elsewhere():
     yaw = np.where(k < 100, 0.0, np.radians(90.0) * np.minimum(1.0, (k - 100) / 150))  # the step's flight
     yaw = np.where(k >= 300, np.radians(90.0) + np.radians(5.0) * (k - 300) / rate, yaw)  # then the stick
     q = np.array([quat.from_euler(0, np.radians(1.5), y) for y in yaw])  # 1.5 deg pitch error throughout
-    q_d = np.array([quat.from_euler(0, 0, 0.0 if i < 100 else (np.pi / 2 if i < 300 else y)) for i, y in enumerate(yaw)])
+    yaw_d = np.where(k < 100, 0.0, np.where(k < 300, np.pi / 2, yaw))  # level, the step, then following
+    q_d = np.array([quat.from_euler(0, 0, y) for y in yaw_d])
     nan3 = np.full((K, 3), np.nan)
     log = Log(t=t, x=np.zeros((K, 3)), q=q, nu=np.zeros((K, 6)), x_d=nan3, q_d=q_d, tau=np.zeros((K, 6)),
               source="synthetic")
