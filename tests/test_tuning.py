@@ -86,3 +86,14 @@ def test_tune_command_writes_the_table_the_pick_and_the_figures(tmp_path, capsys
     with pytest.raises(SystemExit) as exc:
         main(["tune", "--c", "1:2", "--out", str(tmp_path / "bad")])
     assert exc.value.code == 2
+
+
+def test_tune_a_position_step_maps_kx_against_kd(tmp_path, capsys):
+    out = tmp_path / "depth"
+    assert main(["tune", "--z", "1", "--kx", "20,40", "--c", "20", "--kd", "20,40", "--duration", "8",
+                 "--out", str(out)]) == 0
+    doc = json.loads((out / "tune.json").read_text())
+    assert doc["mode"] == "position" and doc["combinations"] == 4
+    pick = doc["pick"]
+    assert pick is not None and "steady_state_error_m" in pick and pick["overshoot_pct"] <= 2.0
+    assert "ss error" in capsys.readouterr().out and (out / "response.png").exists()

@@ -259,22 +259,31 @@ def cmd_tune(args, parser) -> int:
                "combinations": len(rows), "meeting_the_bounds": sum(r["meets_bounds"] for r in rows),
                "pick": None if pick is None else rows[result.best]}
         (out / "tune.json").write_text(json.dumps(doc, indent=2) + "\n")
-        kx_pick = pick.Kx if pick is not None else kx[0]
-        settle = np.full((len(args.c), len(args.kd)), np.nan)
+        # The map: settling over Kd and c, or over Kd and Kx when only Kx varies
+        # (a position step); the other gain at the pick's value.
+        row_name = "Kx" if len(args.c) == 1 and len(kx) > 1 else "c"
+        row_values, fixed_name = (kx, "c") if row_name == "Kx" else (args.c, "Kx")
+        ref = pick or result.candidates[0]
+        fixed = getattr(ref, fixed_name)
+        settle = np.full((len(row_values), len(args.kd)), np.nan)
         for cand in result.candidates:
-            if cand.Kx == kx_pick and cand.meets:
-                settle[args.c.index(cand.c), args.kd.index(cand.Kd)] = cand.metrics.settling_time_s
-        best_cell = None if pick is None else (args.c.index(pick.c), args.kd.index(pick.Kd))
+            if getattr(cand, fixed_name) == fixed and cand.meets:
+                settle[row_values.index(getattr(cand, row_name)), args.kd.index(cand.Kd)] = cand.metrics.settling_time_s
+        best_cell = None if pick is None else (row_values.index(getattr(pick, row_name)), args.kd.index(pick.Kd))
         limits_txt = "no thrust limits" if not limits.active else \
             f"limits {args.max_force or '-'} N, {args.max_torque or '-'} N m"
-        plots.save_gain_map(out / "tune.png", args.c, args.kd, settle, best_cell,
-                            f"{vehicle.name}, {step.name}, Kx = {kx_pick:g}, overshoot <= {args.max_overshoot:g} %, "
-                            f"{limits_txt}")
+        plots.save_gain_map(out / "tune.png", row_values, args.kd, settle, best_cell,
+                            f"{vehicle.name}, {step.name}, {fixed_name} = {fixed:g}, overshoot <= "
+                            f"{args.max_overshoot:g} %, {limits_txt}", row_name)
         if pick is not None:
-            traj = result.trajectories
-            plots.save_quaternion_response(
-                out / "response.png", traj.t, traj.q[:, result.best], step.q_d,
-                plots.metrics_title(f"Kx {pick.Kx:g}, c {pick.c:g}, Kd {pick.Kd:g}", rows[result.best]))
+            traj, title = result.trajectories, f"Kx {pick.Kx:g}, c {pick.c:g}, Kd {pick.Kd:g}"
+            if result.angular:
+                plots.save_quaternion_response(out / "response.png", traj.t, traj.q[:, result.best], step.q_d,
+                                               plots.metrics_title(title, rows[result.best]))
+            else:
+                plots.save_path(out / "response.png", traj.x[:, result.best],
+                                np.broadcast_to(step.x_d, traj.x[:, result.best].shape),
+                                plots.metrics_title(title, rows[result.best]))
     except OSError as exc:
         print(f"uuvctl tune: cannot write to {out}: {exc}", file=sys.stderr)
         return 1
@@ -338,9 +347,11 @@ def _fmt(value, spec: str) -> str:
 
 
 def _summary_line(name: str, doc: dict) -> str:
+    unit = "deg" if "steady_state_error_deg" in doc else "m"  # a position step's own metrics are in metres
     return (
         f"{name:>12}: rise {_fmt(doc['rise_time_s'], '6.3f')} s  overshoot {_fmt(doc['overshoot_pct'], '5.2f')} %"
-        f"  settling {_fmt(doc['settling_time_s'], '6.3f')} s  ss error {_fmt(doc['steady_state_error_deg'], '.2e')} deg"
+        f"  settling {_fmt(doc['settling_time_s'], '6.3f')} s"
+        f"  ss error {_fmt(doc[f'steady_state_error_{unit}'], '.2e')} {unit}"
     )
 
 

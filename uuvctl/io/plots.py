@@ -128,8 +128,9 @@ def save_path(path: Path, x: np.ndarray, x_d: np.ndarray | None, title: str) -> 
 
 
 def save_gain_map(path: Path, c_values, kd_values, settling: np.ndarray, best: tuple[int, int] | None,
-                  title: str) -> None:
-    """Settling time over the (c, Kd) grid; blank where the bounds are not met."""
+                  title: str, row_name: str = "c") -> None:
+    """Settling time over the (c, Kd) grid (or another gain, ``row_name``,
+    against Kd); blank where the bounds are not met."""
     fig, ax = plt.subplots(figsize=(7, 5))
     masked = np.ma.masked_invalid(np.asarray(settling, dtype=float))
     mesh = ax.pcolormesh(np.arange(len(kd_values) + 1), np.arange(len(c_values) + 1), masked, cmap="viridis_r")
@@ -137,7 +138,7 @@ def save_gain_map(path: Path, c_values, kd_values, settling: np.ndarray, best: t
     ax.set_xticks(np.arange(len(kd_values)) + 0.5, [f"{v:g}" for v in kd_values], fontsize=7)
     ax.set_yticks(np.arange(len(c_values)) + 0.5, [f"{v:g}" for v in c_values], fontsize=7)
     ax.set_xlabel("Kd")
-    ax.set_ylabel("c")
+    ax.set_ylabel(row_name)
     if best is not None:
         ax.plot(best[1] + 0.5, best[0] + 0.5, marker="*", color="red", markersize=14, label="pick")
         ax.legend(loc="upper right", fontsize=8)
