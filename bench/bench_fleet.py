@@ -4,8 +4,9 @@ controller still meets its 40 Hz deadline.
     python bench/bench_fleet.py [--max 32] [--seconds 15] [--json bench/results/fleet.json]
 
 For N = 1, 2, 4, 8, 12, ... the pairs run as separate processes in namespaces
-/rov1 ... /rovN on wall-clock time, as ``uuvctl demo --vehicles N`` runs them,
-each simulator publishing odometry at 50 Hz. Each simulator times, as the
+/rov1 ... /rovN on wall-clock time (a simulator per vehicle, where
+``uuvctl demo --vehicles N`` runs one simulator for the fleet on simulated
+time), each simulator publishing odometry at 50 Hz. Each simulator times, as the
 vehicle sees it, how long its controller takes to answer each odometry with a
 wrench (no monitor process competes for the CPU). A controller meets its
 deadline when 99 % of its answers come within 25 ms (1/40 Hz), at most 1 %
@@ -32,8 +33,7 @@ DEADLINE_MS = 1000.0 / 40.0
 
 def measure(n: int, seconds: float) -> dict:
     out = Path(tempfile.mkdtemp(prefix=f"uuvctl-fleet{n}-"))
-    demo = Demo(out, 1.0, max(n, 2), progress=lambda *_: None)
-    demo.vehicles = demo.vehicles[:n]
+    demo = Demo(out, 1.0, n, progress=lambda *_: None)
     demo.wall_clock = True  # a simulator per vehicle, paced by the wall clock
     demo.record_bag = False
     demo.start_armed = True  # no demo node here to call `arm`

@@ -15,7 +15,7 @@ import numpy as np
 import yaml
 
 _ns_counter = itertools.count()
-ANSWER_WINDOW = 0.01  # s: well under the timer's 0.9 / rate hold-off at the tests' rates (<= 40 Hz)
+ANSWER_WINDOW = 0.02  # s: under the timer's 0.9 / rate hold-off at the tests' rates (<= 40 Hz)
 
 
 def unique_ns(prefix: str = "t") -> str:

@@ -81,3 +81,9 @@ def test_malformed_ros_arguments_exit_2_with_rcls_reason(verb, tmp_path):
                          text=True, timeout=60, cwd=tmp_path)
     assert res.returncode == 2, res.stderr
     assert f"uuvctl {verb}: invalid ROS arguments" in res.stderr and "Traceback" not in res.stderr
+
+
+def test_a_fleet_of_invalid_namespaces_is_refused_with_exit_2(tmp_path):
+    res = subprocess.run([sys.executable, "-m", "uuvctl.cli", "simulator", "--ros-args", "-p",
+                          'vehicles:="/rov1 /1rov"'], capture_output=True, text=True, timeout=60, cwd=tmp_path)
+    assert res.returncode == 2 and "vehicles: '/1rov' is not a valid namespace" in res.stderr, res.stderr

@@ -117,7 +117,8 @@ def build_parser() -> argparse.ArgumentParser:
         "(settling over c and Kd) and response.png (the pick).",
     )
     step_arguments(tune, gains=False)
-    tune.add_argument("--c", type=_range, default=_range("5:40:8"), help="c values [5:40:8]")
+    tune.add_argument("--c", type=_range, default=None,
+                      help="c values [5:40:8 for attitude steps, 20 for position steps]")
     tune.add_argument("--kd", type=_range, default=_range("1:15:8"), help="Kd values [1:15:8]")
     tune.add_argument("--kx", type=_range, default=None,
                       help="Kx values [0 for attitude steps, 5:40:8 for position steps]")
@@ -237,7 +238,9 @@ def cmd_tune(args, parser) -> int:
     vehicle = _vehicle(args, parser)
     step = _target_step(args, parser)
     mode = _mode(args.mode, step.is_attitude)
+    # The gains the step exercises vary by default; the others stay at the thesis' values.
     kx = args.kx if args.kx is not None else ((0.0,) if step.is_attitude else tuning.parse_range("5:40:8"))
+    args.c = args.c if args.c is not None else (tuning.parse_range("5:40:8") if step.is_attitude else (20.0,))
     limits = Limits(args.max_force, args.max_torque)
     try:
         result = tuning.sweep(vehicle, step, args.c, args.kd, kx, mode, args.duration, args.dt, args.rate,

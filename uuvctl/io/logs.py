@@ -105,23 +105,22 @@ def load_bag(path: Path, ns: str | None = None, convention: str = "ned") -> Log:
 
     odom, held, wrench = [], [], []
     with AnyReader([path], default_typestore=get_typestore(Stores.ROS2_JAZZY)) as reader:
-        vehicles = sorted({c.topic[: -len("odometry")] or "/" for c in reader.connections
-                           if c.topic == "odometry" or c.topic.endswith("/odometry")})
+        vehicles = sorted({c.topic[: -len("odometry")] for c in reader.connections
+                           if c.topic.endswith("/odometry")})  # prefixes: "/rov1/", or "/"
         prefix = _pick_vehicle(path, vehicles, ns)
         for conn, stamp, raw in reader.messages():
-            topic = conn.topic
-            if prefix and not topic.startswith(prefix):
-                continue
-            if topic.endswith("/odometry") or topic == "odometry":
+            # Exactly this vehicle's topics: not another's, nor a deeper namespace's.
+            topic = conn.topic[len(prefix):] if conn.topic.startswith(prefix) else None
+            if topic == "odometry":
                 m = reader.deserialize(raw, conn.msgtype)
                 p, o, tw = m.pose.pose.position, m.pose.pose.orientation, m.twist.twist
                 odom.append([stamp * 1e-9, p.x, p.y, p.z, o.w, o.x, o.y, o.z, tw.linear.x, tw.linear.y,
                              tw.linear.z, tw.angular.x, tw.angular.y, tw.angular.z])
-            elif topic.endswith("controller/setpoint"):
+            elif topic == "controller/setpoint":
                 m = reader.deserialize(raw, conn.msgtype)
                 p, o = m.pose.position, m.pose.orientation
                 held.append([stamp * 1e-9, p.x, p.y, p.z, o.w, o.x, o.y, o.z])
-            elif topic.endswith("desired_wrench"):
+            elif topic == "desired_wrench":
                 m = reader.deserialize(raw, conn.msgtype)
                 wrench.append([stamp * 1e-9, m.force.x, m.force.y, m.force.z, m.torque.x, m.torque.y, m.torque.z])
     if not odom:
@@ -150,15 +149,17 @@ def _read_csv(path: Path, width: int) -> np.ndarray:
     return np.array(rows, dtype=float).reshape(-1, width)
 
 
-def _pick_vehicle(path: Path, vehicles: list[str], ns: str | None) -> str | None:
+def _pick_vehicle(path: Path, vehicles: list[str], ns: str | None) -> str:
     """The topic prefix ("/rov2/") of the vehicle ``ns`` among ``vehicles``
-    (prefixes as found); None for the only one. Several and no ``ns``, or an
+    (prefixes as found), or of the only one. Several and no ``ns``, or an
     ``ns`` that is not there, is an error naming the vehicles."""
     listed = ", ".join(v.rstrip("/") or "/" for v in vehicles) or "none"
     if ns is None:
         if len(vehicles) > 1:
             raise ValueError(f"{path}: holds several vehicles ({listed}); choose one with --ns")
-        return None
+        if not vehicles:
+            raise ValueError(f"{path}: has no odometry")
+        return vehicles[0]
     prefix = "/" + ns.strip("/") + "/" if ns.strip("/") else "/"
     if prefix not in vehicles:
         raise ValueError(f"{path}: no vehicle {ns!r} (it has {listed})")
@@ -170,7 +171,7 @@ def load_demo(path: Path, ns: str | None = None, convention: str = "ned") -> Log
     found = sorted(f"/{p.name[: -len('_odometry.csv')]}/" for p in logs.glob("*_odometry.csv"))
     if not found:
         raise ValueError(f"{path}: the demo output has no odometry in logs/")
-    vehicle = (_pick_vehicle(path, found, ns) or found[0]).strip("/")
+    vehicle = _pick_vehicle(path, found, ns).strip("/")
     return _assemble_topics(_read_csv(logs / f"{vehicle}_odometry.csv", 14),
                             _read_csv(logs / f"{vehicle}_controller_setpoint.csv", 8),
                             _read_csv(logs / f"{vehicle}_desired_wrench.csv", 7), str(path), convention)

@@ -64,7 +64,7 @@ class Pair:
 
     def state(self):
         if not self.odom:
-            raise DemoError(f"no odometry from {self.ns}/simulator")
+            raise DemoError(f"no odometry on {self.ns}/odometry")
         return self.odom[-1]
 
 
@@ -114,7 +114,8 @@ class Demo:
         sim_params = {"real_time_factor": self.rtf_used, "publish_clock": sim_time, "rate": 50.0,
                       "lockstep": sim_time}
         if sim_time and len(self.vehicles) > 1:
-            self._start("simulator", "/fleet", {**sim_params, "vehicles": [v.ns for v in self.vehicles]})
+            self._start("simulator", "/fleet", {**sim_params, **sim_extra("/fleet"),
+                                                "vehicles": [v.ns for v in self.vehicles]})
         for v in self.vehicles:
             if not (sim_time and len(self.vehicles) > 1):
                 self._start("simulator", v.ns, {**sim_params, **sim_extra(v.ns)})
@@ -284,7 +285,7 @@ class Demo:
             wall = time.monotonic()
             for v in self.vehicles:
                 if wall - v.last_odom_wall > WATCHDOG:
-                    raise DemoError(f"no odometry from {v.ns}/simulator for {WATCHDOG:.0f} s")
+                    raise DemoError(f"no odometry on {v.ns}/odometry for {WATCHDOG:.0f} s")
                 if wall - v.last_wrench_wall > WATCHDOG:
                     raise DemoError(f"no wrench from {v.ns}/controller for {WATCHDOG:.0f} s")
 

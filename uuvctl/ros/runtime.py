@@ -23,13 +23,19 @@ def init(args: list[str] | None) -> None:
     SIGINT and SIGTERM itself, so the context is never shut down under a
     running executor (which made rclpy raise, or crash, on the way out).
     Malformed ``--ros-args`` exit with code 2 and rcl's reason."""
+    from rclpy._rclpy_pybind11 import RCLError, UnknownROSArgsError
+
     args = args if args is not None else sys.argv
+    name = args[0] if args else "uuvctl"
     try:
         rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    except Exception as exc:  # noqa: BLE001 - RCLError, UnknownROSArgsError: both mean bad arguments
+    except (RCLError, UnknownROSArgsError) as exc:
         reason = str(exc).split(", at /")[0]  # rcl appends its source location
-        print(f"{args[0] if args else 'uuvctl'}: invalid ROS arguments: {reason}", file=sys.stderr)
-        raise SystemExit(2) from None
+        if isinstance(exc, UnknownROSArgsError) or "argument" in reason or "flag" in reason:
+            print(f"{name}: invalid ROS arguments: {reason}", file=sys.stderr)
+            raise SystemExit(2) from None
+        print(f"{name}: cannot start ROS 2: {reason}", file=sys.stderr)  # e.g. a bad ROS_DOMAIN_ID
+        raise SystemExit(1) from None
 
 
 def spin(*nodes, stop: threading.Event | None = None) -> None:

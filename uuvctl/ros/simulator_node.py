@@ -28,8 +28,10 @@ from geometry_msgs.msg import Wrench
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.clock import Clock, ClockType
+from rclpy.exceptions import NameValidationException
 from rclpy.node import Node
 from rclpy.qos import QoSProfile
+from rclpy.validate_full_topic_name import validate_full_topic_name
 from rosgraph_msgs.msg import Clock as ClockMsg
 
 from ..core import frames
@@ -150,7 +152,8 @@ class SimulatorNode(Node):
             if now - self._last_warn >= WARN_PERIOD:
                 self._last_warn = now
                 self.get_logger().warning(
-                    f"refused a wrench with NaN or infinite values ({self.rejected} so far); keeping the previous one")
+                    f"refused a wrench{' for ' + self.names[i].rstrip('/') if self.names[i] else ''} with NaN or "
+                    f"infinite values ({self.rejected} so far); keeping the previous one")
             return
         self.tau[i] = saturate(tau, self.limits)[0] if self.limits.active else tau
         self._answered[i] = True
@@ -191,9 +194,11 @@ class SimulatorNode(Node):
                     return
                 self.lockstep_misses += 1
                 if self.lockstep_misses == 1 or self.lockstep_misses % 100 == 0:
+                    silent = [self.names[j].rstrip("/") for j in np.flatnonzero(~self._answered) if self.names[j]]
                     self.get_logger().warning(
-                        f"no wrench within {self.lockstep_timeout:g} s of an odometry "
-                        f"({self.lockstep_misses} times); going on with the last one")
+                        f"no wrench{' from ' + ', '.join(silent) if silent else ''} within "
+                        f"{self.lockstep_timeout:g} s of an odometry ({self.lockstep_misses} times); "
+                        "going on with the last one")
             self.s = kernel.rk4_hold(self.s, self.tau, self.P, self.dt, self.substeps, self.current)
             self.steps += 1
             self._publish()
@@ -266,8 +271,13 @@ def _fleet(value) -> list[str]:
     if not isinstance(names, (list, tuple)) or not all(isinstance(n, str) for n in names):
         raise ValueError(f"vehicles: must be namespaces (\"/rov1 /rov2\" or a list), got {value!r}")
     prefixes = ["/" + n.strip("/") + "/" for n in names]
-    if any(p == "//" or " " in p for p in prefixes) or len(set(prefixes)) != len(prefixes):
+    if any(p == "//" for p in prefixes) or len(set(prefixes)) != len(prefixes):
         raise ValueError(f"vehicles: must be distinct, non-empty namespaces, got {value!r}")
+    for p in prefixes:
+        try:
+            validate_full_topic_name(p + "odometry")
+        except NameValidationException as exc:
+            raise ValueError(f"vehicles: {p.rstrip('/')!r} is not a valid namespace ({exc})") from None
     return prefixes or [""]
 
 

@@ -71,17 +71,17 @@ def sweep(
     """Fly ``step`` from rest with every (Kx, c, Kd) of the grid. The pick
     settles (2 % band) soonest among those whose overshoot is at most
     ``max_overshoot_pct``; ties go to the smaller gains."""
-    grid = list(itertools.product(*(_values(v, name) for v, name in
-                                    ((kx_values, "Kx"), (c_values, "c"), (kd_values, "Kd")))))
+    axes = [_values(v, name) for v, name in ((kx_values, "Kx"), (c_values, "c"), (kd_values, "Kd"))]
     if not math.isfinite(max_overshoot_pct) or max_overshoot_pct < 0:
         raise ValueError(f"max_overshoot_pct: must be >= 0, got {max_overshoot_pct}")
-    mode = mode or (ATTITUDE if step.is_attitude else FULL)
-    kx, c, kd = (np.array([g[i] for g in grid]) for i in range(3))
-    n = len(grid)
-    gains = Gains(Kx=np.repeat(kx[:, None], 3, 1), c=np.repeat(c[:, None], 3, 1), Kd=np.repeat(kd[:, None], 6, 1))
-    if n * duration * control_rate > MAX_VEHICLE_TICKS:
+    n = math.prod(len(a) for a in axes)
+    if n * duration * control_rate > MAX_VEHICLE_TICKS:  # before anything of that size is built
         raise ValueError(f"{n} combinations x {duration * control_rate:.0f} ticks is more than "
                          f"{MAX_VEHICLE_TICKS:,}; use a coarser grid or a shorter --duration")
+    grid = list(itertools.product(*axes))
+    mode = mode or (ATTITUDE if step.is_attitude else FULL)
+    kx, c, kd = (np.array([g[i] for g in grid]) for i in range(3))
+    gains = Gains(Kx=np.repeat(kx[:, None], 3, 1), c=np.repeat(c[:, None], 3, 1), Kd=np.repeat(kd[:, None], 6, 1))
     sim = Simulator(vehicle, dt, control_rate, thrust_limits)
     ctl = batch_pd_controller(controller_vehicle or vehicle, gains, step.x_d, step.q_d, mode)
     peak_f, peak_t, saturated = np.zeros(n), np.zeros(n), np.zeros(n, dtype=bool)
