@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import array
 import dataclasses
+import functools
 import math
 from typing import Any, Mapping
 
@@ -91,6 +92,11 @@ class ControllerConfig:
     def make_controller(self) -> PDController:
         integ = Integrator(*self.integrator) if self.integrator is not None else None
         return PDController(self.vehicle.g, self.gains, self.mode, self.operator.limits, integ, self.sign_hysteresis)
+
+    @functools.cached_property
+    def operator_off(self) -> OperatorSettings:
+        """The operator settings with the controller off (a disarmed node)."""
+        return dataclasses.replace(self.operator, enabled=False)
 
     def make_decoder(self) -> JoyDecoder:
         return JoyDecoder(self.pad, self.deadzone, self.expo)

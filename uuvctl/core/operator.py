@@ -38,6 +38,7 @@ WORLD_AXIS_EPS = 1e-6
 RELEASE_MODES = ("pose", "stopped")
 STOP_SPEED = 0.02  # m/s: a released linear DOF has stopped ("stopped" release)
 STOP_RATE = 0.02  # rad/s: likewise for a released angular DOF
+_STOPPED = np.array([STOP_SPEED] * 3 + [STOP_RATE] * 3)
 STOP_WAIT = 3.0  # s: still moving after this long (a current): keep the pose at release
 GAIN_STEP, GAIN_MIN = 0.1, 0.1  # the pilot's gain buttons: steps, and the lowest gain
 
@@ -114,6 +115,9 @@ class Operator:
         self._brake_time = np.zeros(6)
         self._v_release = np.zeros(6)  # the DOF's velocity at release (world linear, body angular)
 
+    def _has_stick_history(self) -> bool:
+        return bool(self._world_moved.any() or self._angular_moved.any() or self._braking.any())
+
     def _capture_all(self, x, q) -> None:
         self.x_d, self.q_d = np.array(x, dtype=float), np.array(q, dtype=float)
         self._forget_sticks()
@@ -163,9 +167,9 @@ class Operator:
                 self._topic_seq = topic_setpoint[0]
                 self.x_d, self.q_d = np.array(topic_setpoint[1]), np.array(topic_setpoint[2])
                 controller.sign.reset()  # a new error: choose the short way again
-            if self._braking.any() or self._world_moved.any() or self._angular_moved.any():
+            if self._has_stick_history():
                 self._forget_sticks()  # the topic owns the setpoint
-        elif moving or self._world_moved.any() or self._angular_moved.any() or self._braking.any():
+        elif moving or self._has_stick_history():
             R = quat.R(q)
             world_moved = np.abs(R @ action[:3]) > WORLD_AXIS_EPS
             angular_moved = override[3:]
@@ -181,8 +185,7 @@ class Operator:
                 self._v_release = np.where(released, v, self._v_release)
                 self._braking = (self._braking | released) & ~moved
                 self._brake_time = np.where(self._braking & ~released, self._brake_time + dt, 0.0)
-                stopped = self._braking & ((np.abs(v) < np.array([STOP_SPEED] * 3 + [STOP_RATE] * 3))
-                                           | (v * self._v_release < 0))
+                stopped = self._braking & ((np.abs(v) < _STOPPED) | (v * self._v_release < 0))
                 self._braking &= ~stopped & (self._brake_time <= STOP_WAIT)
                 captured_now = released | stopped
             follow = moved | captured_now

@@ -59,8 +59,6 @@ def call_arm(node, want: bool, timeout: float = 10.0, wait: float = 0.0, service
 
 
 def main(argv: list[str] | None = None) -> int:
-    import rclpy
-
     from . import runtime
 
     argv = list(sys.argv[1:] if argv is None else argv)
@@ -74,19 +72,12 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(own)
     if not (args.wait >= 0 and args.timeout > 0):
         ap.error("--wait must be >= 0 and --timeout > 0")
-    runtime.init(["uuvctl arm", *ros_args])
-    try:
-        node = rclpy.create_node("uuvctl_arm")
+    with runtime.tool_node(["uuvctl arm", *ros_args], "uuvctl_arm") as node:
         try:
             ok, message = call_arm(node, not args.off, args.timeout, args.wait)
         except ArmError as exc:
             print(f"uuvctl arm: {exc}", file=sys.stderr)
             return 3
-        finally:
-            node.destroy_node()
-    finally:
-        if rclpy.ok():
-            rclpy.shutdown()
     print(message)
     return 0 if ok else 1
 

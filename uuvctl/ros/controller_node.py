@@ -17,7 +17,6 @@ callback between ticks, never inside one.
 
 from __future__ import annotations
 
-import dataclasses
 import json
 import math
 import sys
@@ -34,7 +33,7 @@ from sensor_msgs.msg import Joy
 from std_msgs.msg import Float64MultiArray, String
 from std_srvs.srv import SetBool
 
-from ..core.config import PARAMETERS, ConfigError, ControllerConfig, build_config
+from ..core.config import PARAMETERS, ControllerConfig, build_config
 from ..core.operator import Operator
 from ..core.teleop import DOF_NAMES
 from ..core.validate import InputError
@@ -254,12 +253,9 @@ class ControllerNode(Node):
             ok, message = self._arm(not self.armed)
             if not ok:
                 self.get_logger().warning(f"arm combination: {message}")
-        if not self.armed:
-            # Disarmed: the operator sees the controller as off (so arming
-            # captures the pose bumplessly), and the wrench is zero.
-            cfg_operator = dataclasses.replace(cfg.operator, enabled=False)
-        else:
-            cfg_operator = cfg.operator
+        # Disarmed: the operator sees the controller as off (so arming captures
+        # the pose bumplessly), and the wrench is zero.
+        cfg_operator = cfg.operator if self.armed else cfg.operator_off
         dt = 0.0 if self._last_tick is None else max(0.0, now - self._last_tick)
         self._last_tick = now
         res = self.operator.tick(

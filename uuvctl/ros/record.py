@@ -107,9 +107,7 @@ class BagRecorder:
 def main(argv: list[str] | None = None) -> int:
     import threading
 
-    import rclpy
-
-    from .runtime import init, spin, split_ros_args
+    from .runtime import spin, split_ros_args, tool_node
 
     argv = list(sys.argv[1:] if argv is None else argv)
     own, ros_args = split_ros_args(argv)
@@ -122,26 +120,22 @@ def main(argv: list[str] | None = None) -> int:
     if out.exists():
         ap.error(f"--out: {out} exists; a bag needs a new directory")
     out.parent.mkdir(parents=True, exist_ok=True)
-    init(["uuvctl record"] + ros_args)
-    rec = node = None
+    rec = None
     try:
-        node = rclpy.create_node("recorder")
-        try:
-            rec = BagRecorder(node, out, args.topics or list(DEFAULT_TOPICS))
-        except ValueError as exc:
-            print(f"uuvctl record: {exc}", file=sys.stderr)
-            return 2
-        print(f"recording {', '.join(rec.counts)} to {out}", flush=True)
-        stop = threading.Event()
-        if args.duration:
-            node.create_timer(args.duration, stop.set)
-        spin(node, stop=stop)
+        # The node goes before the writer closes: no callbacks into a closed bag.
+        with tool_node(["uuvctl record"] + ros_args, "recorder") as node:
+            try:
+                rec = BagRecorder(node, out, args.topics or list(DEFAULT_TOPICS))
+            except ValueError as exc:
+                print(f"uuvctl record: {exc}", file=sys.stderr)
+                return 2
+            print(f"recording {', '.join(rec.counts)} to {out}", flush=True)
+            stop = threading.Event()
+            if args.duration:
+                node.create_timer(args.duration, stop.set)
+            spin(node, stop=stop)
     finally:
-        if node is not None:
-            node.destroy_node()  # no more callbacks into the writer; rclpy can crash at exit otherwise
         if rec is not None:
             rec.close()
             print("recorded " + ", ".join(f"{t}: {n}" for t, n in rec.counts.items()), flush=True)
-        if rclpy.ok():
-            rclpy.shutdown()
     return 0

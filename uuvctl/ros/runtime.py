@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import signal
 import sys
 import threading
@@ -36,6 +37,23 @@ def init(args: list[str] | None) -> None:
             raise SystemExit(2) from None
         print(f"{name}: cannot start ROS 2: {reason}", file=sys.stderr)  # e.g. a bad ROS_DOMAIN_ID
         raise SystemExit(1) from None
+
+
+@contextlib.contextmanager
+def tool_node(args: list[str], node_name: str):
+    """rclpy and one node for a command-line tool (arm, status, record):
+    init with ``args``, and on the way out destroy the node (no callbacks
+    after that) and shut down."""
+    init(args)
+    node = None
+    try:
+        node = rclpy.create_node(node_name)
+        yield node
+    finally:
+        if node is not None:
+            node.destroy_node()
+        if rclpy.ok():
+            rclpy.shutdown()
 
 
 def spin(*nodes, stop: threading.Event | None = None) -> None:

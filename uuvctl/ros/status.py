@@ -54,7 +54,6 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(own)
     if not args.timeout > 0:
         ap.error("--timeout must be > 0")
-    runtime.init(["uuvctl status", *ros_args])
     got = []
 
     def on_status(msg):
@@ -65,8 +64,7 @@ def main(argv: list[str] | None = None) -> int:
         got.append(status)
         print(msg.data if args.json else describe(status), flush=True)
 
-    node = rclpy.create_node("uuvctl_status")
-    try:
+    with runtime.tool_node(["uuvctl status", *ros_args], "uuvctl_status") as node:
         node.create_subscription(String, "controller/status", on_status, QoSProfile(depth=10))
         end = time.monotonic() + args.timeout
         while not got and time.monotonic() < end:
@@ -78,10 +76,6 @@ def main(argv: list[str] | None = None) -> int:
         if args.follow:
             runtime.spin(node)
         return 0
-    finally:
-        node.destroy_node()
-        if rclpy.ok():
-            rclpy.shutdown()
 
 
 if __name__ == "__main__":
