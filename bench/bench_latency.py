@@ -9,13 +9,16 @@ copies r_k, so every reply is matched to its request. The controller also
 allocates that wrench on the BlueROV2 Heavy's thrusters and publishes the
 PWM: ``controller+pwm`` is the round trip to the ``thrusters/pwm`` message
 (decoded through the T200 curve and the allocation matrix), the output the
-ESCs take. Rates: 100 Hz and 1 kHz. Target: controller p50 and p99 within
-1.25x the echo's, with the allocation; no message dropped at 1 kHz.
+ESCs take, timed against ``echo+pwm``, a bare echo that answers with the
+same message (type, layout and size). Rates: 100 Hz and 1 kHz (``--rates``).
+Target: controller p50 and p99 within 1.25x the echo's, with the
+allocation; no message dropped at 1 kHz.
 """
 
 from __future__ import annotations
 
 import argparse
+import gc
 import json
 import os
 import random
@@ -48,20 +51,23 @@ def measure(node, ns: str, rate: float, seconds: float, replies) -> dict:
 
     qos = QoSProfile(depth=1000)
     pub = node.create_publisher(Odometry, f"{ns}/odometry", qos)
-    recv: dict[str, dict[int, int]] = {name: {} for name in replies}
+    # Replies are kept with their arrival time and decoded after the block:
+    # decoding the PWM costs a T200 lookup, which would delay the next receipt.
+    arrived: dict[str, list] = {name: [] for name in replies}
     subs = []
-    for name, (topic, msg_type, decode) in replies.items():
-        def on_reply(msg, got=recv[name], decode=decode):
-            k = decode(msg)
-            if k is not None and k not in got:
-                got[k] = time.perf_counter_ns()
+    for name, (topic, msg_type, _) in replies.items():
+        def on_reply(msg, got=arrived[name]):
+            got.append((time.perf_counter_ns(), msg))
 
         subs.append(node.create_subscription(msg_type, f"{ns}/{topic}", on_reply, qos))
     end = time.monotonic() + 20
     while (pub.get_subscription_count() == 0 or any(s.get_publisher_count() == 0 for s in subs)) \
             and time.monotonic() < end:
         rclpy.spin_once(node, timeout_sec=0.05)
-    # Warm up, then measure.
+    # Warm up, then measure, with this process' garbage collector off: a
+    # full collection here would delay the receipts by tens of ms.
+    gc.collect()
+    gc.disable()
     sent: dict[int, int] = {}
     msg = Odometry()
     msg.pose.pose.orientation.w = 1.0
@@ -82,9 +88,16 @@ def measure(node, ns: str, rate: float, seconds: float, replies) -> dict:
     end = time.monotonic() + 1.0
     while time.monotonic() < end:
         rclpy.spin_once(node, timeout_sec=0.01)
+    gc.enable()
     node.destroy_publisher(pub)
     for sub in subs:
         node.destroy_subscription(sub)
+    recv: dict[str, dict[int, int]] = {name: {} for name in replies}
+    for name, (_, _, decode) in replies.items():
+        for t, reply in arrived[name]:
+            k = decode(reply)
+            if k is not None and k not in recv[name]:
+                recv[name][k] = t
     keys = [k for k in sent if k > n_warm]
     return {name: {"sent": len(keys), "latencies_us": [(got[k] - sent[k]) / 1e3 for k in keys if k in got]}
             for name, got in recv.items()}
@@ -109,7 +122,7 @@ def interleaved(node, targets: dict, rate: float, seconds: float, blocks: int) -
     """Measure each target ((namespace, its replies), see :func:`measure`) for
     ``seconds`` at ``rate``, in ``blocks`` alternating blocks so that slow
     drifts of the machine hit all alike; one summary row per reply stream,
-    printed as it comes."""
+    printed at the end."""
     got: dict[str, list] = {}
     for _ in range(blocks):
         for ns, replies in targets:
@@ -119,7 +132,7 @@ def interleaved(node, targets: dict, rate: float, seconds: float, blocks: int) -
     for name in got:
         r = summarise(name, rate, got[name])
         rows.append(r)
-        print(f"{name:12s} {rate:6.0f} Hz  sent {r['sent']:6d}  dropped {r['dropped']:4d}  "
+        print(f"{name:14s} {rate:6.0f} Hz  sent {r['sent']:6d}  dropped {r['dropped']:4d}  "
               f"p50 {r['p50_us']:8.1f} us  p99 {r['p99_us']:8.1f} us  max {r['max_us']:8.1f} us", flush=True)
     return rows
 
@@ -129,6 +142,7 @@ def main() -> None:
     ap.add_argument("--seconds", type=float, default=12.0, help="measured seconds per node and rate")
     ap.add_argument("--blocks", type=int, default=4,
                     help="the seconds are split into this many blocks, alternating echo and controller")
+    ap.add_argument("--rates", type=float, nargs="+", default=[100.0, 1000.0], help="odometry rates (Hz)")
     ap.add_argument("--json", type=Path, default=HERE / "results" / "latency.json")
     args = ap.parse_args()
     os.environ.setdefault("ROS_DOMAIN_ID", str(random.randint(1, 100)))
@@ -155,8 +169,10 @@ def main() -> None:
         "enable_controller": True, "gains.damping": KD, "odometry_timeout": 5.0,
         "arming.required": False}}}))  # measured armed: a disarmed node publishes zeros
     log = open(tmp / "nodes.log", "w")
+    echo = [sys.executable, str(HERE / "echo_node.py")]
     procs = {
-        "echo": start([sys.executable, str(HERE / "echo_node.py"), "--ros-args", "-r", "__ns:=/bench_echo"], log),
+        "echo": start(echo + ["--ros-args", "-r", "__ns:=/bench_echo"], log),
+        "echo+pwm": start(echo + ["--reply", "pwm", "--ros-args", "-r", "__ns:=/bench_echo_pwm"], log),
         "controller": start([sys.executable, "-m", "uuvctl.cli", "controller", "--ros-args", "-r",
                              "__ns:=/bench_ctl", "--params-file", str(params)], log),
     }
@@ -169,11 +185,15 @@ def main() -> None:
         # tau_N = -Kd r_k at level attitude (g_N = 0); the timer's replies (r = 0) decode to None.
         ("/bench_ctl", {"controller": ("desired_wrench", Wrench,
                                        lambda w: int(round(-w.torque.z / (KD * R_STEP))) or None)}),
+        # The PWM against an echo of the same message (type, layout, size):
+        # the difference is the controller's work, not the message's.
+        ("/bench_echo_pwm", {"echo+pwm": ("thrusters/pwm", Float64MultiArray,
+                                          lambda m: int(round(m.data[0] / R_STEP)) or None)}),
         ("/bench_ctl", {"controller+pwm": ("thrusters/pwm", Float64MultiArray, decode_pwm)}),
     ]
     rows = []
     try:
-        for rate in (100.0, 1000.0):
+        for rate in args.rates:
             rows += interleaved(node, decoders, rate, args.seconds, args.blocks)
     finally:
         node.destroy_node()
@@ -186,18 +206,18 @@ def main() -> None:
             except subprocess.TimeoutExpired:
                 p.kill()
     ratios = {}
-    for rate in (100.0, 1000.0):
-        e = next(r for r in rows if r["node"] == "echo" and r["rate_hz"] == rate)
-        for name in ("controller", "controller+pwm"):
+    for rate in args.rates:
+        for name, echo_name in (("controller", "echo"), ("controller+pwm", "echo+pwm")):
+            e = next(r for r in rows if r["node"] == echo_name and r["rate_hz"] == rate)
             c = next(r for r in rows if r["node"] == name and r["rate_hz"] == rate)
             key = f"{int(rate)}hz" + ("" if name == "controller" else "_pwm")
             ratios[key] = {"p50_ratio": c["p50_us"] / e["p50_us"], "p99_ratio": c["p99_us"] / e["p99_us"]}
-            print(f"{int(rate):5d} Hz: {name}/echo p50 x{ratios[key]['p50_ratio']:.2f}, "
+            print(f"{int(rate):5d} Hz: {name}/{echo_name} p50 x{ratios[key]['p50_ratio']:.2f}, "
                   f"p99 x{ratios[key]['p99_ratio']:.2f}")
     result = {"benchmark": "odometry -> wrench round trip", "rmw": os.environ.get("RMW_IMPLEMENTATION", "default"),
               "seconds_per_case": args.seconds, "rows": rows, "ratios": ratios,
-              "target": "controller p50 and p99 <= 1.25 x echo, with the allocation (controller+pwm too); "
-                        "no drops at 1 kHz"}
+              "target": "controller p50 and p99 <= 1.25 x echo, with the allocation (controller+pwm "
+                        "against echo+pwm, the same message); no drops at 1 kHz"}
     args.json.parent.mkdir(parents=True, exist_ok=True)
     args.json.write_text(json.dumps(result, indent=2) + "\n")
     print(f"wrote {args.json}")

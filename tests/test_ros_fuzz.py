@@ -3,6 +3,7 @@ through the controller node's real message handlers, and every wrench it
 publishes is finite."""
 
 import math
+import time
 
 import numpy as np
 import pytest
@@ -30,6 +31,14 @@ def node(ros_node):
     ])
     n.published = []
     original = n.pub_wrench.publish
+    # A real listener on desired_wrench: the node publishes only to matched subscribers.
+    from geometry_msgs.msg import Wrench
+
+    listener = ros_node.create_subscription(Wrench, n.pub_wrench.topic_name, lambda _: None, 10)
+    end = time.monotonic() + 10
+    while n.pub_wrench.get_subscription_count() == 0 and time.monotonic() < end:
+        time.sleep(0.01)
+    assert n.pub_wrench.get_subscription_count() > 0, "the test's listener never matched"
 
     def capture(msg):
         n.published.append((msg.force.x, msg.force.y, msg.force.z, msg.torque.x, msg.torque.y, msg.torque.z))
@@ -37,6 +46,7 @@ def node(ros_node):
 
     n.pub_wrench.publish = capture
     yield n
+    ros_node.destroy_subscription(listener)
     n.destroy_node()
 
 

@@ -307,7 +307,10 @@ def test_t200_inverse_then_forward_is_the_thrust(voltage, unit):
 
 def test_t200_saturates_and_refuses_garbage():
     assert MODEL.thrust_to_pwm(1e6, 16) == 1900 and MODEL.thrust_to_pwm(-1e6, 16) == 1100
-    assert MODEL.thrust_to_pwm(0.0, 16) == 1500
+    assert MODEL.thrust_to_pwm(0.0, 16) == 1500 and MODEL.thrust_to_pwm(-0.0, 16) == 1500
+    # The least thrust either way already needs the dead band's edge (1472-1528 us at 16 V).
+    tiny = MODEL.thrust_to_pwm([5e-324, 1e-12, -1e-12, -5e-324], 16)
+    np.testing.assert_allclose(tiny, [1528, 1528, 1472, 1472], atol=1e-3)
     for bad in (9.9, 20.5, float("nan"), "16", True):
         with pytest.raises(ValueError, match="voltage"):
             MODEL.limits(bad)

@@ -31,11 +31,13 @@ class _Curve:
     pwm: np.ndarray  # increasing, 1100 .. 1900
     thrust: np.ndarray  # N, non-decreasing
     deadband: tuple[float, float]  # PWM range with zero thrust (data points)
-    # Inverse tables: each branch from its end to the dead band edge, strictly increasing.
-    f_neg: np.ndarray
-    p_neg: np.ndarray
-    f_pos: np.ndarray
-    p_pos: np.ndarray
+    # The inverse table: the reverse branch up to (0 N, the dead band's low
+    # edge), then (0 N, its high edge) and the forward branch. Thrust is
+    # strictly increasing on each branch and x = 0 appears twice, so
+    # np.interp jumps the dead band: f < 0 reads the left segment, f > 0
+    # the right one (f = 0 itself is neutral, see thrust_to_pwm).
+    f_inv: np.ndarray
+    p_inv: np.ndarray
 
 
 class T200:
@@ -79,7 +81,8 @@ class T200:
         thrust[hi + 1:] += _RAMP * np.arange(1, len(thrust) - hi)
         return _Curve(
             pwm=self.pwm, thrust=thrust, deadband=(float(self.pwm[lo]), float(self.pwm[hi])),
-            f_neg=thrust[: lo + 1], p_neg=self.pwm[: lo + 1], f_pos=thrust[hi:], p_pos=self.pwm[hi:],
+            f_inv=np.concatenate([thrust[: lo + 1], thrust[hi:]]),
+            p_inv=np.concatenate([self.pwm[: lo + 1], self.pwm[hi:]]),
         )
 
     # -- conversions ----------------------------------------------------------
@@ -107,11 +110,8 @@ class T200:
         """
         c = self.curve(voltage)
         f = _finite(f, "thrust")
-        pwm = np.full(f.shape, PWM_NEUTRAL)
-        pos, neg = f > 0, f < 0
-        pwm[pos] = np.interp(f[pos], c.f_pos, c.p_pos)
-        pwm[neg] = np.interp(f[neg], c.f_neg, c.p_neg)
-        return pwm
+        # One lookup in the two-branch table (it runs on every control tick).
+        return np.where(f == 0.0, PWM_NEUTRAL, np.interp(f, c.f_inv, c.p_inv))
 
 
 def thrust_to_command(model: T200, f, voltage: float, reversed_) -> np.ndarray:
@@ -120,9 +120,8 @@ def thrust_to_command(model: T200, f, voltage: float, reversed_) -> np.ndarray:
     A reversed thruster pushes along -d when its PWM is above neutral, so it
     gets the PWM of -f.
     """
-    f = _finite(f, "thrust")
     sign = np.where(np.asarray(reversed_, dtype=bool), -1.0, 1.0)
-    return model.thrust_to_pwm(sign * f, voltage)
+    return model.thrust_to_pwm(sign * np.asarray(f, dtype=float), voltage)  # which refuses NaN and inf
 
 
 def command_to_thrust(model: T200, pwm, voltage: float, reversed_) -> np.ndarray:
@@ -186,6 +185,6 @@ def _check_voltage(voltage, voltages: np.ndarray) -> float:
 
 def _finite(x, what: str) -> np.ndarray:
     a = np.asarray(x, dtype=float)
-    if not np.all(np.isfinite(a)):
+    if not np.isfinite(a).all():
         raise ValueError(f"{what} must be finite numbers")
     return a

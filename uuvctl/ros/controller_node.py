@@ -238,7 +238,7 @@ class ControllerNode(Node):
 
     # -- inputs -----------------------------------------------------------------
     def _on_odometry(self, msg: Odometry) -> None:
-        mono = time.monotonic()
+        mono, ros = time.monotonic(), self._ros_now()
         try:
             state = convert.odometry_to_state(msg, self.config.frame_convention)
         except InputError as exc:
@@ -250,9 +250,9 @@ class ControllerNode(Node):
             # ardusub bridge before the autopilot has a position): no loop may close on it.
             cov = msg.pose.covariance
             known = (not (cov[0] < 0 or cov[7] < 0), not cov[14] < 0)
-            if self.loop.odometry(state, stamp, frames, mono, self._ros_now(), known) and msg.header.frame_id:
+            if self.loop.odometry(state, stamp, frames, mono, ros, known) and msg.header.frame_id:
                 self._frame_id = msg.header.frame_id
-        self.tick(mono)  # every odometry is answered, from the last good state if this one is refused
+        self.tick(mono, ros)  # every odometry is answered, from the last good state if this one is refused
 
     def _on_joy(self, msg: Joy) -> None:
         try:
@@ -277,12 +277,15 @@ class ControllerNode(Node):
             self.tick(mono)
 
     # -- the control tick ---------------------------------------------------------
-    def tick(self, mono: float | None = None) -> None:
+    def tick(self, mono: float | None = None, ros: int | None = None) -> None:
         mono = time.monotonic() if mono is None else mono
-        ros = self._ros_now()
+        ros = self._ros_now() if ros is None else ros
         out = self.loop.tick(mono, ros)
         cfg, res, events = self.config, out.res, out.events
-        self.pub_wrench.publish(convert.tau_to_wrench(out.tau, cfg.frame_convention, self._wrench))
+        # The outputs first, and each only when someone listens: a message
+        # nobody matched reaches no one, and a publish costs more than the law.
+        if self.pub_wrench.get_subscription_count():
+            self.pub_wrench.publish(convert.tau_to_wrench(out.tau, cfg.frame_convention, self._wrench))
         if cfg.drive is not None:
             dt = 0.0 if self._last_command_mono is None else mono - self._last_command_mono
             self._last_command_mono = mono
@@ -328,17 +331,20 @@ class ControllerNode(Node):
         if self._command is not None and self._command.saturated:
             self._saturated_time += dt
         try:
-            cmd = drive.command(tau)
-            if not (np.all(np.isfinite(cmd.f)) and np.all(np.isfinite(cmd.pwm))):
-                raise ValueError(f"non-finite thrust {cmd.f}")
+            cmd = drive.command(tau)  # the T200 lookup refuses a non-finite thrust
+            if not np.isfinite(cmd.pwm).all():
+                raise ValueError(f"non-finite PWM {cmd.pwm}")
         except Exception as exc:  # noqa: BLE001 - never leave the ESCs on a stale command
             self._warn("alloc-bad", f"allocation failed ({exc}); commanding zero thrust")
             cmd = drive.command(np.zeros(6))
         self._command = cmd
         thrust, pwm = self._thrust_msgs
-        thrust.data, pwm.data = cmd.f.tolist(), cmd.pwm.tolist()
-        self.pub_pwm.publish(pwm)
-        self.pub_thrust.publish(thrust)
+        if self.pub_pwm.get_subscription_count():  # the ESCs' input first
+            pwm.data = cmd.pwm.tolist()
+            self.pub_pwm.publish(pwm)
+        if self.pub_thrust.get_subscription_count():
+            thrust.data = cmd.f.tolist()
+            self.pub_thrust.publish(thrust)
 
     def _record(self, now: float, tau, res) -> None:
         """One row of table 3.1 (internal NED/FRD) per tick. Before the first

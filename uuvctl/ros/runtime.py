@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import contextlib
+import gc
 import signal
 import sys
 import threading
@@ -95,6 +96,12 @@ def spin(*nodes, stop: threading.Event | None = None) -> None:
     executor = rclpy.executors.SingleThreadedExecutor()
     for node in nodes:
         executor.add_node(node)
+    # What exists now (the imports, the configuration: some 130k objects) is
+    # kept for good: a full garbage collection that walked it took 25-40 ms,
+    # a stall that at 1 kHz dropped odometry. Collections now walk only what
+    # is made while spinning.
+    gc.collect()
+    gc.freeze()
     try:
         while not stop.is_set() and rclpy.ok():
             executor.spin_once(timeout_sec=0.1)
