@@ -193,6 +193,11 @@ def main() -> None:
     ]
     rows = []
     try:
+        # One discarded block per target first: every process is up (the
+        # controller builds its allocator at start), discovered and warm
+        # before anything is measured.
+        for ns, replies in decoders:
+            measure(node, ns, 100.0, 1.0, replies)
         for rate in args.rates:
             rows += interleaved(node, decoders, rate, args.seconds, args.blocks)
     finally:

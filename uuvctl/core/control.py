@@ -36,6 +36,11 @@ class Mode:
         return np.array([self.control_xy, self.control_xy, self.control_z], dtype=float)
 
     @functools.cached_property
+    def closed_axes(self) -> np.ndarray:
+        """True for each closed-loop linear DOF (x, y, z)."""
+        return self.linear_mask > 0
+
+    @functools.cached_property
     def nu_mask(self) -> np.ndarray:
         """The mask on nu for the law: open-loop linear DOFs are zeroed."""
         return np.concatenate([self.linear_mask, np.ones(3)])

@@ -125,6 +125,9 @@ class ControlLoop:
         follows x there, as without their linear control, thesis 3.1.3)."""
         cfg = self.config
         xy, z = self.known
+        if xy and z:  # every position component measured: the configured loop (each tick's case)
+            self._open_loop = None
+            return cfg.operator, self.controller, ()
         want = Mode(control_z=cfg.mode.control_z and z, control_xy=cfg.mode.control_xy and xy)
         if want == cfg.mode:
             self._open_loop = None
@@ -209,7 +212,7 @@ class ControlLoop:
             self.state if state_fresh else None, action, edges, self.topic_setpoint, dt,
         )
         tau = res.tau if self.armed else np.zeros(6)
-        if not np.all(np.isfinite(tau)):  # last line of defence: never command garbage thrust
+        if not np.isfinite(tau).all():  # last line of defence: never command garbage thrust
             self.report("tau-bad", f"computed a non-finite wrench {tau}; publishing zero")
             tau = np.zeros(6)
         return LoopResult(tau, res, state_fresh, joy_fresh, events | res.events, refused)

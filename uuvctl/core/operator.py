@@ -32,6 +32,7 @@ or it is stale), the joystick action and button edges, and returns the wrench:
 from __future__ import annotations
 
 import dataclasses
+import functools
 
 import numpy as np
 
@@ -64,6 +65,11 @@ class OperatorSettings:
     # The pilot's gain on the sticks at start, in [GAIN_MIN, 1]; the gain_up
     # and gain_down buttons step it by GAIN_STEP (as ArduSub pilots know).
     gain: float = 1.0
+
+    @functools.cached_property
+    def stick_scale(self) -> np.ndarray:
+        """The wrench at full stick per DOF (N, N m)."""
+        return np.array([self.scale_linear] * 3 + [self.scale_angular] * 3)
 
     def __post_init__(self):
         if self.release not in RELEASE_MODES:
@@ -149,7 +155,7 @@ class Operator:
         if step:
             self.gain = float(np.clip(round(self.gain + step * GAIN_STEP, 6), GAIN_MIN, 1.0))
             events.add("gain")
-        tau_joy = self.gain * action * np.array([settings.scale_linear] * 3 + [settings.scale_angular] * 3)
+        tau_joy = self.gain * action * settings.stick_scale if moving else np.zeros(6)
         if "log_interval" in edges:
             events.add("toggle_logging")
 
@@ -162,7 +168,7 @@ class Operator:
             return TickResult(tau, np.zeros(6), override, self.x_d, self.q_d, False, events, self.gain)
 
         x, q, nu = state
-        closed_axes = settings.mode.linear_mask > 0
+        closed_axes = settings.mode.closed_axes
         if not self._was_closed or self.x_d is None:
             self._capture_all(x, q)  # bumpless: enable, or state is back
             controller.reset()
