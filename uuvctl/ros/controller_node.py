@@ -317,12 +317,14 @@ class ControllerNode(Node):
             self._last_aux = mono
             if mono - self._last_graph >= GRAPH_PERIOD:
                 self._check_graph(mono)
-            stamp = self.get_clock().now().to_msg()
-            if res.x_d is not None:
-                self.pub_setpoint.publish(
-                    convert.pose_stamped(stamp, self._frame_id, res.x_d, res.q_d, cfg.frame_convention))
-            self.pub_error.publish(Float64MultiArray(data=res.z.tolist()))
-            self._publish_status(res, out, events, self._clock_state(ros, mono))
+            clock = self._clock_state(ros, mono)  # reports a stopped /clock whether or not anyone listens
+            if res.x_d is not None and self.pub_setpoint.get_subscription_count():
+                self.pub_setpoint.publish(convert.pose_stamped(
+                    self.get_clock().now().to_msg(), self._frame_id, res.x_d, res.q_d, cfg.frame_convention))
+            if self.pub_error.get_subscription_count():
+                self.pub_error.publish(Float64MultiArray(data=res.z.tolist()))
+            if self.pub_status.get_subscription_count():
+                self._publish_status(res, out, events, clock)
 
     def _command_thrusters(self, drive, tau, dt: float) -> None:
         """Allocate tau and publish the thrusts and the PWM (the controller's
