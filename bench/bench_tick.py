@@ -1,0 +1,97 @@
+"""CPU time per odometry message in the controller node, by stage, in the process.
+
+    python bench/bench_tick.py [--n 5000] [--json bench/results/tick.json]
+
+The round trip of bench_latency.py is what a vehicle sees, but on a shared
+machine it moves with the load. This one calls the node's own handlers on a
+real rclpy node (no spinning) and takes the CPU time (process time, the best
+of seven repeats), so it shows what each stage of the answer costs:
+
+* ``convert``: the Odometry message to (x, q, nu), with its plausibility checks;
+* ``loop``: the stamp, frame and clock checks, the operator and the law of eq.
+  2.11 with the allocation as its output stage (attitude mode, BlueROV2 Heavy);
+* ``thrusters``: the thrusts of that allocation to ESC PWM (T200 curve);
+* ``handler, nobody listening`` and ``handler, wrench + PWM + thrust listened``:
+  the whole odometry callback, outputs and status included.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import random
+import sys
+import time
+import timeit
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+
+def cpu_us(fn, n: int) -> float:
+    return min(timeit.repeat(fn, number=n, repeat=7, timer=time.process_time)) / n * 1e6
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--n", type=int, default=5000, help="calls per repeat")
+    ap.add_argument("--json", type=Path, default=Path(__file__).parent / "results" / "tick.json")
+    args = ap.parse_args()
+    os.environ.setdefault("ROS_DOMAIN_ID", str(random.randint(1, 100)))
+    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+
+    import rclpy
+    from geometry_msgs.msg import Wrench
+    from nav_msgs.msg import Odometry
+    from rclpy.parameter import Parameter
+    from std_msgs.msg import Float64MultiArray
+
+    from uuvctl.ros import convert
+    from uuvctl.ros.controller_node import ControllerNode
+
+    rclpy.init()
+    node = ControllerNode(parameter_overrides=[
+        Parameter("enable_controller", value=True), Parameter("odometry_timeout", value=1e6),
+        Parameter("arming.required", value=False)])
+    listener = rclpy.create_node("tick_bench_listener")
+    msg = Odometry()
+    msg.pose.pose.orientation.w = 1.0
+    msg.twist.twist.angular.z = 0.1  # something for the law to damp
+    node._on_odometry(msg)
+    drive, mono, ros = node.config.drive, time.monotonic(), node.get_clock().now().nanoseconds
+    tau = node.loop.tick(mono, ros).tau
+    rows = {
+        "convert": cpu_us(lambda: convert.odometry_to_state(msg, "ned"), args.n),
+        "loop": cpu_us(lambda: node.loop.tick(mono, ros), args.n),
+        "thrusters": cpu_us(lambda: drive.command(tau), args.n),
+        "handler, nobody listening": cpu_us(lambda: node._on_odometry(msg), args.n),
+    }
+    subs = [listener.create_subscription(t, f"/{name}", lambda _: None, 10)
+            for t, name in ((Wrench, "desired_wrench"), (Float64MultiArray, "thrusters/pwm"),
+                            (Float64MultiArray, "thrusters/thrust"))]
+    end = time.monotonic() + 10
+    pubs = (node.pub_wrench, node.pub_pwm, node.pub_thrust)
+    while any(p.get_subscription_count() == 0 for p in pubs) and time.monotonic() < end:
+        time.sleep(0.01)
+    if any(p.get_subscription_count() == 0 for p in pubs):
+        sys.exit("the listeners never matched the controller's outputs")
+    # The listener is not spun: its queues fill and DDS keeps the latest, as for a slow reader.
+    rows["handler, wrench + PWM + thrust listened"] = cpu_us(lambda: node._on_odometry(msg), args.n)
+    for s in subs:
+        listener.destroy_subscription(s)
+    listener.destroy_node()
+    node.destroy_node()
+    rclpy.shutdown()
+
+    for name, us in rows.items():
+        print(f"{name:42s} {us:7.1f} us CPU per message")
+    result = {"benchmark": "controller CPU per odometry message, in the process (best of 7)",
+              "n": args.n, "cpu_us": rows}
+    args.json.parent.mkdir(parents=True, exist_ok=True)
+    args.json.write_text(json.dumps(result, indent=2) + "\n")
+    print(f"wrote {args.json}")
+
+
+if __name__ == "__main__":
+    main()
