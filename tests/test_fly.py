@@ -1,7 +1,7 @@
-"""``uuvctl fly`` with SDL's virtual pad: arm with Start + Back, hold the
-yaw stick for 2 s, release; the simulated vehicle has turned right and then
-holds its heading. Ctrl-C stops every process and the session log is
-written."""
+"""``uuvctl fly`` with SDL's virtual pad: the simulated vehicle starts at
+rest where it floats; arm with Start + Back, hold the yaw stick for 2 s,
+release; it has turned right and then holds its heading. Ctrl-C stops every
+process and the session log is written."""
 
 from __future__ import annotations
 
@@ -10,9 +10,13 @@ import math
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
+import yaml
+
+PROFILE = Path(__file__).resolve().parents[1] / "uuvctl" / "model" / "profiles" / "bluerov2_heavy.yaml"
 
 pytest.importorskip("sdl2")
 pytest.importorskip("foxglove")
@@ -21,6 +25,31 @@ pytest.importorskip("foxglove")
 def _yaw(q) -> float:
     w, x, y, z = q
     return math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+
+
+def net_heave_force(z: float) -> float:
+    """Buoyancy minus weight [N] on the level BlueROV2 Heavy with its body
+    origin at depth z (NED), from the profile's raw fields: the hull box of
+    height H, centred r_b,z below the origin, displaces rho V_s with V_s its
+    part below the surface z = 0, and the density follows from B = rho g V of
+    the whole box with g = W / m."""
+    p = yaml.safe_load(PROFILE.read_text())
+    L, Wd, H = p["hull"]["size"]
+    g = p["weight"] / p["mass"]
+    rho = p["buoyancy"] / (g * L * Wd * H)
+    top = z + p["center_of_buoyancy"][2] - H / 2  # depth of the box's top face
+    wet = min(max(H - max(-top, 0.0), 0.0), H)  # height of the slab below the surface
+    return rho * g * L * Wd * wet - p["mass"] * g
+
+
+def test_the_start_depth_option_refuses_a_bad_depth(capsys):
+    from uuvctl.ros import fly
+
+    for bad in ("nan", "inf", "-0.5"):
+        with pytest.raises(SystemExit) as exc:
+            fly.parse_args(["--depth", bad])
+        assert exc.value.code == 2 and "--depth must be a finite depth >= 0 m" in capsys.readouterr().err
+    assert fly.parse_args(["--depth", "2.5"]).start_z == 2.5
 
 
 def test_fly_with_the_virtual_pad(ros_node, tmp_path):
@@ -36,11 +65,15 @@ def test_fly_with_the_virtual_pad(ros_node, tmp_path):
                              "--ns", ns, "--out", str(out)],
                             stdin=subprocess.PIPE, stdout=stdout, stderr=subprocess.STDOUT, text=True)
     yaw: list[tuple[float, float]] = []  # (simulated time, yaw): the simulator may run slower under load
+    depth: list[float] = []
     status: list[dict] = []
-    subs = [ros_node.create_subscription(Odometry, f"{ns}/odometry", lambda m: yaw.append(
-                (m.header.stamp.sec + m.header.stamp.nanosec * 1e-9,
-                 _yaw((m.pose.pose.orientation.w, m.pose.pose.orientation.x,
-                       m.pose.pose.orientation.y, m.pose.pose.orientation.z)))), 50),
+
+    def on_odometry(m):
+        o = m.pose.pose.orientation
+        yaw.append((m.header.stamp.sec + m.header.stamp.nanosec * 1e-9, _yaw((o.w, o.x, o.y, o.z))))
+        depth.append(m.pose.pose.position.z)
+
+    subs = [ros_node.create_subscription(Odometry, f"{ns}/odometry", on_odometry, 50),
             ros_node.create_subscription(String, f"{ns}/controller/status",
                                          lambda m: status.append(json.loads(m.data)), 50)]
 
@@ -64,6 +97,9 @@ def test_fly_with_the_virtual_pad(ros_node, tmp_path):
     try:
         assert spin_until(lambda: status and yaw and "Start + Back" in (tmp_path / "fly.out").read_text(), 60), log()
         assert not status[-1]["armed"], "the controller must start disarmed"
+        # It starts where it floats at rest: the submerged hull's buoyancy carries the weight, so it stays there.
+        assert abs(net_heave_force(depth[0])) < 0.05, f"start z {depth[0]:.4f} m: {net_heave_force(depth[0]):.2f} N"
+        assert np.ptp(depth) < 1e-3, f"the disarmed vehicle bobs: z spans {np.ptp(depth) * 1e3:.1f} mm"
         assert spin_until(lambda: status[-1].get("joy_fresh"), 30), log()
         pad("axis 2 -32768", "axis 5 -32768")  # triggers at rest
         spin_until(lambda: False, 0.3)

@@ -1,7 +1,10 @@
 """``uuvctl fly`` (and ``./run fly``): the whole simulated pilot station in
 one command. It starts, as separate processes in the namespace ``--ns``:
 
-- ``uuvctl simulator``: the simulated BlueROV2 Heavy on the wall clock;
+- ``uuvctl simulator``: the simulated BlueROV2 Heavy on the wall clock,
+  level and at rest where it floats (``Vehicle.floating_depth``: its hull
+  submerged by W / B of its height), not at z = 0 where it would bob up;
+  ``--depth Z`` starts it at another depth instead;
 - ``uuvctl controller``, **disarmed**, attitude and depth hold on, the
   session log on (``OUT/session``);
 - the pilot: ``uuvctl joy`` (a gamepad), or ``uuvctl keyboard`` in this
@@ -11,12 +14,13 @@ one command. It starts, as separate processes in the namespace ``--ns``:
 prints what to press, and stops them all on Ctrl-C (or when one of them
 exits), so that the controller closes its session log as usual.
 
-    uuvctl fly [--keyboard] [--device INDEX|NAME] [--port 8765] [--out DIR]
+    uuvctl fly [--keyboard] [--device INDEX|NAME] [--port 8765] [--depth Z] [--out DIR]
 """
 
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import signal
 import subprocess
@@ -48,6 +52,14 @@ Pad (Xbox layout; DualShock: Options + Share, cross, circle):
 Release a stick and the vehicle holds where it stopped."""
 
 
+def start_depth(vehicle) -> float:
+    """z [m, NED] the station's vehicle starts at: where it floats at rest
+    (W = B_s, level), so that it neither bobs at the surface nor drifts at the
+    start; 0 (the surface) for a vehicle that sinks or has no hull."""
+    z = vehicle.floating_depth()
+    return 0.0 if z is None else z
+
+
 def parse_args(argv):
     ap = argparse.ArgumentParser(prog="uuvctl fly", description=__doc__.split("\n\n")[0])
     ap.add_argument("--keyboard", action="store_true", help="fly with the keyboard in this terminal instead of a pad")
@@ -57,6 +69,9 @@ def parse_args(argv):
     ap.add_argument("--port", type=int, default=8765, help="live view WebSocket port [%(default)s]; 0 picks one")
     ap.add_argument("--ns", default="/rov1", help="vehicle namespace [%(default)s]")
     ap.add_argument("--vehicle", default="bluerov2_heavy", help="vehicle profile [%(default)s]")
+    ap.add_argument("--depth", type=float, metavar="Z",
+                    help="start depth [m] (NED z of the body origin, >= 0) [where the vehicle floats at rest; "
+                         "the surface for one that sinks]")
     ap.add_argument("--out", type=Path, help="output directory: session log and process logs [runs/fly-<timestamp>]")
     args = ap.parse_args(argv)
     if args.keyboard and (args.device or args.virtual_pad):
@@ -66,9 +81,12 @@ def parse_args(argv):
     from ..model.vehicle import ProfileError, load_vehicle
 
     try:
-        load_vehicle(args.vehicle)
+        vehicle = load_vehicle(args.vehicle)
     except ProfileError as exc:
         ap.error(f"--vehicle: {exc}")
+    if args.depth is not None and not (math.isfinite(args.depth) and args.depth >= 0):
+        ap.error(f"--depth must be a finite depth >= 0 m (NED z, the surface at 0), got {args.depth}")
+    args.start_z = start_depth(vehicle) if args.depth is None else args.depth
     args.ns = "/" + args.ns.strip("/")
     if args.ns == "/" or not all(p.isidentifier() for p in args.ns.strip("/").split("/")):
         ap.error(f"--ns: not a ROS namespace: {args.ns!r}")
@@ -150,12 +168,14 @@ def main(argv: list[str] | None = None) -> int:
     previous = {s: signal.signal(s, lambda *_: stop.set()) for s in (signal.SIGINT, signal.SIGTERM)}
     code = 0
     try:
-        station.start("simulator", ["simulator"], {**SIMULATOR, "vehicle": args.vehicle})
+        station.start("simulator", ["simulator"], {**SIMULATOR, "vehicle": args.vehicle,
+                                                   "initial_position": [0.0, 0.0, args.start_z]})
         station.start("controller", ["controller"], {**CONTROLLER, "vehicle": args.vehicle,
                                                      "logging.directory": str(out / "session")})
         view = station.start("view", ["view", "--port", str(args.port), "--vehicle", args.vehicle])
         url = wait_for_view(out / "logs" / "view.log", view)
-        print(f"uuvctl fly: simulator, controller (disarmed) and live view running in {args.ns}; logs in {out}")
+        print(f"uuvctl fly: simulator (start depth {args.start_z:.3f} m), controller (disarmed) and live view "
+              f"running in {args.ns}; logs in {out}")
         print(f"live view: {url or 'not started, see ' + str(out / 'logs' / 'view.log')} -- in Foxglove: "
               "Open connection -> Foxglove WebSocket, then import config/foxglove_layout.json")
         if args.keyboard:
