@@ -18,6 +18,7 @@ group's id that no process is left behind.
 
 from __future__ import annotations
 
+import json
 import math
 import os
 import re
@@ -43,6 +44,11 @@ COMMANDS = {
     "executables": "ros2 pkg executables uuvctl",
     "show_args_simulation": "ros2 launch uuvctl simulation.launch.py --show-args",
     "show_args_controller": "ros2 launch uuvctl controller.launch.py --show-args",
+    "show_args_ardusub": "ros2 launch uuvctl ardusub.launch.py --show-args",
+    "show_args_bluerov2": "ros2 launch uuvctl bluerov2.launch.py --show-args",
+    "ardusub_launch": "ros2 launch uuvctl ardusub.launch.py connection:=udpin:0.0.0.0:14551 namespace:=/rov1",
+    "bluerov2": "ros2 launch uuvctl bluerov2.launch.py connection:=udpin:0.0.0.0:14551 namespace:=/rov1 "
+                "with_joy:=true",
     "simulation": "ros2 launch uuvctl simulation.launch.py with_joy:=true",
     "arm_rov1": 'ros2 service call /rov1/arm std_srvs/srv/SetBool "{data: true}"',
     "controller_launch": "ros2 launch uuvctl controller.launch.py odometry:=/CSEI/observer/odom with_joy:=true",
@@ -55,7 +61,10 @@ COMMANDS = {
     "enable": "ros2 param set --no-daemon --spin-time 2 /controller enable_controller true",
 }
 LAUNCH_WITH_JOY = {"controller.launch.py": COMMANDS["controller_launch"],
-                   "simulation.launch.py": COMMANDS["simulation"]}
+                   "simulation.launch.py": COMMANDS["simulation"],
+                   "bluerov2.launch.py": COMMANDS["bluerov2"]}
+#: The launch files with the ArduSub bridge, and the argument naming its parameter file.
+BRIDGE_FILE_ARGUMENT = {"ardusub.launch.py": "params_file", "bluerov2.launch.py": "ardusub_params_file"}
 
 START_TIMEOUT = 120.0  # s: a first start compiles the simulator's kernel; generous on a loaded 2-core machine
 
@@ -290,6 +299,10 @@ def subscribers(node, topic: str) -> set[str]:
     return {f"{i.node_namespace.rstrip('/')}/{i.node_name}" for i in node.get_subscriptions_info_by_topic(topic)}
 
 
+def publishers(node, topic: str) -> set[str]:
+    return {f"{i.node_namespace.rstrip('/')}/{i.node_name}" for i in node.get_publishers_info_by_topic(topic)}
+
+
 def yaw_deg(q) -> float:
     """ZYX yaw of a (w, x, y, z) quaternion (body to world)."""
     w, x, y, z = q
@@ -334,14 +347,14 @@ def test_colcon_build_installs_the_whole_package(workspace):
     assert {p.name for p in (share / "config").iterdir()} == shipped("config/*")
     assert (share / "package.xml").read_text() == (ROOT / "package.xml").read_text()
     assert (workspace.install / "share" / "ament_index" / "resource_index" / "packages" / "uuvctl").is_file()
-    for exe in ("controller", "simulator", "uuvctl"):
+    for exe in ("controller", "simulator", "ardusub", "uuvctl"):
         assert os.access(lib / exe, os.X_OK)
 
 
 def test_ros2_pkg_finds_the_executables(shell):
     rc, out = run(shell, "executables")
     assert rc == 0, out
-    assert set(out.split("\n")) >= {"uuvctl controller", "uuvctl simulator", "uuvctl uuvctl"}, out
+    assert set(out.split("\n")) >= {"uuvctl controller", "uuvctl simulator", "uuvctl ardusub", "uuvctl uuvctl"}, out
 
 
 def test_colcon_symlink_install_runs_the_sources(colcon, tmp_path):
@@ -361,7 +374,16 @@ def test_colcon_symlink_install_runs_the_sources(colcon, tmp_path):
 def show_args(out: str) -> dict[str, tuple[str, str]]:
     """``--show-args`` output -> {name: (description, default)}."""
     return {m[0]: (m[1].strip(), m[2]) for m in
-            re.findall(r"^\s+'(\w+)':\n(.*?)\n\s+\(default: '(.*?)'\)", out, re.S | re.M)}
+            re.findall(r"^\s+'([\w.]+)':\n(.*?)\n\s+\(default: '(.*?)'\)", out, re.S | re.M)}
+
+
+def bridge_help() -> dict[str, object]:
+    """`uuvctl ardusub --help`'s parameters: {name: default}."""
+    out = subprocess.run([sys.executable, "-m", "uuvctl.cli", "ardusub", "--help"], capture_output=True, text=True,
+                         check=True).stdout
+    table = out.split("parameters [default]:\n", 1)[1].split("\n\n", 1)[0]
+    rows = [line.split(None, 1) for line in table.splitlines()]  # "  name  text [default]"
+    return {name: json.loads(rest.rsplit(" [", 1)[1][:-1]) for name, rest in rows}
 
 
 @pytest.mark.parametrize("launch_file", sorted(shipped("launch/*.launch.py")))
@@ -371,13 +393,27 @@ def test_launch_arguments_are_described_with_defaults(launch_file, workspace, sh
     args = show_args(out)
     assert args and "no description given" not in out, out
     assert all(desc for desc, _ in args.values()), args
-    assert args["with_joy"][1] == "false"
-    # The parameter file by the package's share path, so the launch works from any folder.
-    assert args["params_file"][1] == str(workspace.install / "share" / "uuvctl" / "config" / "controller.yaml")
-    assert Path(args["params_file"][1]).is_file()
+    if launch_file in LAUNCH_WITH_JOY:
+        assert args["with_joy"][1] == "false"
+    if launch_file != "ardusub.launch.py":  # the controller's parameter file
+        # The parameter file by the package's share path, so the launch works from any folder.
+        assert args["params_file"][1] == str(workspace.install / "share" / "uuvctl" / "config" / "controller.yaml")
+        assert Path(args["params_file"][1]).is_file()
+    if launch_file in BRIDGE_FILE_ARGUMENT:
+        # Every bridge parameter, by the name and with the default `uuvctl ardusub --help` gives.
+        expected = bridge_help()
+        assert {"connection", "allocation.mode", "thrusters.failed"} <= set(expected) <= set(args), args
+        shown = {name: yaml.safe_load(args[name][1]) for name in expected}
+        assert shown == expected, (shown, expected)
+        assert args[BRIDGE_FILE_ARGUMENT[launch_file]][1] == ""  # none: the bridge's own defaults
 
 
-@pytest.mark.parametrize("launch_file", sorted(shipped("launch/*.launch.py")))
+def test_every_launch_file_with_a_pad_is_checked_without_joy():
+    assert set(LAUNCH_WITH_JOY) == {name for name in shipped("launch/*.launch.py")
+                                    if "pilot_arguments()" in (ROOT / "launch" / name).read_text()}
+
+
+@pytest.mark.parametrize("launch_file", sorted(LAUNCH_WITH_JOY))
 def test_with_joy_without_joy_fails_before_starting_anything(launch_file, workspace, shell):
     s = shell(LAUNCH_WITH_JOY[launch_file])  # no joy package on AMENT_PREFIX_PATH
     rc = s.wait(60)
@@ -392,12 +428,17 @@ def test_with_joy_without_joy_fails_before_starting_anything(launch_file, worksp
 @pytest.mark.parametrize("launch_file", sorted(shipped("launch/*.launch.py")))
 def test_a_failing_node_ends_the_launch_with_an_error(launch_file, workspace, shell, tmp_path):
     bad = tmp_path / "bad.yaml"
-    bad.write_text(yaml.safe_dump({"/**": {"ros__parameters": {"gains.attitude": -5.0}}}))
-    s = shell(f"ros2 launch uuvctl {launch_file} params_file:={bad} namespace:=/bad")
+    if launch_file in BRIDGE_FILE_ARGUMENT:  # the bridge refuses its file; the controller (if any) is stopped
+        bad.write_text(yaml.safe_dump({"/**": {"ros__parameters": {"rate": 1.0}}}))
+        argument, reason = BRIDGE_FILE_ARGUMENT[launch_file], "invalid parameter rate: must be >= 10.0"
+    else:
+        bad.write_text(yaml.safe_dump({"/**": {"ros__parameters": {"gains.attitude": -5.0}}}))
+        argument, reason = "params_file", "gains.attitude: must be >= 0"
+    s = shell(f"ros2 launch uuvctl {launch_file} {argument}:={bad} namespace:=/bad")
     rc = s.wait(START_TIMEOUT)  # before: the launch ran on, the simulator alone
     out = s.output()
     assert rc != 0, out
-    assert "gains.attitude: must be >= 0" in out and "exited with code 2" in out, out
+    assert reason in out and "exited with code 2" in out, out
     assert "Traceback" not in out, out  # the nodes it stopped, even mid start-up, end quietly
     assert not wait_group_empty(s.pgid, 5.0), out
 
@@ -510,3 +551,84 @@ def test_uuvctl_joy_and_the_live_view_start_in_the_namespace(workspace, shell, r
     assert spin_until(ros_node, lambda: up() or launch.proc.poll() is not None, START_TIMEOUT), launch.output()
     assert launch.proc.poll() is None, launch.output()
     assert launch.interrupt() == 0, launch.output()
+
+
+@pytest.mark.parametrize("launch_file, argument", [("controller.launch.py", "params_file"),
+                                                   ("bluerov2.launch.py", "ardusub_params_file")])
+def test_a_missing_parameter_file_fails_before_starting_anything(launch_file, argument, workspace, shell, tmp_path):
+    """Not launch_ros's warning and a node on its defaults (on a real vehicle:
+    the wrong output mode): an error, and nothing started."""
+    missing = tmp_path / "missing.yaml"
+    rc, out = run(shell, f"ros2 launch uuvctl {launch_file} {argument}:={missing}")
+    assert rc != 0, out
+    assert f"{argument}: no such file '{missing}': nothing was started" in out, out
+    assert "process started" not in out, out
+
+
+def free_udp_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def test_ardusub_launch_waits_for_its_autopilot_and_stops_on_ctrl_c(workspace, shell, ros_node, tmp_path):
+    """No MAVLink peer on the link: the bridge starts in the namespace,
+    neutral and disarmed, reports itself not connected, and Ctrl-C stops it
+    (the shell fixture checks that its process group is empty)."""
+    from std_msgs.msg import String
+
+    port, saved = free_udp_port(), tmp_path / "saved.json"
+    status: list[dict] = []
+    sub = ros_node.create_subscription(String, "/rov1/ardusub/status", lambda m: status.append(json.loads(m.data)), 10)
+    try:
+        launch = shell(COMMANDS["ardusub_launch"].replace("udpin:0.0.0.0:14551", f"udpin:127.0.0.1:{port}")
+                       + f" saved_params:={saved}")
+        assert spin_until(ros_node, lambda: status or launch.proc.poll() is not None,
+                          START_TIMEOUT), launch.output()
+        assert launch.proc.poll() is None, launch.output()
+        last = status[-1]
+        assert last["connected"] is False and last["system_id"] is None and last["heartbeat_age"] is None, last
+        assert not last["active"] and not last["armed"] and last["sent"] is None and last["neutral"], last
+        assert "/rov1/ardusub" in subscribers(ros_node, "/rov1/desired_wrench")
+        assert f"ardusub bridge on udpin:127.0.0.1:{port}: output thrusters, vehicle bluerov2_heavy" in launch.output()
+        assert launch.interrupt() == 0, launch.output()
+    finally:
+        ros_node.destroy_subscription(sub)
+    assert not saved.exists(), "no autopilot: nothing to save, nothing changed"
+
+
+def test_bluerov2_launch_puts_the_controller_on_the_bridge(workspace, shell, ros_node, tmp_path):
+    """The controller and the bridge in one namespace: the bridge's odometry
+    feeds the controller, its wrench and status feed the bridge. `vehicle`
+    sets both nodes' profile; an argument wins over the bridge's parameter
+    file (its rate 1 Hz alone would be refused), the file's other values
+    stay (manual_control)."""
+    from std_msgs.msg import String
+
+    port = free_udp_port()
+    bridge_file = tmp_path / "bridge.yaml"
+    bridge_file.write_text(yaml.safe_dump({"/**": {"ros__parameters": {"output": "manual_control", "rate": 1.0}}}))
+    status: list[dict] = []
+    sub = ros_node.create_subscription(String, "/blue/ardusub/status", lambda m: status.append(json.loads(m.data)), 10)
+
+    def wired():
+        return ({"/blue/ardusub"} <= publishers(ros_node, "/blue/odometry")
+                and "/blue/controller" in subscribers(ros_node, "/blue/odometry")
+                and "/blue/ardusub" in subscribers(ros_node, "/blue/desired_wrench")
+                and "/blue/ardusub" in subscribers(ros_node, "/blue/controller/status"))
+
+    try:
+        launch = shell(f"ros2 launch uuvctl bluerov2.launch.py namespace:=/blue connection:=udpin:127.0.0.1:{port} "
+                       f"ardusub_params_file:={bridge_file} rate:=50.0 vehicle:=bluerov2_heavy_vonbenzon "
+                       f"saved_params:={tmp_path / 'saved.json'}")
+        assert spin_until(ros_node, lambda: (wired() and status) or launch.proc.poll() is not None,
+                          START_TIMEOUT), launch.output()
+        assert launch.proc.poll() is None, launch.output()
+        assert status[-1]["connected"] is False and status[-1]["output"] == "manual_control", status[-1]
+        out = launch.output()
+        assert "controller ready: vehicle bluerov2_heavy_vonbenzon" in out, out
+        assert f"ardusub bridge on udpin:127.0.0.1:{port}: output manual_control, vehicle bluerov2_heavy_vonbenzon" \
+            in out, out
+        assert launch.interrupt() == 0, launch.output()
+    finally:
+        ros_node.destroy_subscription(sub)
