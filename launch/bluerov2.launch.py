@@ -8,8 +8,8 @@ bridge driving the thrusters with the controller's `desired_wrench`
 controller (Start + Back on the pad, or
 `ros2 service call <namespace>/arm std_srvs/srv/SetBool "{data: true}"`)
 arms ArduSub with it (`follow_controller`). `vehicle` is the profile of
-both nodes, whatever their parameter files say. When a node exits the launch ends, with an error if the node
-failed."""
+both nodes, whatever their parameter files say. When a node exits the
+launch ends, with an error if the node failed."""
 
 from launch import LaunchDescription
 from launch.actions import DeclareLaunchArgument

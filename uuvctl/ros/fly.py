@@ -3,7 +3,8 @@ one command. It starts, as separate processes in the namespace ``--ns``:
 
 - ``uuvctl simulator``: the simulated BlueROV2 Heavy on the wall clock,
   level and at rest where it floats (``Vehicle.floating_depth``: its hull
-  submerged by W / B of its height), not at z = 0 where it would bob up;
+  submerged by W / B of its height), not at z = 0, half out of the water,
+  where it dropped and bobbed;
   ``--depth Z`` starts it at another depth instead;
 - ``uuvctl controller``, **disarmed**, attitude and depth hold on, the
   session log on (``OUT/session``);
