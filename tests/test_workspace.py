@@ -56,9 +56,9 @@ COMMANDS = {
            "$(ros2 pkg prefix --share uuvctl)/config/controller.yaml -r odometry:=/CSEI/observer/odom",
     "uuvctl_arm": "ros2 run uuvctl uuvctl arm",
     "arm": 'ros2 service call /arm std_srvs/srv/SetBool "{data: true}"',
-    "param_set": "ros2 param set --no-daemon --spin-time 2 /controller gains.attitude -5.0",
-    "param_get": "ros2 param get --no-daemon --spin-time 2 /controller gains.attitude",
-    "enable": "ros2 param set --no-daemon --spin-time 2 /controller enable_controller true",
+    "param_set": "ros2 param set --no-daemon --spin-time 4 /controller gains.attitude -5.0",
+    "param_get": "ros2 param get --no-daemon --spin-time 4 /controller gains.attitude",
+    "enable": "ros2 param set --no-daemon --spin-time 4 /controller enable_controller true",
 }
 LAUNCH_WITH_JOY = {"controller.launch.py": COMMANDS["controller_launch"],
                    "simulation.launch.py": COMMANDS["simulation"],
