@@ -202,3 +202,40 @@ def test_a_failed_thruster_stays_neutral_and_the_others_make_up_for_it():
     for bad in ([9], [-1], ["5"], [True], "5", 2.5):
         with pytest.raises(ConfigError, match="thrusters.failed"):
             ardusub.vehicle_output("bluerov2_heavy", "thrusters", failed=bad)
+
+
+def test_a_stray_datagram_never_swallows_the_vehicles_next_one(tmp_path):
+    """A MAVLink frame never spans two UDP datagrams. A stray datagram that
+    holds the head of a frame (a start byte, a length of 255) must not eat
+    the vehicle's next datagram, which pymavlink's one parse buffer would
+    append to it; a datagram holding two frames still gives both."""
+    import socket
+    import time
+
+    from pymavlink import mavutil
+
+    from uuvctl.io.ardusub_sitl import free_udp_port
+
+    port = free_udp_port()
+    settings = ardusub.BridgeSettings(connection=f"udpin:127.0.0.1:{port}", saved_params=str(tmp_path / "s.json"))
+    bridge = ardusub.Bridge(settings, output=object())
+    bridge._open()
+    vehicle = mavutil.mavlink_connection(f"udpout:127.0.0.1:{port}", source_system=1, source_component=1)
+    stray = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    heartbeat = lambda n: vehicle.mav.heartbeat_encode(12, 3, 0, 0, n).pack(vehicle.mav)  # noqa: E731
+    heard = []
+    try:
+        for n in range(40):
+            stray.sendto(b"\xfd\xff\x00" + bytes(range(40)), ("127.0.0.1", port))  # 40 of 267 bytes
+            vehicle.write(heartbeat(n) + heartbeat(100 + n) if n % 4 == 0 else heartbeat(n))
+            end = time.monotonic() + 2.0
+            while len(heard) < n + 1 + n // 4 + 1 and time.monotonic() < end:
+                m = bridge.conn.recv_match(type="HEARTBEAT", blocking=True, timeout=0.2)
+                if m is not None:
+                    heard.append(m.system_status)
+    finally:
+        stray.close()
+        vehicle.close()
+        bridge.conn.close()
+    assert sorted(heard) == sorted([*range(40), *range(100, 140, 4)])
+    assert bridge.bad_data > 0  # the stray heads were dropped, and counted

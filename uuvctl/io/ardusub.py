@@ -244,6 +244,18 @@ class Bridge:
             recv = self.conn.recv
 
             def locked_recv(n=None):
+                # A MAVLink frame never spans two datagrams: the parser keeps
+                # one buffer, so the head of a frame a garbage datagram
+                # claimed would swallow the next datagram (the vehicle's
+                # heartbeat, say) and fail its checksum with it.
+                mav = self.conn.mav
+                left = mav.buf_len()
+                if left and left >= mav.expected_length:
+                    return b""  # a whole frame is still buffered: parse it first
+                if left:
+                    mav.buf, mav.buf_index = bytearray(), 0
+                    mav.expected_length = mavutil.mavlink.HEADER_LEN_V1 + 2
+                    self.bad_data += 1
                 data = recv(n)
                 self._last_from = self.conn.last_address
                 if self._peer is not None:
