@@ -40,7 +40,7 @@ def controller(ros_node, tmp_path):
     return (process, harness). Stopped at the end of the test."""
     from ros_harness import Harness, NodeProcess, unique_ns
 
-    started = []
+    started, harnesses = [], []
 
     def start(params=None, extra=(), ns=None, odometry_topic=None, wait=True, armed=True):
         """``armed``: start the node armed (``arming.required: false``), for
@@ -52,6 +52,7 @@ def controller(ros_node, tmp_path):
         proc = NodeProcess("controller", tmp_path, ns, params, extra)
         started.append(proc)
         h = Harness(ros_node, ns, odometry_topic)
+        harnesses.append(h)
         if wait:
             h.wait_ready(proc)
         return proc, h
@@ -59,6 +60,8 @@ def controller(ros_node, tmp_path):
     yield start
     for proc in started:
         proc.stop()
+    for h in harnesses:
+        h.close()
 
 
 # `./run mutate` (tools/mutate.py) runs the tests once per mutant at low

@@ -90,6 +90,16 @@ class Harness:
             node.create_subscription(Float64MultiArray, f"{ns}/controller/error", lambda m: self.errors.append(m), qos),
         ]
 
+    def close(self) -> None:
+        """Destroy this harness' endpoints: the test node lives for the whole
+        run, and every endpoint left on it is one more that each later
+        process has to discover."""
+        for sub in self._subs:
+            self.node.destroy_subscription(sub)
+        for pub in (self.odom, self.joy, self.setpoint):
+            self.node.destroy_publisher(pub)
+        self._subs = []
+
     def spin(self, seconds: float) -> None:
         import rclpy
 

@@ -291,7 +291,7 @@ def test_bad_input_changes_nothing(ros_node, vehicle, bridge):
     assert b.arm(True)[0]
     rng = np.random.default_rng(11)
     specials = np.array([np.nan, np.inf, -np.inf, 1e300, -1e12, 1e5, 0.0, -0.0, 5e-324])
-    n_log = len(obs.servo_log)
+    n_log, n_odom = len(obs.servo_log), len(b.odometry)
     stop = threading.Event()
     port = int(sim.connection.rsplit(":", 1)[1])
 
@@ -337,9 +337,15 @@ def test_bad_input_changes_nothing(ros_node, vehicle, bridge):
     status = b.status[-1]
     assert status["connected"] and status["system_id"] == 1
     assert status["rejected_wrenches"] > 0 and status["foreign_messages"] > 0
-    # The odometry stayed the vehicle's (the intruder claimed a 180 degree roll).
-    o = b.odometry[-1].pose.pose.orientation
-    assert abs(o.x) < 0.2
+    # The odometry stayed the vehicle's: no message carries the intruder's
+    # attitude (a 180 degree roll at 9 rad/s about every axis). The fuzzed
+    # torques really turn the vehicle, so its own attitude may be anything.
+    odometry = b.odometry[n_odom:]
+    assert len(odometry) > 50
+    for m in odometry:
+        o, w = m.pose.pose.orientation, m.twist.twist.angular
+        assert abs(abs(o.x) - 1.0) > 1e-3, o
+        assert not np.allclose(np.abs([w.x, w.y, w.z]), 9.0, atol=1e-3), w
     b.arm(False)
     assert b.close() == 0
 

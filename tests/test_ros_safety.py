@@ -37,14 +37,39 @@ def test_thrust_goes_to_zero_when_the_odometry_stops(controller):
     np.testing.assert_allclose(tau, -5.0 * np.array(nu) + ROV.g(quat.from_euler(0, 0, 1.0)), atol=1e-9)
 
 
-def test_a_silent_joystick_is_a_released_joystick(controller):
-    proc, h = controller({"joy_timeout": 0.5, "rate": 40.0})  # pure teleoperation
-    for _ in range(5):
-        h.send_joy(axes={1: 1.0})
+def journal(logdir):
+    """The controller's journal rows so far (flushed every tick): (wall time of
+    the tick, tau, joystick axes as the node last heard them)."""
+    from uuvctl.io.recorder import iter_journal
+
+    path = next(logdir.glob("*/session.journal.csv"))
+    return [(r[0], np.array(r[2:8]), r[-1]) for r in iter_journal(path)]
+
+
+def test_a_silent_joystick_is_a_released_joystick(controller, tmp_path):
+    logdir = tmp_path / "logs"  # the journal times each tick on the node's own clock
+    proc, h = controller({"joy_timeout": 0.5, "rate": 40.0, "logging.enabled": True,
+                          "logging.directory": str(logdir)})  # pure teleoperation
+    marks = (0.1, 0.2, 0.3, 0.4, 0.5)  # on the unmapped d-pad axis 7: which message the node heard last
+    for mark in marks:
+        sent = time.monotonic()
+        h.send_joy(axes={1: 1.0, 7: mark})
         h.spin(0.05)
-    assert h.wait_for(lambda: h.wrenches and wrench_array(h.wrenches[-1])[0] == 40.0, 3)
-    elapsed = time_until(h, lambda w: np.all(w == 0.0), 3.0)  # the pad goes quiet, stick still "held"
-    assert 0.25 < elapsed < 0.5 + 0.15, elapsed
+    assert h.wait_for(lambda: h.wrenches and wrench_array(h.wrenches[-1])[0] == 40.0, 10)
+    assert h.wait_for(lambda: np.all(wrench_array(h.wrenches[-1]) == 0.0), 10)  # the pad goes quiet, stick "held"
+    # Never released early: the node heard the last message after it was sent.
+    assert time.monotonic() - sent > 0.5
+    # Released on the first tick after joy_timeout, timed on the node's own
+    # clock: the last message arrived after the tick before the first row
+    # that shows it; the next 40 Hz tick after 0.5 s zeroes the stick.
+    last = lambda axes: len(axes) > 7 and axes[7] == marks[-1]  # noqa: E731
+    assert h.wait_for(lambda: any(np.all(tau == 0.0) and last(axes) for _, tau, axes in journal(logdir)), 10)
+    rows = journal(logdir)
+    heard = next(i for i, (_, _, axes) in enumerate(rows) if last(axes))
+    zero = next(i for i in range(heard, len(rows)) if np.all(rows[i][1] == 0.0))
+    assert heard > 0 and all(tau[0] == 40.0 for _, tau, _ in rows[heard:zero])  # held until then
+    elapsed = rows[zero][0] - rows[heard - 1][0]  # at least from the message to the release
+    assert elapsed < 0.5 + 1 / 40.0 + 0.15, elapsed  # the timeout, a tick, and jitter
 
 
 def test_saturation_bounds_the_norms_and_keeps_the_direction(controller):
@@ -107,30 +132,43 @@ def test_uuvctl_arm_and_status_commands(controller):
 
     def uuvctl(verb, ns, *args):
         r = subprocess.run([sys.executable, "-m", "uuvctl.cli", verb, *args, "--ros-args", "-r", f"__ns:={ns}"],
-                           capture_output=True, text=True, timeout=60)
+                           capture_output=True, text=True, timeout=120)
         return r.returncode, r.stdout + r.stderr
+
+    # A running controller is looked for as long as discovery may take on a
+    # loaded machine (the tools' 10 s default is for a pilot at the console).
+    found = ("--timeout", "60")
 
     def uuvctl_arm(ns, *args):
         return uuvctl("arm", ns, *args)
+
+    def hold_stick(axes, predicate, timeout=10.0):
+        """Send the stick at a pad's 20 Hz until ``predicate()`` holds."""
+        end = time.monotonic() + timeout
+        while time.monotonic() < end:
+            h.send_joy(axes=axes)
+            if h.wait_for(predicate, 0.05):
+                return True
+        return False
 
     proc, h = controller({"rate": 40.0}, armed=False)  # pure teleoperation, the default: disarmed
     h.send_joy(axes={1: 1.0})
     h.spin(0.3)
     assert np.all(wrench_array(h.wrenches[-1]) == 0.0)
-    code, out = uuvctl("status", h.ns)
+    code, out = uuvctl("status", h.ns, *found)
     assert code == 0 and out.startswith("disarmed | teleoperation | open loop"), out
-    code, out = uuvctl_arm(h.ns)
+    code, out = uuvctl_arm(h.ns, *found)
     assert code == 0 and out.strip().endswith("armed") and "disarmed" not in out, out
-    code, out = uuvctl("status", h.ns, "--json")
+    code, out = uuvctl("status", h.ns, "--json", *found)
     assert code == 0 and json.loads(out.splitlines()[0])["armed"] is True, out
-    h.send_joy(axes={1: 1.0})  # again: the dead-man released the stick while the command started
-    assert h.wait_for(lambda: wrench_array(h.wrenches[-1])[0] == 40.0, 2.0)  # full surge stick
-    code, out = uuvctl_arm(h.ns, "--off")
+    # Full surge stick (the dead-man released the stick while the commands ran).
+    assert hold_stick({1: 1.0}, lambda: wrench_array(h.wrenches[-1])[0] == 40.0)
+    code, out = uuvctl_arm(h.ns, "--off", *found)
     assert code == 0 and "disarmed" in out
-    assert h.wait_for(lambda: np.all(wrench_array(h.wrenches[-1]) == 0.0), 2.0)
+    assert hold_stick({1: 1.0}, lambda: np.all(wrench_array(h.wrenches[-1]) == 0.0))  # the stick held: zero
 
     _, h2 = controller({"enable_controller": True}, armed=False)  # no odometry yet: stale
-    code, out = uuvctl_arm(h2.ns)
+    code, out = uuvctl_arm(h2.ns, *found)
     assert code == 1 and "stale" in out
     code, out = uuvctl_arm(h2.ns + "_nobody", "--timeout", "1")
     assert code == 3 and "no controller" in out
