@@ -167,6 +167,16 @@ class Harness:
         m.axes, m.buttons = a, b
         self.joy.publish(m)
 
+    def hold_joy(self, predicate, axes=None, buttons=None, timeout: float = 10.0) -> bool:
+        """Send the pad's state at a pad's 20 Hz (a dead-man lets a single
+        message go stale) until ``predicate()`` holds; its last value."""
+        end = time.monotonic() + timeout
+        while time.monotonic() < end:
+            self.send_joy(axes, buttons)
+            if self.wait_for(predicate, 0.05):
+                return True
+        return predicate()
+
     def send_setpoint(self, x, q):
         from geometry_msgs.msg import Pose
 

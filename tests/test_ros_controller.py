@@ -48,11 +48,10 @@ def test_pure_teleoperation_is_stick_times_scale(controller):
     h.send_joy(axes={1: 0.5, 3: -1.0, 2: 1.0, 5: -1.0})  # half surge, full yaw right, RT fully pressed
     assert h.wait_for(lambda: len(h.wrenches) > 5 and not np.allclose(_last(h), 0), 5)
     h.wrenches.clear()
-    h.spin(0.3)
     # No odometry at all: the timer publishes. Deadzone 0.05 rescales 0.5 -> (0.5-0.05)/0.95.
+    assert h.wait_for(lambda: len(h.wrenches) >= 8, 10)
     surge = (0.5 - 0.05) / 0.95 * 40.0
     np.testing.assert_allclose(_last(h), [surge, 0, 40.0, 0, 0, 20.0], atol=1e-9)
-    assert len(h.wrenches) >= 8  # about 40 Hz
 
 
 def _last(h):
@@ -78,11 +77,11 @@ def test_setpoint_capture_on_release_holds_the_release_yaw(controller):
     proc, h = controller(dict(BASE, enable_controller=True))
     h.wrench_after(h.odometry_msg(q=euler_q(yaw=0)))
     h.send_joy(axes={YAW_AXIS: -1.0})
-    h.spin(0.1)
+    assert h.wait_for(lambda: h.last_status().get("override") == ["yaw"], 10)  # heard before the turn
     for yaw in np.linspace(0, 30, 7):  # the vehicle turns while the stick is held
         h.wrench_after(h.odometry_msg(q=euler_q(yaw=yaw), nu=[0, 0, 0, 0, 0, 0.3]))
     h.send_joy()  # release at 30 deg
-    h.spin(0.1)
+    assert h.wait_for(lambda: h.last_status().get("override") == [], 10)
     h.wrench_after(h.odometry_msg(q=euler_q(yaw=30)))
     # Later, the vehicle has drifted to 25 deg: the law pulls it back to 30 deg.
     q = euler_q(yaw=25)
@@ -207,6 +206,7 @@ def test_short_joy_message_is_reported_once_and_ignored(controller):
     for _ in range(5):
         h.send_joy(axes={1: 1.0}, n_axes=2, n_buttons=2)
         h.spin(0.05)
+    assert h.wait_for(lambda: "ignoring Joy message" in proc.log(), 10)
     h.spin(0.3)
     np.testing.assert_allclose(_last(h), 0.0)
     assert proc.proc.poll() is None
@@ -227,7 +227,7 @@ def test_invalid_parameter_file_refuses_to_start(tmp_path):
 def test_status_reports_mode_setpoint_and_override(controller):
     proc, h = controller(dict(BASE, enable_controller=True, linear_control_z=True))
     h.wrench_after(h.odometry_msg(x=[1, 2, 3], q=euler_q(yaw=15)))
-    h.spin(0.2)
+    assert h.wait_for(lambda: "setpoint" in h.last_status(), 10)
     status = h.last_status()
     assert status["mode"] == "attitude+z" and status["closed_loop"] is True
     np.testing.assert_allclose(status["setpoint"]["position"], [1, 2, 3])
@@ -243,4 +243,5 @@ def test_shipped_parameter_file_starts_the_node(controller):
     h.spin(0.3)
     assert np.all(_last(h) == 0.0)  # the shipped file starts disarmed
     assert h.arm(True)[0]  # pure teleoperation needs no state to arm
-    assert h.wait_for(lambda: abs(_last(h)[0] - 40.0) < 1e-9, 5)
+    # Its joy_timeout is 0.5 s: the stick is held, as a pad sends it.
+    assert h.hold_joy(lambda: abs(_last(h)[0] - 40.0) < 1e-9, axes={1: 1.0})

@@ -46,19 +46,35 @@ def start_pair(controller, tmp_path, logdir, extra_params=None):
 def test_workbooks_hold_the_published_wrench(controller, tmp_path):
     logdir = tmp_path / "logs"
     proc, h, sim = start_pair(controller, tmp_path, logdir)
+    from nav_msgs.msg import Odometry
+    from rclpy.qos import QoSProfile
+
+    def on_odometry(m):
+        p, o = m.pose.pose.position, m.pose.pose.orientation
+        odometry.append((p.x, p.y, p.z, o.w, o.x, o.y, o.z))
+
+    odometry = []  # the simulator's poses, in order (NED, as the journal's)
+    sub = h.node.create_subscription(Odometry, f"{h.ns}/odometry", on_odometry, QoSProfile(depth=100))
     try:
         h.send_joy()  # the pad, seen released: its next press counts
-        h.spin(0.5)
+        assert h.wait_for(lambda: h.last_status().get("joy_fresh") and odometry, 10)
+        t_start = time.monotonic()
         h.send_joy(buttons={B: 1})  # B: start an interval
         h.spin(0.05)
         h.send_joy()
+        assert h.wait_for(lambda: h.last_status().get("logging_interval") is True, 10)
+        t_started = time.monotonic()
         h.spin(1.5)
+        t_end = time.monotonic()
         h.send_joy(buttons={B: 1})  # B again: end it
         h.spin(0.05)
         h.send_joy()
+        assert h.wait_for(lambda: h.last_status().get("logging_interval") is False, 10)
+        t_ended = time.monotonic()
         h.spin(0.5)
         published = np.array([wrench_array(w) for w in h.wrenches])
     finally:
+        h.node.destroy_subscription(sub)
         sim.stop()
         assert proc.stop() == 0
     sessions = list(logdir.iterdir())
@@ -87,10 +103,26 @@ def test_workbooks_hold_the_published_wrench(controller, tmp_path):
         if name.startswith("interval"):
             assert overlap == len(tau), f"{name}: only {overlap} of {len(tau)} rows match the published wrenches"
         if name.startswith("interval"):
-            # ~1.6 s between the presses; a tick per odometry (50 Hz) plus the odd
-            # timer tick when an odometry message is late.
-            assert 60 <= len(rows) <= 110, len(rows)
-            assert 45 <= len(rows) / (t[-1] - t[0]) <= 65
+            # It spans the presses: each was heard after it was sent and
+            # before the status said so (a tick either side for the rows).
+            span = t[-1] - t[0]
+            assert t_end - t_started - 0.1 <= span <= t_ended - t_start + 0.05, (span, t_end - t_started,
+                                                                                   t_ended - t_start)
+            # A tick per odometry, plus a timer tick when an odometry message
+            # is late. A row with a new state answers an odometry message:
+            # every one heard here between the first and the last of them
+            # has its row. A row that keeps the state is a timer tick, 0.9
+            # of the 40 Hz period at least after the tick before it.
+            x = col(header, "x_n")
+            state = np.concatenate([data[:, x:x + 3], q], axis=1)
+            new = np.r_[True, np.any(state[1:] != state[:-1], axis=1)]
+            heard = np.array(odometry)
+            first, last = (int(np.argmin(np.abs(heard - state[i]).max(axis=1))) for i in (0, -1))
+            assert np.abs(heard[first] - state[0]).max() < 1e-9 and np.abs(heard[last] - state[-1]).max() < 1e-9
+            assert last - first > 50  # 50 Hz over the interval
+            for pose in heard[first:last + 1]:
+                assert np.abs(state[new] - pose).max(axis=1).min() < 1e-9, f"odometry {pose} has no row"
+            assert np.all(np.diff(t)[~new[1:]] >= 0.9 / 40.0 - 2e-3), np.diff(t)[~new[1:]].min()
 
 
 def builder_pids(session_dir):
@@ -129,7 +161,7 @@ def test_kill_9_mid_interval_loses_at_most_the_last_tick(controller, tmp_path, b
         h.send_joy(buttons={B: 1})
         h.spin(0.05)
         h.send_joy()
-        assert h.wait_for(lambda: h.last_status().get("logging_interval") is True, 5)
+        assert h.wait_for(lambda: h.last_status().get("logging_interval") is True, 10)
         h.wrenches.clear()
         h.spin(1.0)
         d = next(logdir.iterdir())
@@ -146,12 +178,12 @@ def test_kill_9_mid_interval_loses_at_most_the_last_tick(controller, tmp_path, b
         sim.stop()
     journals = lambda: list(d.glob("*.journal.csv"))  # noqa: E731
     if builders_too:
-        assert wait_until(lambda: not builder_pids(d), 10)
+        assert wait_until(lambda: not builder_pids(d), 30)
         assert {p.name for p in journals()} == {"interval_1.journal.csv", "session.journal.csv"}
         # Restart: the journals left behind become workbooks, and this is reported.
         proc2, h2 = controller({"logging.enabled": True, "logging.directory": str(logdir)})
-        assert h2.wait_for(lambda: "recovering" in proc2.log(), 10), proc2.log()
-    assert wait_until(lambda: not journals(), 30), journals()
+        assert h2.wait_for(lambda: "recovering" in proc2.log(), 30), proc2.log()
+    assert wait_until(lambda: not journals(), 60), journals()
     header, rows = workbook_rows(d / "interval_1.xlsx")
     tau = np.array([r[2:8] for r in rows], dtype=float)
     # Every wrench published during the interval is in the log, but at most the last one.

@@ -142,15 +142,6 @@ def test_uuvctl_arm_and_status_commands(controller):
     def uuvctl_arm(ns, *args):
         return uuvctl("arm", ns, *args)
 
-    def hold_stick(axes, predicate, timeout=10.0):
-        """Send the stick at a pad's 20 Hz until ``predicate()`` holds."""
-        end = time.monotonic() + timeout
-        while time.monotonic() < end:
-            h.send_joy(axes=axes)
-            if h.wait_for(predicate, 0.05):
-                return True
-        return False
-
     proc, h = controller({"rate": 40.0}, armed=False)  # pure teleoperation, the default: disarmed
     h.send_joy(axes={1: 1.0})
     h.spin(0.3)
@@ -162,10 +153,10 @@ def test_uuvctl_arm_and_status_commands(controller):
     code, out = uuvctl("status", h.ns, "--json", *found)
     assert code == 0 and json.loads(out.splitlines()[0])["armed"] is True, out
     # Full surge stick (the dead-man released the stick while the commands ran).
-    assert hold_stick({1: 1.0}, lambda: wrench_array(h.wrenches[-1])[0] == 40.0)
+    assert h.hold_joy(lambda: wrench_array(h.wrenches[-1])[0] == 40.0, axes={1: 1.0})
     code, out = uuvctl_arm(h.ns, "--off", *found)
     assert code == 0 and "disarmed" in out
-    assert hold_stick({1: 1.0}, lambda: np.all(wrench_array(h.wrenches[-1]) == 0.0))  # the stick held: zero
+    assert h.hold_joy(lambda: np.all(wrench_array(h.wrenches[-1]) == 0.0), axes={1: 1.0})  # stick held: zero
 
     _, h2 = controller({"enable_controller": True}, armed=False)  # no odometry yet: stale
     code, out = uuvctl_arm(h2.ns, *found)

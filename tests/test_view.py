@@ -97,14 +97,29 @@ def test_live_view_bridges_the_simulator(ros_node, tmp_path):
         w.torque.z = 3.0
         got_odom = client.received[f"{ns}/odometry"]
         got_scene = client.received[f"{ns}/scene"]
-        end, turning_since = time.monotonic() + 40.0, None  # the simulator may take a while to start
+
+        def drawn_yaws():
+            """The heading of each scene drawn after the first odometry, once both flow."""
+            if not (published and heard_from and len(got_odom) > 50):
+                return []
+            yaws = []
+            for t, update in list(got_scene):
+                cube = next((e.cubes[0] for e in update.entities if e.id == "vehicle" and e.cubes), None)
+                if t > heard_from[0] + 200_000_000 and cube is not None:
+                    o = cube.pose.orientation
+                    yaws.append(_yaw((o.w, o.x, o.y, o.z)))
+            return yaws
+
+        # Until the view has drawn the turn (the simulator may take a while
+        # to start, and turns slower than real time on a loaded machine).
+        end = time.monotonic() + 60.0
         while time.monotonic() < end:
             wrench_pub.publish(w)
             setpoint_pub.publish(sp)
             spin(0.05)
-            if turning_since is None and published and got_odom:
-                turning_since = time.monotonic()
-            if turning_since is not None and time.monotonic() - turning_since > 4.0:
+            yaws = drawn_yaws()
+            heard_both = sum((m.header.stamp.sec, m.header.stamp.nanosec) in published for _, m in list(got_odom))
+            if len(yaws) > 10 and max(yaws) - min(yaws) > math.radians(10) and heard_both > 50:
                 break
         assert len(got_odom) > 50 and len(got_scene) > 10, (len(got_odom), len(got_scene))
 
