@@ -231,3 +231,18 @@ class Harness:
 
 def wrench_array(w) -> np.ndarray:
     return np.array([w.force.x, w.force.y, w.force.z, w.torque.x, w.torque.y, w.torque.z])
+
+
+def journal(logdir: Path) -> list[tuple[float, np.ndarray, np.ndarray, list]]:
+    """The rows a controller with ``logging.enabled`` has journaled so far in
+    ``logdir`` (flushed every tick): (the tick's ROS time, read with its
+    steady time; without use_sim_time the system clock), tau, the NED
+    position x, the joystick axes as last heard). Times from here are the
+    node's own, free of the delivery to a loaded test process."""
+    from uuvctl.io.recorder import COLUMNS, iter_journal
+
+    path = next(Path(logdir).glob("*/session.journal.csv"), None)
+    if path is None:
+        return []
+    x = [c for c, _ in COLUMNS].index("x_n")
+    return [(r[1], np.array(r[2:8]), np.array(r[x:x + 3]), r[-1]) for r in iter_journal(path)]

@@ -7,43 +7,39 @@ import time
 import numpy as np
 
 from reference import reference_tau
-from ros_harness import wrench_array
+from ros_harness import journal, wrench_array
 from uuvctl.core import quaternion as quat
 from uuvctl.model.vehicle import load_vehicle
 
 ROV = load_vehicle("bluerov2_heavy")
 
 
-def time_until(h, predicate, timeout=5.0):
-    t0 = time.monotonic()
-    assert h.wait_for(lambda: h.wrenches and predicate(wrench_array(h.wrenches[-1])), timeout)
-    return time.monotonic() - t0
-
-
-def test_thrust_goes_to_zero_when_the_odometry_stops(controller):
-    proc, h = controller({"enable_controller": True, "odometry_timeout": 0.5, "rate": 40.0})
+def test_thrust_goes_to_zero_when_the_odometry_stops(controller, tmp_path):
+    logdir = tmp_path / "logs"  # the journal times each tick on the node's own clock
+    proc, h = controller({"enable_controller": True, "odometry_timeout": 0.5, "rate": 40.0,
+                          "logging.enabled": True, "logging.directory": str(logdir)})
     nu = [0, 0, 0, 0.2, -0.1, 0.3]
     closed = -5.0 * np.array(nu) + ROV.g(np.array([1.0, 0, 0, 0]))
     tau = h.settle(h.odometry_msg(nu=nu), closed, tol=1e-9)  # the loop is closed on fresh odometry
     np.testing.assert_allclose(tau, closed, atol=1e-9)
-    h.wrenches.clear()
-    elapsed = time_until(h, lambda w: np.all(w == 0.0), 3.0)
-    # Stale after odometry_timeout, seen by the next 40 Hz tick (plus delivery).
-    assert 0.4 < elapsed < 0.5 + 0.15, elapsed
+    # The last odometry, marked by its position (no position control: the
+    # same wrench); the node answers it the moment it arrives.
+    tau = h.wrench_after(h.odometry_msg(x=[0.5, 0, 0], nu=nu))
+    np.testing.assert_allclose(tau, closed, atol=1e-9)
+    assert h.wait_for(lambda: np.all(wrench_array(h.wrenches[-1]) == 0.0), 10)
+    # Stale after odometry_timeout, seen by the next 40 Hz tick (and jitter).
+    assert h.wait_for(lambda: any(np.all(tau == 0.0) and x[0] == 0.5 for _, tau, x, _ in journal(logdir)), 10)
+    rows = journal(logdir)
+    heard = next(i for i, (_, _, x, _) in enumerate(rows) if x[0] == 0.5)
+    zero = next(i for i in range(heard, len(rows)) if np.all(rows[i][1] == 0.0))
+    assert all(np.allclose(tau, closed, atol=1e-9) for _, tau, _, _ in rows[heard:zero])  # held until then
+    elapsed = rows[zero][0] - rows[heard][0]
+    assert 0.5 - 0.002 < elapsed < 0.5 + 1 / 40.0 + 0.15, elapsed
     assert h.wait_for(lambda: h.last_status().get("state_fresh") is False, 2)
     assert "odometry stale" in proc.log()
     # Fresh state again: closed loop resumes without a jump (no P term at the new pose).
     tau = h.wrench_after(h.odometry_msg(x=[3, 0, 0], q=quat.from_euler(0, 0, 1.0), nu=nu))
     np.testing.assert_allclose(tau, -5.0 * np.array(nu) + ROV.g(quat.from_euler(0, 0, 1.0)), atol=1e-9)
-
-
-def journal(logdir):
-    """The controller's journal rows so far (flushed every tick): (wall time of
-    the tick, tau, joystick axes as the node last heard them)."""
-    from uuvctl.io.recorder import iter_journal
-
-    path = next(logdir.glob("*/session.journal.csv"))
-    return [(r[0], np.array(r[2:8]), r[-1]) for r in iter_journal(path)]
 
 
 def test_a_silent_joystick_is_a_released_joystick(controller, tmp_path):
@@ -63,11 +59,11 @@ def test_a_silent_joystick_is_a_released_joystick(controller, tmp_path):
     # clock: the last message arrived after the tick before the first row
     # that shows it; the next 40 Hz tick after 0.5 s zeroes the stick.
     last = lambda axes: len(axes) > 7 and axes[7] == marks[-1]  # noqa: E731
-    assert h.wait_for(lambda: any(np.all(tau == 0.0) and last(axes) for _, tau, axes in journal(logdir)), 10)
+    assert h.wait_for(lambda: any(np.all(tau == 0.0) and last(axes) for _, tau, _, axes in journal(logdir)), 10)
     rows = journal(logdir)
-    heard = next(i for i, (_, _, axes) in enumerate(rows) if last(axes))
+    heard = next(i for i, (_, _, _, axes) in enumerate(rows) if last(axes))
     zero = next(i for i in range(heard, len(rows)) if np.all(rows[i][1] == 0.0))
-    assert heard > 0 and all(tau[0] == 40.0 for _, tau, _ in rows[heard:zero])  # held until then
+    assert heard > 0 and all(tau[0] == 40.0 for _, tau, _, _ in rows[heard:zero])  # held until then
     elapsed = rows[zero][0] - rows[heard - 1][0]  # at least from the message to the release
     assert elapsed < 0.5 + 1 / 40.0 + 0.15, elapsed  # the timeout, a tick, and jitter
 
