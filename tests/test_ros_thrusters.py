@@ -88,7 +88,7 @@ def test_every_wrench_goes_out_as_thrust_and_pwm_in_motor_order(controller, ros_
 def test_disarmed_thrusters_get_neutral(controller, ros_node):
     proc, h = controller({"enable_controller": True}, armed=False)
     thr = Thrusters(ros_node, h.ns)
-    h.spin(0.5)
+    assert h.wait_for(lambda: thr.thrust and thr.pwm, 10)  # matched: the node publishes to us
     _, f, pwm = _answer(h, thr, h.odometry_msg(q=_yaw(60)), yawing=False)
     assert np.all(f == 0.0) and np.all(pwm == 1500.0)
 
@@ -121,7 +121,7 @@ def test_failed_thrusters_at_run_time_and_the_authority_lost(controller, ros_nod
     tau, f, pwm = _answer(h, thr, msg)
     assert f[2] == 0.0 and f[6] == 0.0 and pwm[2] == 1500.0 and pwm[6] == 1500.0
     np.testing.assert_allclose(T @ f, tau, rtol=1e-9, atol=1e-9)  # re-solved on the other six
-    h.spin(0.6)
+    assert h.wait_for(lambda: h.last_status()["thrusters"]["failed"] == [3, 7], 10), h.last_status()
     status = h.last_status()["thrusters"]
     assert status["failed"] == [3, 7]
     assert status["max_wrench_frd_intact"] == intact
@@ -145,13 +145,14 @@ BAD = [
 def test_bad_allocation_parameters_are_refused_and_change_nothing(controller, ros_node):
     proc, h = controller({"enable_controller": True, "thrusters.failed": [5]})
     thr = Thrusters(ros_node, h.ns)
-    h.spin(0.5)
+    assert h.wait_for(lambda: thr.thrust and thr.pwm, 10)  # matched: the node publishes to us
     for params, name in BAD:
         results = h.set_params("controller", params)
         assert not results[0].successful and name in results[0].reason, (params, results[0].reason)
     _, f, _ = _answer(h, thr, h.odometry_msg(q=_yaw(20)), yawing=False)
     assert f[4] == 0.0  # still the old set: motor 5 failed
-    h.spin(0.6)
+    n = len(h.status)
+    assert h.wait_for(lambda: len(h.status) > n + 1, 10)  # a status published after the refusals
     t = h.last_status()["thrusters"]
     assert t["failed"] == [5] and t["voltage"] == 16.0 and t["allocation"] == "direction"
 
