@@ -91,7 +91,8 @@ def test_keyboard_in_a_real_terminal(ros_node, tmp_path):
         yaw = JoyDecoder(load_pad("xbox"), 0.0)
         held = [yaw.action(a, b)[5] for t, a, b in got if t > t_release - 1.0]
         assert held and all(v == -1.0 for v in held), held
-        h.spin(0.5)
+        assert h.wait_for(lambda: any(t > t_release and yaw.action(a, b)[5] == 0.0 for t, a, b in got), 10)
+        h.spin(0.2)  # and what comes after the release
         after = [(t - t_release, yaw.action(a, b)[5]) for t, a, b in got if t > t_release]
         released_at = next(t for t, v in after if v == 0.0)
         assert hold - 0.1 < released_at < hold + 0.05 + 0.15, after  # hold + a publish period + delivery
