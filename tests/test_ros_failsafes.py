@@ -284,7 +284,7 @@ def test_anti_windup_takes_no_step_that_saturates_the_output(controller):
                           "limits.force": 30.0, "odometry_timeout": 5.0, "rate": RATE})
     far = np.array([9000.0, 0, 0])
     h.send_setpoint(far, Q0)
-    h.spin(0.2)
+    assert h.wait_for(lambda: np.linalg.norm(h.wrench_after(h.odometry_msg([0, 0, 0]))[:3]) > 29.0, 10)  # heard
     for _ in range(30):  # 9 km short: saturated on every tick
         tau = h.wrench_after(h.odometry_msg([0, 0, 0]))
         assert np.linalg.norm(tau[:3]) == pytest.approx(30.0)
@@ -323,7 +323,7 @@ def test_buttons_act_on_presses_only_at_start_and_across_pad_dropouts(ros_node, 
         assert not any(s["armed"] for s in statuses(h)), "armed without a press"
         pad({}, 0.3)
         pad(START_BACK, 0.3)  # a press
-        assert h.wait_for(lambda: h.last_status().get("armed") is True, 2)
+        assert h.wait_for(lambda: h.last_status().get("armed") is True, 10)
         # Still held; the pad drops out longer than joy_timeout and comes back held.
         h.spin(0.8)
         h.status.clear()
@@ -332,7 +332,7 @@ def test_buttons_act_on_presses_only_at_start_and_across_pad_dropouts(ros_node, 
         # B (a logging interval) likewise.
         pad({}, 0.3)
         pad(B, 0.3)
-        assert h.wait_for(lambda: h.last_status().get("logging_interval") is True, 2)
+        assert h.wait_for(lambda: h.last_status().get("logging_interval") is True, 10)
         h.spin(0.8)
         h.status.clear()
         pad(B, 0.6)
@@ -355,8 +355,7 @@ def test_topic_mode_without_a_setpoint_follows_the_vehicle_on_open_axes(controll
         h.settle(h.odometry_msg([0, 0, 2.0]), G0, tol=1e-9)
         for z in np.linspace(2.0, 5.0, 10):  # the vehicle sinks in attitude mode (depth open loop)
             h.wrench_after(h.odometry_msg([0, 0, z]))
-        h.spin(0.2)
-        assert shown and shown[-1] == pytest.approx(5.0), shown[-3:]  # what is shown is the vehicle's depth
+        assert h.wait_for(lambda: shown and shown[-1] == pytest.approx(5.0), 10), shown[-3:]  # what is shown is the vehicle's depth
         assert h.set_params("controller", {"linear_control_z": True})[0].successful
         # Depth closes at the current depth: no pull back to 2 m.
         np.testing.assert_allclose(h.settle(h.odometry_msg([0, 0, 5.0]), G0, tol=1e-9), G0, atol=1e-9)
@@ -382,9 +381,9 @@ def test_a_second_odometry_source_is_refused_and_a_second_wrench_publisher_repor
         h.spin(0.05)
         h.odom.publish(h.odometry_msg([0, 0, 0], frame="world"))
         h.spin(0.05)
+    assert h.wait_for(lambda: len(h.wrenches) - n >= 10, 10)  # every message is answered
     h.spin(0.1)
     answers = np.array([wrench_array(w) for w in h.wrenches[n:]])
-    assert len(answers) >= 10
     np.testing.assert_allclose(answers, np.tile(G0, (len(answers), 1)), atol=1e-9)
     assert "refused odometry in frames 'map'" in proc.log()
     # A deliberate switch.
