@@ -235,10 +235,10 @@ def wrench_array(w) -> np.ndarray:
 
 def journal(logdir: Path) -> list[tuple[float, np.ndarray, np.ndarray, list]]:
     """The rows a controller with ``logging.enabled`` has journaled so far in
-    ``logdir`` (flushed every tick): (the tick's ROS time, read with its
-    steady time; without use_sim_time the system clock), tau, the NED
-    position x, the joystick axes as last heard). Times from here are the
-    node's own, free of the delivery to a loaded test process."""
+    ``logdir`` (flushed every tick), each (the tick's ROS time, tau, the NED
+    position x, the joystick axes as last heard). The ROS time is read with
+    the tick's steady time (the system clock without use_sim_time): times
+    from here are the node's own, free of the delivery to a loaded test."""
     from uuvctl.io.recorder import COLUMNS, iter_journal
 
     path = next(Path(logdir).glob("*/session.journal.csv"), None)

@@ -1,6 +1,7 @@
 """The bridge's pure MAVLink logic, without a link: telemetry to state,
 wrench checks, the PWM and MANUAL_CONTROL mappings, the saved parameters,
-the node's parameter validation."""
+the node's parameter validation; and its UDP link's datagram framing, on
+this host's loopback."""
 
 import json
 import math

@@ -355,7 +355,8 @@ def test_topic_mode_without_a_setpoint_follows_the_vehicle_on_open_axes(controll
         h.settle(h.odometry_msg([0, 0, 2.0]), G0, tol=1e-9)
         for z in np.linspace(2.0, 5.0, 10):  # the vehicle sinks in attitude mode (depth open loop)
             h.wrench_after(h.odometry_msg([0, 0, z]))
-        assert h.wait_for(lambda: shown and shown[-1] == pytest.approx(5.0), 10), shown[-3:]  # what is shown is the vehicle's depth
+        # What is shown is the vehicle's depth.
+        assert h.wait_for(lambda: shown and shown[-1] == pytest.approx(5.0), 10), shown[-3:]
         assert h.set_params("controller", {"linear_control_z": True})[0].successful
         # Depth closes at the current depth: no pull back to 2 m.
         np.testing.assert_allclose(h.settle(h.odometry_msg([0, 0, 5.0]), G0, tol=1e-9), G0, atol=1e-9)

@@ -244,10 +244,10 @@ class Bridge:
             recv = self.conn.recv
 
             def locked_recv(n=None):
-                # A MAVLink frame never spans two datagrams: the parser keeps
-                # one buffer, so the head of a frame a garbage datagram
-                # claimed would swallow the next datagram (the vehicle's
-                # heartbeat, say) and fail its checksum with it.
+                # A MAVLink frame never spans two datagrams, but the parser
+                # keeps one buffer: a stray datagram holding the head of a
+                # frame would take the next datagram (the vehicle's
+                # heartbeat, say) into that frame and fail its checksum.
                 mav = self.conn.mav
                 left = mav.buf_len()
                 if left and left >= mav.expected_length:
