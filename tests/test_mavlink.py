@@ -205,11 +205,13 @@ def test_a_failed_thruster_stays_neutral_and_the_others_make_up_for_it():
             ardusub.vehicle_output("bluerov2_heavy", "thrusters", failed=bad)
 
 
-def test_a_stray_datagram_never_swallows_the_vehicles_next_one(tmp_path):
+@pytest.mark.parametrize("bridge_side", ["udpin", "udpout"])
+def test_a_stray_datagram_never_swallows_the_vehicles_next_one(tmp_path, bridge_side):
     """A MAVLink frame never spans two UDP datagrams. A stray datagram that
     holds the head of a frame (a start byte, a length of 255) must not eat
     the vehicle's next datagram, which pymavlink's one parse buffer would
-    append to it; a datagram holding two frames still gives both."""
+    append to it; a datagram holding two frames still gives both. The bridge
+    listening (udpin) or sending first (udpout)."""
     import socket
     import time
 
@@ -218,16 +220,24 @@ def test_a_stray_datagram_never_swallows_the_vehicles_next_one(tmp_path):
     from uuvctl.io.ardusub_sitl import free_udp_port
 
     port = free_udp_port()
-    settings = ardusub.BridgeSettings(connection=f"udpin:127.0.0.1:{port}", saved_params=str(tmp_path / "s.json"))
+    settings = ardusub.BridgeSettings(connection=f"{bridge_side}:127.0.0.1:{port}",
+                                      saved_params=str(tmp_path / "s.json"))
     bridge = ardusub.Bridge(settings, output=object())
     bridge._open()
-    vehicle = mavutil.mavlink_connection(f"udpout:127.0.0.1:{port}", source_system=1, source_component=1)
+    other = "udpout" if bridge_side == "udpin" else "udpin"
+    vehicle = mavutil.mavlink_connection(f"{other}:127.0.0.1:{port}", source_system=1, source_component=1)
     stray = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    if bridge_side == "udpin":
+        bridge_addr = ("127.0.0.1", port)
+    else:  # the vehicle learns the bridge's address from its first datagram
+        bridge.conn.mav.heartbeat_send(6, 8, 0, 0, 0)
+        assert vehicle.recv_match(type="HEARTBEAT", blocking=True, timeout=10) is not None
+        bridge_addr = bridge.conn.port.getsockname()
     heartbeat = lambda n: vehicle.mav.heartbeat_encode(12, 3, 0, 0, n).pack(vehicle.mav)  # noqa: E731
     heard = []
     try:
         for n in range(40):
-            stray.sendto(b"\xfd\xff\x00" + bytes(range(40)), ("127.0.0.1", port))  # 40 of 267 bytes
+            stray.sendto(b"\xfd\xff\x00" + bytes(range(40)), bridge_addr)  # 40 of 267 bytes
             vehicle.write(heartbeat(n) + heartbeat(100 + n) if n % 4 == 0 else heartbeat(n))
             end = time.monotonic() + 2.0
             while len(heard) < n + 1 + n // 4 + 1 and time.monotonic() < end:

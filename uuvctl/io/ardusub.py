@@ -238,12 +238,10 @@ class Bridge:
                 self._stop.wait(1.0)
         if self.conn is None:
             return
-        if getattr(self.conn, "udp_server", False):
-            # pymavlink's UDP server answers whoever sent last: a stray
-            # datagram would steal the link. Answer only the vehicle.
-            recv = self.conn.recv
+        if isinstance(self.conn, mavutil.mavudp):
+            recv, server = self.conn.recv, self.conn.udp_server
 
-            def locked_recv(n=None):
+            def datagram_recv(n=None):
                 # A MAVLink frame never spans two datagrams, but the parser
                 # keeps one buffer: a stray datagram holding the head of a
                 # frame would take the next datagram (the vehicle's
@@ -257,12 +255,15 @@ class Bridge:
                     mav.expected_length = mavutil.mavlink.HEADER_LEN_V1 + 2
                     self.bad_data += 1
                 data = recv(n)
-                self._last_from = self.conn.last_address
-                if self._peer is not None:
-                    self.conn.last_address = self._peer
+                if server:
+                    # pymavlink's UDP server answers whoever sent last: a
+                    # stray datagram would steal the link. Answer only the vehicle.
+                    self._last_from = self.conn.last_address
+                    if self._peer is not None:
+                        self.conn.last_address = self._peer
                 return data
 
-            self.conn.recv = locked_recv
+            self.conn.recv = datagram_recv
 
     def _wait(self, done: Callable[[], bool], timeout: float | None, what: str) -> bool:
         """Poll the link until ``done()``; False if stopped. A timeout raises."""
