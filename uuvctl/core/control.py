@@ -91,6 +91,11 @@ class Gains:
         object.__setattr__(self, "c", _gain(c, 3, "c"))
         object.__setattr__(self, "Kd", _gain(Kd, 6, "Kd"))
 
+    @functools.cached_property
+    def components(self) -> tuple:
+        """(Kx, c, Kd) as :func:`quat.components`, for :func:`pd_law` (the gains are fixed)."""
+        return quat.components(self.Kx), quat.components(self.c), quat.components(self.Kd)
+
 
 def error_vector(x, q, x_d, q_d, sign=None) -> np.ndarray:
     """z = [x - x_d; s eps~] (eq. 2.12), s = sgn(eta~) unless ``sign`` is given."""
@@ -121,7 +126,7 @@ def pd_law(x, q, nu, x_d, q_d, gains: Gains, g_q, mode: Mode = ATTITUDE, sign=No
     s = quat.sgn(e[0]) if sign is None else sign
     z = z_lin + [s * e[1], s * e[2], s * e[3]]  # eq. 2.12
     r = quat.R_entries(q)
-    Kx, c, Kd = C(gains.Kx), C(gains.c), C(gains.Kd)
+    Kx, c, Kd = gains.components
     k = [Kx[i] * z_lin[i] for i in range(3)]
     nu, g = C(np.asarray(nu, dtype=float)), C(np.asarray(g_q, dtype=float))
     tau = [

@@ -76,7 +76,7 @@ class Drive:
         self.f_min, self.f_max = self.allocator.f_min, self.allocator.f_max  # N, at this voltage
         self.model = t200()
         self.model.thrust_to_pwm(0.0, self.voltage)  # a voltage outside the curve's data fails here
-        self._last = None  # (tau, Allocation) of the last allocation
+        self._last = None  # (the bytes of tau, Allocation) of the last allocation
         # Compile (or load) the allocator's solvers now, not on the first
         # tick that needs them: a wrench out of reach takes the LP path.
         self.allocator.allocate(np.zeros(6))
@@ -88,8 +88,9 @@ class Drive:
         the simulated ESCs) ask for the same wrench in one tick, and get one
         allocation."""
         tau = np.array(tau, dtype=float)
-        if self._last is None or not np.array_equal(tau, self._last[0]):
-            self._last = (tau, self.allocator.allocate(tau))
+        key = tau.tobytes()  # the same bits, the same allocation (cheaper than np.array_equal)
+        if self._last is None or key != self._last[0]:
+            self._last = (key, self.allocator.allocate(tau))
         return self._last[1]
 
     def command(self, tau) -> Command:

@@ -31,7 +31,7 @@ def _finite(name: str, v) -> list[float]:
 
 
 def _norm(values) -> float:
-    return math.sqrt(sum(a * a for a in values))
+    return math.hypot(*values)
 
 
 def check_quaternion(q) -> np.ndarray:
