@@ -178,10 +178,11 @@ class Operator:
         self._was_closed = True
         # An axis that closes now starts from the current pose (3.1.3), or
         # from the topic's setpoint when the topic has given one.
-        closing = closed_axes & ~self._closed_axes
-        if closing.any():
-            start = self._topic_x if settings.setpoint_from_topic and self._topic_x is not None else x
-            self.x_d = np.where(closing, start, self.x_d)
+        if closed_axes is not self._closed_axes:  # the mode changed (the same mode keeps its mask)
+            closing = closed_axes & ~self._closed_axes
+            if closing.any():
+                start = self._topic_x if settings.setpoint_from_topic and self._topic_x is not None else x
+                self.x_d = np.where(closing, start, self.x_d)
         self._closed_axes = closed_axes
 
         if settings.setpoint_from_topic:

@@ -122,7 +122,9 @@ class ControllerNode(Node):
 
     # -- helpers ----------------------------------------------------------------
     def _ros_now(self) -> int:
-        return self.get_clock().now().nanoseconds
+        clock = self.get_clock()
+        # Without use_sim_time, ROS time is the system clock (and reading it costs a tenth).
+        return clock.now().nanoseconds if clock.ros_time_is_active else time.time_ns()
 
     def _warn(self, key: str, message: str) -> None:
         """A warning at most every WARN_PERIOD seconds per key."""
