@@ -212,15 +212,16 @@ class Integrator:
     def reset(self) -> None:
         self.xi = self._previous = np.zeros(6)
 
-    def _bound(self) -> np.ndarray:
-        """The largest |xi| per DOF: |Ki xi| <= limit."""
-        return np.where(self.Ki > 0, self.limit / np.where(self.Ki > 0, self.Ki, 1.0), 0.0)
+    def _over_Ki(self, k) -> np.ndarray:
+        """xi for the integral term k = Ki xi per DOF (0 where Ki = 0)."""
+        return np.where(self.Ki > 0, k / np.where(self.Ki > 0, self.Ki, 1.0), 0.0)
 
     def update(self, z, dt: float, frozen: bool = False) -> None:
         self._previous = self.xi
         if dt <= 0 or not np.isfinite(dt) or frozen:
             return
-        self.xi = np.clip(self.xi + np.asarray(z, dtype=float) * dt, -self._bound(), self._bound())
+        bound = self._over_Ki(self.limit)  # |Ki xi| <= limit
+        self.xi = np.clip(self.xi + np.asarray(z, dtype=float) * dt, -bound, bound)
 
     def undo(self) -> bool:
         """Take back the last :meth:`update`; True if it had changed xi."""
@@ -232,8 +233,7 @@ class Integrator:
         """Take over ``old``'s integral term ``Ki xi`` (bumpless when Ki or
         the limit change live), within this limit; DOFs that ``closed``
         (bool, 6) leaves open loop get none."""
-        k = np.clip(old.Ki * old.xi, -self.limit, self.limit)
-        xi = np.where(self.Ki > 0, k / np.where(self.Ki > 0, self.Ki, 1.0), 0.0)
+        xi = self._over_Ki(np.clip(old.Ki * old.xi, -self.limit, self.limit))
         self.xi = self._previous = np.where(np.asarray(closed, dtype=bool), xi, 0.0)
 
     def term(self, q) -> np.ndarray:

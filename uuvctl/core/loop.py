@@ -125,15 +125,12 @@ class ControlLoop:
         follows x there, as without their linear control, thesis 3.1.3)."""
         cfg = self.config
         xy, z = self.known
-        if xy and z:  # every position component measured: the configured loop (each tick's case)
+        refused = tuple(n for n, on in (("xy", cfg.mode.control_xy and not xy),
+                                        ("z", cfg.mode.control_z and not z)) if on)
+        if not refused:  # nothing closed is unknown: the configured loop
             self._open_loop = None
             return cfg.operator, self.controller, ()
         want = Mode(control_z=cfg.mode.control_z and z, control_xy=cfg.mode.control_xy and xy)
-        if want == cfg.mode:
-            self._open_loop = None
-            return cfg.operator, self.controller, ()
-        refused = tuple(n for n, on in (("xy", cfg.mode.control_xy and not xy),
-                                        ("z", cfg.mode.control_z and not z)) if on)
         if self._open_loop is None or self._open_loop[0] is not cfg or self._open_loop[1].mode != want:
             run = dataclasses.replace(cfg, mode=want, operator=dataclasses.replace(cfg.operator, mode=want))
             self._open_loop = (cfg, run, run.make_controller())
