@@ -91,7 +91,6 @@ class ControllerNode(Node):
         self._thrust_msgs = _thruster_messages(self.config.drive)
         self._command = None  # the last thruster command (core.drive.Command)
         self._saturated_time = 0.0  # s (steady clock) the allocation spent saturated
-        self._last_command_mono = None  # steady s of the last thruster command
         self.create_subscription(Odometry, "odometry", self._on_odometry, qos, event_callbacks=sub_ev)
         self.create_subscription(Joy, "joy", self._on_joy, qos_profile_sensor_data, event_callbacks=sub_ev)
         self.create_subscription(Pose, "setpoint", self._on_setpoint, qos, event_callbacks=sub_ev)
@@ -140,7 +139,7 @@ class ControllerNode(Node):
 
     def _clock_state(self, ros: int, mono: float) -> str:
         """"ros", or under use_sim_time "sim", "sim: no /clock" or "sim: stopped"."""
-        if not self.get_parameter("use_sim_time").value:
+        if not self.get_clock().ros_time_is_active:  # use_sim_time off
             return "ros"
         if ros != self._clock_seen[0]:
             self._clock_seen = (ros, mono)
@@ -282,6 +281,7 @@ class ControllerNode(Node):
     def tick(self, mono: float | None = None, ros: int | None = None) -> None:
         mono = time.monotonic() if mono is None else mono
         ros = self._ros_now() if ros is None else ros
+        last = self.loop.last_tick
         out = self.loop.tick(mono, ros)
         cfg, res, events = self.config, out.res, out.events
         # The outputs first, and each only when someone listens: a message
@@ -289,9 +289,7 @@ class ControllerNode(Node):
         if self.pub_wrench.get_subscription_count():
             self.pub_wrench.publish(convert.tau_to_wrench(out.tau, cfg.frame_convention, self._wrench))
         if cfg.drive is not None:
-            dt = 0.0 if self._last_command_mono is None else mono - self._last_command_mono
-            self._last_command_mono = mono
-            self._command_thrusters(cfg.drive, out.tau, dt)
+            self._command_thrusters(cfg.drive, out.tau, 0.0 if last is None else mono - last)
 
         if "armed" in events or "disarmed" in events:
             self._log_arming("armed" if "armed" in events else "disarmed")
