@@ -17,7 +17,7 @@ import numpy as np
 
 from ..model.vehicle import Vehicle
 from .allocation import AXES, Allocator
-from .thruster_model import T200, thrust_to_command
+from .thruster_model import t200, thrust_to_command
 
 
 @dataclasses.dataclass(frozen=True)
@@ -30,12 +30,6 @@ class Command:
     pwm: np.ndarray
     achieved: np.ndarray
     saturated: bool
-
-
-@functools.cache
-def t200() -> T200:
-    """The T200 curve (constant data, read once)."""
-    return T200()
 
 
 def check_failed(failed, n: int) -> tuple[int, ...]:

@@ -15,6 +15,7 @@ along -d; :func:`thrust_to_command` handles that.
 from __future__ import annotations
 
 import dataclasses
+import functools
 from importlib import resources
 
 import numpy as np
@@ -112,6 +113,12 @@ class T200:
         f = _finite(f, "thrust")
         # One lookup in the two-branch table (it runs on every control tick).
         return np.where(f == 0.0, PWM_NEUTRAL, np.interp(f, c.f_inv, c.p_inv))
+
+
+@functools.cache
+def t200() -> T200:
+    """The T200 curve of the shipped data, read once (constant data)."""
+    return T200()
 
 
 def thrust_to_command(model: T200, f, voltage: float, reversed_) -> np.ndarray:

@@ -31,12 +31,10 @@ import time
 import zipfile
 from pathlib import Path
 
-from .recorder import AXES_FIELD, COLUMNS, END_MARK, JOURNAL_SUFFIX, N_NUMERIC
+from .recorder import COLUMNS, END_MARK, HEADER, JOURNAL_SUFFIX, N_NUMERIC
 from .xlsx_stream import XlsxStream, number_cells, text_cell
 
-N_FLAGS = len(COLUMNS) - N_NUMERIC - 1
 WIDTH = len(COLUMNS) + 1  # fields of a journal line: the columns and the axes
-HEADER = ",".join([c for c, _ in COLUMNS] + [AXES_FIELD])
 LOOKAHEAD = 4096  # rows held before a workbook's header is fixed: its axis columns are the widest seen
 POLL = 0.02  # s between looks at a journal that has not grown
 CHUNK = 1 << 20

@@ -56,6 +56,7 @@ N_NUMERIC = len(COLUMNS) - 1 - len(DOF_NAMES)  # everything before "mode"
 JOURNAL_SUFFIX = ".journal.csv"
 AXES_FIELD = "axes"  # journal field holding the joystick axes, ';'-separated
 END_MARK = "#end,"  # the journal's last line on a clean close: "#end,<rows>"
+HEADER = ",".join([c for c, _ in COLUMNS] + [AXES_FIELD])  # the journal's first line
 CHECK_EVERY = 256  # rows between looks at the builder processes
 CLOSE_WAIT = 30.0  # s a close waits for a builder before leaving it to finish in the background
 
@@ -83,7 +84,7 @@ class Journal:
             raise OSError(f"{path} is in use by another recorder") from None
         self.rows = 0
         if new:
-            self.write(",".join([c for c, _ in COLUMNS] + [AXES_FIELD]) + "\n")
+            self.write(HEADER + "\n")
         else:
             self.rows = self._resume()
 

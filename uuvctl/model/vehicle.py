@@ -43,7 +43,6 @@ Hydrodynamic derivatives are negative (SNAME sign convention), so that
 from __future__ import annotations
 
 import dataclasses
-import functools
 from importlib import resources
 from pathlib import Path
 from typing import Any, Mapping
@@ -52,7 +51,7 @@ import numpy as np
 import yaml
 
 from ..core import quaternion as quat
-from ..core.thruster_model import T200
+from ..core.thruster_model import t200
 
 PROFILE_DIR = "profiles"
 
@@ -514,16 +513,10 @@ def _curve_limits(voltage: float, reversed_: bool) -> tuple[float, float]:
     """Limits along d from the T200 curve (the one model in THRUSTER_MODELS);
     a reversed thruster swaps its sides."""
     try:
-        lo, hi = _t200().limits(voltage)
+        lo, hi = t200().limits(voltage)
     except ValueError as exc:
         raise ProfileError("thruster_voltage", str(exc)) from None
     return (-hi, -lo) if reversed_ else (lo, hi)
-
-
-@functools.cache
-def _t200() -> T200:
-    """The T200 curve, read from its data file once (constant data)."""
-    return T200()
 
 
 def _thrusters(data) -> tuple[str, float, tuple]:
