@@ -38,7 +38,7 @@ from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallba
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, qos_profile_sensor_data
 from sensor_msgs.msg import Joy
-from std_msgs.msg import Float64MultiArray, MultiArrayDimension, String
+from std_msgs.msg import Float64MultiArray, String
 from std_srvs.srv import SetBool
 
 from ..core import frames
@@ -333,9 +333,7 @@ class ControllerNode(Node):
         if self._command is not None and self._command.saturated:
             self._saturated_time += dt
         try:
-            cmd = drive.command(tau)  # the T200 lookup refuses a non-finite thrust
-            if not np.isfinite(cmd.pwm).all():
-                raise ValueError(f"non-finite PWM {cmd.pwm}")
+            cmd = drive.command(tau)  # the T200 lookup refuses a non-finite thrust; its PWM is then finite
         except Exception as exc:  # noqa: BLE001 - never leave the ESCs on a stale command
             self._warn("alloc-bad", f"allocation failed ({exc}); commanding zero thrust")
             cmd = drive.command(np.zeros(6))
@@ -396,12 +394,7 @@ def _thruster_messages(drive) -> tuple[Float64MultiArray, Float64MultiArray] | N
     in motor order, the dimension labelled with what it holds."""
     if drive is None:
         return None
-    msgs = []
-    for label in ("thrust_N", "pwm_us"):
-        m = Float64MultiArray()
-        m.layout.dim = [MultiArrayDimension(label=f"{label}: motor 1..{drive.n}", size=drive.n, stride=drive.n)]
-        msgs.append(m)
-    return tuple(msgs)
+    return convert.motor_array("thrust_N", drive.n), convert.motor_array("pwm_us", drive.n)
 
 
 def _allocation_status(drive, cmd, saturated_time: float, convention: str) -> dict:

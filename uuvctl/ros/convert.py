@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 from geometry_msgs.msg import Pose, PoseStamped, Wrench
+from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
 from ..core import frames
 from ..core.validate import check_pose, check_state
@@ -59,6 +60,14 @@ def tau_to_wrench(tau, convention: str, w: Wrench | None = None) -> Wrench:
 def wrench_to_tau(msg: Wrench, convention: str) -> np.ndarray:
     tau = np.array([msg.force.x, msg.force.y, msg.force.z, msg.torque.x, msg.torque.y, msg.torque.z])
     return frames.wrench_flu_to_frd(tau) if convention == "enu" else tau
+
+
+def motor_array(label: str, n: int) -> Float64MultiArray:
+    """An empty per-thruster message, one element per thruster in motor
+    order, its dimension labelled with what it holds (``thrust_N``, ``pwm_us``)."""
+    m = Float64MultiArray()
+    m.layout.dim = [MultiArrayDimension(label=f"{label}: motor 1..{n}", size=n, stride=n)]
+    return m
 
 
 def pose_stamped(stamp, frame_id: str, x, q, convention: str) -> PoseStamped:

@@ -45,7 +45,7 @@ from rclpy.node import Node
 from rclpy.qos import QoSProfile
 from rclpy.validate_full_topic_name import validate_full_topic_name
 from rosgraph_msgs.msg import Clock as ClockMsg
-from std_msgs.msg import Float64MultiArray, MultiArrayDimension
+from std_msgs.msg import Float64MultiArray
 
 from ..core import frames
 from ..core import quaternion as quat
@@ -348,9 +348,8 @@ class SimulatorNode(Node):
         convert.tau_to_wrench(self.applied[i], self.convention, w.wrench)
         self.pub_applied[i].publish(w)
         if self.pub_thrust is not None:
-            m = Float64MultiArray(data=self.thrust[i].tolist())
-            m.layout.dim = [MultiArrayDimension(label=f"thrust_N: motor 1..{self.plant.n}", size=self.plant.n,
-                                                stride=self.plant.n)]
+            m = convert.motor_array("thrust_N", self.plant.n)
+            m.data = self.thrust[i].tolist()
             self.pub_thrust[i].publish(m)
 
     def response_stats(self) -> dict:
