@@ -84,10 +84,14 @@ class Pair:
         return self.odom[-1]
 
 
+def _stamp_s(header) -> float:
+    """A message header's stamp in seconds."""
+    return header.stamp.sec + header.stamp.nanosec * 1e-9
+
+
 def _odom_tuple(m):
     p, o, t = m.pose.pose.position, m.pose.pose.orientation, m.twist.twist
-    stamp = m.header.stamp.sec + m.header.stamp.nanosec * 1e-9
-    return (stamp, np.array([p.x, p.y, p.z]), np.array([o.w, o.x, o.y, o.z]),
+    return (_stamp_s(m.header), np.array([p.x, p.y, p.z]), np.array([o.w, o.x, o.y, o.z]),
             np.array([t.linear.x, t.linear.y, t.linear.z, t.angular.x, t.angular.y, t.angular.z]))
 
 
@@ -178,6 +182,8 @@ class Demo:
         from rclpy.parameter import Parameter
         from rclpy.qos import QoSProfile, qos_profile_sensor_data
         from geometry_msgs.msg import WrenchStamped
+
+        from .convert import wrench_to_tau
         from sensor_msgs.msg import Joy
         from std_msgs.msg import Float64MultiArray, String
 
@@ -191,21 +197,16 @@ class Demo:
                 v.last_odom_wall = time.monotonic()
 
             def on_wrench(m, v=v):
-                v.wrench.append((self.now(), np.array([m.force.x, m.force.y, m.force.z,
-                                                       m.torque.x, m.torque.y, m.torque.z])))
+                v.wrench.append((self.now(), wrench_to_tau(m, "ned")))  # as published, no frame change
                 v.last_wrench_wall = time.monotonic()
 
             def on_held(m, v=v):  # stamped with the controller's (simulated) time
                 p, o = m.pose.position, m.pose.orientation
-                v.held.append((m.header.stamp.sec + m.header.stamp.nanosec * 1e-9,
-                               np.array([p.x, p.y, p.z]), np.array([o.w, o.x, o.y, o.z])))
+                v.held.append((_stamp_s(m.header), np.array([p.x, p.y, p.z]), np.array([o.w, o.x, o.y, o.z])))
 
             self.node.create_subscription(Odometry, f"{v.ns}/odometry", on_odom, qos)
             self.node.create_subscription(PoseStamped, f"{v.ns}/controller/setpoint", on_held, qos)
             self.node.create_subscription(Wrench, f"{v.ns}/desired_wrench", on_wrench, qos)
-
-            def stamp(m):
-                return m.header.stamp.sec + m.header.stamp.nanosec * 1e-9
 
             def on_status(m, v=v):
                 s = json.loads(m.data)
@@ -216,9 +217,8 @@ class Demo:
                 ("thrusters/thrust", Float64MultiArray, lambda m, v=v: v.thrust_cmd.append((self.now(), list(m.data)))),
                 ("thrusters/pwm", Float64MultiArray, lambda m, v=v: v.pwm.append((self.now(), list(m.data)))),
                 ("simulator/thrust", Float64MultiArray, lambda m, v=v: v.thrust.append((self.now(), list(m.data)))),
-                ("simulator/wrench", WrenchStamped, lambda m, v=v: v.applied.append((stamp(m), np.array(
-                    [m.wrench.force.x, m.wrench.force.y, m.wrench.force.z,
-                     m.wrench.torque.x, m.wrench.torque.y, m.wrench.torque.z])))),
+                ("simulator/wrench", WrenchStamped,
+                 lambda m, v=v: v.applied.append((_stamp_s(m.header), wrench_to_tau(m.wrench, "ned")))),
                 ("controller/status", String, on_status),
             ):
                 self.node.create_subscription(msg_type, f"{v.ns}/{topic}", callback, qos)
