@@ -118,3 +118,17 @@ def test_at_any_attitude_the_integral_force_opposes_the_world_error(roll, pitch,
     tau = hold(ctl, err, q, [0, 0, 0], q, 8, 0.125)  # 1 s
     np.testing.assert_allclose(euler_matrix(roll, pitch, yaw) @ tau[:3], -Ki[:3] * np.asarray(err), atol=1e-9)
     np.testing.assert_allclose(tau[3:], 0.0, atol=1e-12)
+
+
+@pytest.mark.parametrize("Ki", [5e-324, 1e-310])
+def test_a_vanishing_gain_set_live_keeps_the_integral_term_finite(Ki):
+    """A gain of a few subnormals, set live: carrying the term Ki xi over
+    divides it by Ki, which overflows. The term must stay finite (and
+    tiny, Ki times the largest float at most), never inf or NaN."""
+    ctl = integral_only(1.0, 5.0)
+    hold(ctl, [0, 0, 1.0], LEVEL, [0, 0, 0], LEVEL, 20, 0.05)  # some integral: 1 N
+    new = integral_only(Ki, 5.0)
+    new.integrator.carry_over(ctl.integrator, np.ones(6, dtype=bool))
+    tau = hold(new, [0, 0, 1.0], LEVEL, [0, 0, 0], LEVEL, 3, 0.05)
+    assert np.isfinite(tau).all()
+    assert np.abs(tau).max() <= Ki * np.finfo(float).max * (1 + 1e-12)

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+import math
 from typing import Callable
 
 import numpy as np
@@ -187,6 +188,9 @@ def saturate(tau, limits: Limits):
     return tau, hit
 
 
+_XI_MAX = np.finfo(float).max
+
+
 class Integrator:
     """Optional integral action on z: ``tau_I = -Ki_p xi``, ``xi_dot = z``.
 
@@ -213,8 +217,12 @@ class Integrator:
         self.xi = self._previous = np.zeros(6)
 
     def _over_Ki(self, k) -> np.ndarray:
-        """xi for the integral term k = Ki xi per DOF (0 where Ki = 0)."""
-        return np.where(self.Ki > 0, k / np.where(self.Ki > 0, self.Ki, 1.0), 0.0)
+        """xi for the integral term k = Ki xi per DOF (0 where Ki = 0). A gain
+        so small that k / Ki overflows gets the largest finite xi: its term
+        Ki xi stays finite (inf would make Ki xi inf or NaN)."""
+        with np.errstate(over="ignore"):
+            xi = np.where(self.Ki > 0, k / np.where(self.Ki > 0, self.Ki, 1.0), 0.0)
+        return np.clip(xi, -_XI_MAX, _XI_MAX)
 
     def update(self, z, dt: float, frozen: bool = False) -> None:
         self._previous = self.xi
@@ -344,6 +352,8 @@ class PDController:
         sat = False
         if self.limits.active:
             tau, sat = saturate(tau, self.limits)
-        if self.drive is not None:
+        # A non-finite wrench is not allocated (the allocator refuses it):
+        # the control loop commands zero instead.
+        if self.drive is not None and math.isfinite(sum(tau.tolist())):
             sat = bool(sat) or self.drive.allocate(tau).saturated
         return tau, bool(sat)
