@@ -123,7 +123,7 @@ def pd_law(x, q, nu, x_d, q_d, gains: Gains, g_q, mode: Mode = ATTITUDE, sign=No
     m = mode.linear_mask.tolist()
     x, x_d = C(np.asarray(x, dtype=float)), C(np.asarray(x_d, dtype=float))
     z_lin = [m[i] * (x[i] - x_d[i]) for i in range(3)]  # open-loop DOFs: x_d = x
-    e = C(quat.error(q_d, q))  # eq. 2.13
+    e = quat.error_components(q_d, q)  # eq. 2.13
     s = quat.sgn(e[0]) if sign is None else sign
     z = z_lin + [s * e[1], s * e[2], s * e[3]]  # eq. 2.12
     r = quat.R_entries(q)

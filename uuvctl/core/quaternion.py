@@ -46,18 +46,21 @@ def assemble(values, shape_tail: tuple = ()) -> np.ndarray:
     return out.reshape(out.shape[:-1] + shape_tail) if shape_tail else out
 
 
+def _product(p, q) -> list:
+    """The components of the Hamilton product ``p * q`` from its factors' components."""
+    pw, px, py, pz = p
+    qw, qx, qy, qz = q
+    return [
+        pw * qw - px * qx - py * qy - pz * qz,
+        pw * qx + px * qw + py * qz - pz * qy,
+        pw * qy - px * qz + py * qw + pz * qx,
+        pw * qz + px * qy - py * qx + pz * qw,
+    ]
+
+
 def multiply(p: np.ndarray, q: np.ndarray) -> np.ndarray:
     """Hamilton product ``p * q``."""
-    pw, px, py, pz = components(np.asarray(p, dtype=float))
-    qw, qx, qy, qz = components(np.asarray(q, dtype=float))
-    return assemble(
-        [
-            pw * qw - px * qx - py * qy - pz * qz,
-            pw * qx + px * qw + py * qz - pz * qy,
-            pw * qy - px * qz + py * qw + pz * qx,
-            pw * qz + px * qy - py * qx + pz * qw,
-        ]
-    )
+    return assemble(_product(components(np.asarray(p, dtype=float)), components(np.asarray(q, dtype=float))))
 
 
 def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -103,11 +106,16 @@ def R(q: np.ndarray) -> np.ndarray:
     return assemble(R_entries(q), (3, 3))
 
 
+def down_components(q: np.ndarray) -> list:
+    """The components of R(q)^T e_3, the world "down" axis in body coordinates
+    (the third row of R)."""
+    eta, e1, e2, e3 = components(np.asarray(q, dtype=float))
+    return [2 * (e1 * e3 - eta * e2), 2 * (e2 * e3 + eta * e1), eta**2 + e3**2 - e1**2 - e2**2]
+
+
 def down_in_body(q: np.ndarray) -> np.ndarray:
-    """R(q)^T e_3, the world "down" axis in body coordinates (the third row of R)."""
-    q = np.asarray(q, dtype=float)
-    eta, e1, e2, e3 = components(q)
-    return assemble([2 * (e1 * e3 - eta * e2), 2 * (e2 * e3 + eta * e1), eta**2 + e3**2 - e1**2 - e2**2])
+    """R(q)^T e_3 as a vector (:func:`down_components`)."""
+    return assemble(down_components(q))
 
 
 def U(q: np.ndarray) -> np.ndarray:
@@ -170,9 +178,15 @@ def from_axis_angle(axis, angle) -> np.ndarray:
     return np.concatenate([np.cos(half), np.sin(half) * axis], axis=-1)
 
 
+def error_components(q_d: np.ndarray, q: np.ndarray) -> list:
+    """The components of the error quaternion ``q~ = conj(q_d) * q`` (eq. 2.13)."""
+    eta, e1, e2, e3 = components(np.asarray(q_d, dtype=float))
+    return _product((eta, -e1, -e2, -e3), components(np.asarray(q, dtype=float)))
+
+
 def error(q_d: np.ndarray, q: np.ndarray) -> np.ndarray:
     """Error quaternion ``q~ = conj(q_d) * q`` (eq. 2.13)."""
-    return multiply(conjugate(q_d), q)
+    return assemble(error_components(q_d, q))
 
 
 def sgn(x) -> np.ndarray:

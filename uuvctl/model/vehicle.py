@@ -165,7 +165,7 @@ class Vehicle:
             value.setflags(write=False)
             object.__setattr__(self, name, value)
         # Constants of g(q), eq. 2.9: r_b x (B k) - r_g x (W k) = (B r_b - W r_g) x k.
-        object.__setattr__(self, "_B_minus_W", self.B - self.W)
+        object.__setattr__(self, "_B_minus_W", float(self.B - self.W))
         object.__setattr__(self, "_moment_arm", self.B * self.r_b - self.W * self.r_g)
         if self.hull is not None:
             # Cell centres of the hull box (body frame) and the cells' half sizes.
@@ -227,8 +227,7 @@ class Vehicle:
     # -- eq. 2.9-2.10: restoring forces -------------------------------------
     def g(self, q: np.ndarray) -> np.ndarray:
         """Restoring forces g(q) (eq. 2.9-2.10)."""
-        k = quat.down_in_body(q)
-        return np.concatenate([self._B_minus_W * k, quat.cross(self._moment_arm, k)], axis=-1)
+        return _restoring(self._B_minus_W, self._moment_arm, q)
 
     def submerged(self, z, q, surface: float | None = 0.0) -> tuple[np.ndarray, np.ndarray]:
         """The submerged part of the hull at depth ``z`` (NED, m) and attitude
@@ -263,9 +262,8 @@ class Vehicle:
         centroid r_s. Below the surface (the whole hull submerged) it is g(q).
         g = [(B_s - W) k; (B_s r_s - W r_g) x k], k = R(q)^T e3."""
         fraction, r_s = self.submerged(z, q, surface)
-        k = quat.down_in_body(q)
-        B_s = self.B * fraction[..., None]
-        return np.concatenate([(B_s - self.W) * k, quat.cross(B_s * r_s - self.W * self.r_g, k)], axis=-1)
+        B_s = self.B * fraction
+        return _restoring(B_s - self.W, B_s[..., None] * r_s - self.W * self.r_g, q)
 
     def floating_depth(self, surface: float = 0.0) -> float | None:
         """z of the body origin when the vehicle floats level at rest: the
@@ -409,10 +407,17 @@ def damping_coefficients(D_lin, D_quad, nu) -> np.ndarray:
 
 def restoring(W, B, r_g, r_b, q) -> np.ndarray:
     """g(q) = [f_B - f_G; r_b x f_B - r_g x f_G], f_G = R^T [0,0,W], f_B = R^T [0,0,B]."""
-    k = quat.down_in_body(q)
-    W = np.asarray(W, dtype=float)[..., None]
-    B = np.asarray(B, dtype=float)[..., None]
-    return np.concatenate([(B - W) * k, quat.cross(B * r_b - W * r_g, k)], axis=-1)
+    W, B = np.asarray(W, dtype=float), np.asarray(B, dtype=float)
+    return _restoring(B - W, B[..., None] * r_b - W[..., None] * r_g, q)
+
+
+def _restoring(net, arm, q) -> np.ndarray:
+    """[net k; arm x k] with k = R(q)^T e3 (eq. 2.9-2.10): ``net`` = B - W (N)
+    and ``arm`` = B r_b - W r_g (N m), per vehicle of a batch or as floats
+    (one vehicle, on the controller's hot path)."""
+    k1, k2, k3 = quat.down_components(q)
+    a1, a2, a3 = quat.components(np.asarray(arm, dtype=float))
+    return quat.assemble([net * k1, net * k2, net * k3, a2 * k3 - a3 * k2, a3 * k1 - a1 * k3, a1 * k2 - a2 * k1])
 
 
 def _number(key: str, value) -> float:
