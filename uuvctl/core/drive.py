@@ -90,7 +90,7 @@ class Drive:
     def command(self, tau) -> Command:
         """Allocate one wrench and turn the thrusts into PWM."""
         a = self.allocate(tau)
-        f = np.where(self.working, a.f, 0.0)  # a failed thruster's ESC gets neutral, not a rounding error
+        f = np.where(self.working, a.f, 0.0) if self.failed else a.f  # a failed ESC gets neutral, not a rounding error
         pwm = thrust_to_command(self.model, f, self.voltage, self.reversed)
         return Command(f, pwm, a.achieved, bool(a.saturated))
 

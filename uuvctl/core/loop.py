@@ -19,6 +19,7 @@ publishes; everything it decides is here.
 from __future__ import annotations
 
 import dataclasses
+import math
 from typing import Callable
 
 import numpy as np
@@ -209,7 +210,9 @@ class ControlLoop:
             self.state if state_fresh else None, action, edges, self.topic_setpoint, dt,
         )
         tau = res.tau if self.armed else np.zeros(6)
-        if not np.isfinite(tau).all():  # last line of defence: never command garbage thrust
+        # The last line of defence: never command garbage thrust. (A sum is
+        # finite only if every term is; a sum overflowing is garbage too.)
+        if not math.isfinite(sum(tau.tolist())):
             self.report("tau-bad", f"computed a non-finite wrench {tau}; publishing zero")
             tau = np.zeros(6)
         return LoopResult(tau, res, state_fresh, joy_fresh, events | res.events, refused)

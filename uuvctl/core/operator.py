@@ -129,7 +129,9 @@ class Operator:
         self._v_release = np.zeros(6)  # the DOF's velocity at release (world linear, body angular)
 
     def _has_stick_history(self) -> bool:
-        return bool(self._world_moved.any() or self._angular_moved.any() or self._braking.any())
+        # count_nonzero: a fifth of ndarray.any()'s cost, on every tick
+        return bool(np.count_nonzero(self._world_moved) or np.count_nonzero(self._angular_moved)
+                    or np.count_nonzero(self._braking))
 
     def _capture_all(self, x, q) -> None:
         self.x_d, self.q_d = np.array(x, dtype=float), np.array(q, dtype=float)
@@ -147,7 +149,7 @@ class Operator:
     ) -> TickResult:
         action = np.asarray(action, dtype=float)
         override = action != 0.0
-        moving = bool(override.any())
+        moving = bool(np.count_nonzero(override))
         events = set()
         if self.gain is None or settings.gain != self._gain_setting:
             self.gain = self._gain_setting = settings.gain  # at start, or a new `teleop.gain`

@@ -24,8 +24,9 @@ class InputError(ValueError):
 def _finite(name: str, v) -> list[float]:
     # Plain-float checks: this runs on every message, and numpy's per-call
     # overhead would dominate for a handful of values.
-    values = [float(a) for a in v]
-    if not all(math.isfinite(a) for a in values):
+    values = list(map(float, v))
+    # A finite sum has finite terms; only a sum that is not finite needs the terms checked.
+    if not math.isfinite(sum(values)) and not all(map(math.isfinite, values)):
         raise InputError(f"{name} has NaN or infinite values")
     return values
 
