@@ -88,6 +88,9 @@ class ControllerNode(Node):
         self.pub_status = self.create_publisher(String, "controller/status", qos, event_callbacks=pub_ev)
         self.pub_thrust = self.create_publisher(Float64MultiArray, "thrusters/thrust", qos, event_callbacks=pub_ev)
         self.pub_pwm = self.create_publisher(Float64MultiArray, "thrusters/pwm", qos, event_callbacks=pub_ev)
+        self._outputs = (self.pub_wrench, self.pub_setpoint, self.pub_error, self.pub_status,
+                         self.pub_thrust, self.pub_pwm)
+        self._ask_rclpy()
         self._thrust_msgs = _thruster_messages(self.config.drive)
         self._command = None  # the last thruster command (core.drive.Command)
         self._saturated_time = 0.0  # s (steady clock) the allocation spent saturated
@@ -121,9 +124,8 @@ class ControllerNode(Node):
 
     # -- helpers ----------------------------------------------------------------
     def _ros_now(self) -> int:
-        clock = self.get_clock()
         # Without use_sim_time, ROS time is the system clock (and reading it costs a tenth).
-        return clock.now().nanoseconds if clock.ros_time_is_active else time.time_ns()
+        return self.get_clock().now().nanoseconds if self._sim_time else time.time_ns()
 
     def _warn(self, key: str, message: str) -> None:
         """A warning at most every WARN_PERIOD seconds per key."""
@@ -139,7 +141,7 @@ class ControllerNode(Node):
 
     def _clock_state(self, ros: int, mono: float) -> str:
         """"ros", or under use_sim_time "sim", "sim: no /clock" or "sim: stopped"."""
-        if not self.get_clock().ros_time_is_active:  # use_sim_time off
+        if not self._sim_time:  # use_sim_time off
             return "ros"
         if ros != self._clock_seen[0]:
             self._clock_seen = (ros, mono)
@@ -152,6 +154,14 @@ class ControllerNode(Node):
                                         "(timeouts still act on the steady clock)")
             return "sim: stopped"
         return "sim"
+
+    def _ask_rclpy(self) -> None:
+        """What rclpy is asked at the control rate, not on every (1 kHz)
+        odometry, as each ask costs a few us: the outputs someone listens to
+        (a new listener waits at most one control period for its first
+        message) and whether simulated time is active (use_sim_time, set live)."""
+        self._listened = {pub for pub in self._outputs if pub.get_subscription_count()}
+        self._sim_time = self.get_clock().ros_time_is_active
 
     def _check_graph(self, mono: float) -> None:
         """Another publisher on desired_wrench (a second controller in the
@@ -286,7 +296,7 @@ class ControllerNode(Node):
         cfg, res, events = self.config, out.res, out.events
         # The outputs first, and each only when someone listens: a message
         # nobody matched reaches no one, and a publish costs more than the law.
-        if self.pub_wrench.get_subscription_count():
+        if self.pub_wrench in self._listened:
             self.pub_wrench.publish(convert.tau_to_wrench(out.tau, cfg.frame_convention, self._wrench))
         if cfg.drive is not None:
             self._command_thrusters(cfg.drive, out.tau, 0.0 if last is None else mono - last)
@@ -315,15 +325,16 @@ class ControllerNode(Node):
         # estimator must not pay for them on every message.
         if events or mono - self._last_aux >= 0.9 / cfg.rate:  # 0.9: the timer's jitter must not halve it
             self._last_aux = mono
+            self._ask_rclpy()
             if mono - self._last_graph >= GRAPH_PERIOD:
                 self._check_graph(mono)
             clock = self._clock_state(ros, mono)  # reports a stopped /clock whether or not anyone listens
-            if res.x_d is not None and self.pub_setpoint.get_subscription_count():
+            if res.x_d is not None and self.pub_setpoint in self._listened:
                 self.pub_setpoint.publish(convert.pose_stamped(
                     self.get_clock().now().to_msg(), self._frame_id, res.x_d, res.q_d, cfg.frame_convention))
-            if self.pub_error.get_subscription_count():
+            if self.pub_error in self._listened:
                 self.pub_error.publish(Float64MultiArray(data=res.z.tolist()))
-            if self.pub_status.get_subscription_count():
+            if self.pub_status in self._listened:
                 self._publish_status(res, out, events, clock)
 
     def _command_thrusters(self, drive, tau, dt: float) -> None:
@@ -339,10 +350,10 @@ class ControllerNode(Node):
             cmd = drive.command(np.zeros(6))
         self._command = cmd
         thrust, pwm = self._thrust_msgs
-        if self.pub_pwm.get_subscription_count():  # the ESCs' input first
+        if self.pub_pwm in self._listened:  # the ESCs' input first
             pwm.data = cmd.pwm.tolist()
             self.pub_pwm.publish(pwm)
-        if self.pub_thrust.get_subscription_count():
+        if self.pub_thrust in self._listened:
             thrust.data = cmd.f.tolist()
             self.pub_thrust.publish(thrust)
 
