@@ -12,12 +12,12 @@ from __future__ import annotations
 
 import dataclasses
 import functools
-import math
 from typing import Callable
 
 import numpy as np
 
 from . import quaternion as quat
+from .validate import all_finite
 
 
 @dataclasses.dataclass(frozen=True)
@@ -354,6 +354,6 @@ class PDController:
             tau, sat = saturate(tau, self.limits)
         # A non-finite wrench is not allocated (the allocator refuses it):
         # the control loop commands zero instead.
-        if self.drive is not None and math.isfinite(sum(tau.tolist())):
+        if self.drive is not None and all_finite(tau.tolist()):
             sat = bool(sat) or self.drive.allocate(tau).saturated
         return tau, bool(sat)

@@ -19,7 +19,6 @@ publishes; everything it decides is here.
 from __future__ import annotations
 
 import dataclasses
-import math
 from typing import Callable
 
 import numpy as np
@@ -27,6 +26,7 @@ import numpy as np
 from .config import ConfigError, ControllerConfig
 from .control import Mode
 from .operator import Operator, TickResult
+from .validate import all_finite
 
 #: A forward step of the ROS clock longer than this between two ticks [s] is
 #: a jump, not elapsed time: the law's dt is 0 for that tick.
@@ -210,9 +210,7 @@ class ControlLoop:
             self.state if state_fresh else None, action, edges, self.topic_setpoint, dt,
         )
         tau = res.tau if self.armed else np.zeros(6)
-        # The last line of defence: never command garbage thrust. (A sum is
-        # finite only if every term is; a sum overflowing is garbage too.)
-        if not math.isfinite(sum(tau.tolist())):
+        if not all_finite(tau.tolist()):  # the last line of defence: never command garbage thrust
             self.report("tau-bad", f"computed a non-finite wrench {tau}; publishing zero")
             tau = np.zeros(6)
         return LoopResult(tau, res, state_fresh, joy_fresh, events | res.events, refused)

@@ -45,6 +45,8 @@ RELEASE_MODES = ("pose", "stopped")
 STOP_SPEED = 0.02  # m/s: a released linear DOF has stopped ("stopped" release)
 STOP_RATE = 0.02  # rad/s: likewise for a released angular DOF
 _STOPPED = np.array([STOP_SPEED] * 3 + [STOP_RATE] * 3)
+_NO_OVERRIDE = np.zeros(6, dtype=bool)  # no stick moved (shared: read-only)
+_NO_OVERRIDE.setflags(write=False)
 STOP_WAIT = 3.0  # s: still moving after this long (a current): keep the pose at release
 GAIN_STEP, GAIN_MIN = 0.1, 0.1  # the pilot's gain buttons: steps, and the lowest gain
 
@@ -127,11 +129,9 @@ class Operator:
         self._braking = np.zeros(6, dtype=bool)  # released, still moving ("stopped" release)
         self._brake_time = np.zeros(6)
         self._v_release = np.zeros(6)  # the DOF's velocity at release (world linear, body angular)
-
-    def _has_stick_history(self) -> bool:
-        # count_nonzero: a fifth of ndarray.any()'s cost, on every tick
-        return bool(np.count_nonzero(self._world_moved) or np.count_nonzero(self._angular_moved)
-                    or np.count_nonzero(self._braking))
+        # Whether any of the above is set: kept where they change, as the
+        # masks are looked at only then (the common tick moves no stick).
+        self._stick_history = False
 
     def _capture_all(self, x, q) -> None:
         self.x_d, self.q_d = np.array(x, dtype=float), np.array(q, dtype=float)
@@ -148,8 +148,8 @@ class Operator:
         dt: float = 0.0,
     ) -> TickResult:
         action = np.asarray(action, dtype=float)
-        override = action != 0.0
-        moving = bool(np.count_nonzero(override))
+        moving = any(action.tolist())
+        override = action != 0.0 if moving else _NO_OVERRIDE
         events = set()
         if self.gain is None or settings.gain != self._gain_setting:
             self.gain = self._gain_setting = settings.gain  # at start, or a new `teleop.gain`
@@ -193,9 +193,9 @@ class Operator:
                 self.x_d, self.q_d = np.array(topic_setpoint[1]), np.array(topic_setpoint[2])
                 self._topic_x = self.x_d.copy()
                 controller.reset()  # a new setpoint: no integral of the old error, the short way again
-            if self._has_stick_history():
+            if self._stick_history:
                 self._forget_sticks()  # the topic owns the setpoint
-        elif moving or self._has_stick_history():
+        elif moving or self._stick_history:
             R = quat.R(q)
             world_moved = np.abs(R @ action[:3]) > WORLD_AXIS_EPS
             angular_moved = override[3:]
@@ -223,6 +223,7 @@ class Operator:
                 controller.reset()  # no wound-up integral after a release (thesis 5.1.1)
                 events.add("captured")
             self._world_moved, self._angular_moved = world_moved, angular_moved
+            self._stick_history = bool(moved.any() or self._braking.any())
 
         if "reset_attitude" in edges:
             self.q_d = np.array([1.0, 0.0, 0.0, 0.0])

@@ -20,6 +20,8 @@ from importlib import resources
 
 import numpy as np
 
+from .validate import all_finite
+
 G0 = 9.80665  # standard gravity, kgf -> N
 PWM_NEUTRAL = 1500.0
 _RAMP = 1e-9  # N per data point, makes flat stretches of the curve strictly monotone
@@ -110,9 +112,13 @@ class T200:
         1900 us.
         """
         c = self.curve(voltage)
-        f = _finite(f, "thrust")
-        # One lookup in the two-branch table (it runs on every control tick).
-        return np.where(f == 0.0, PWM_NEUTRAL, np.interp(f, c.f_inv, c.p_inv))
+        f = np.asarray(f, dtype=float)
+        values = f.ravel().tolist()  # plain floats: this runs on every control tick
+        if not all_finite(values):
+            raise ValueError("thrust must be finite numbers")
+        pwm = np.interp(f, c.f_inv, c.p_inv)  # one lookup in the two-branch table
+        # Exactly zero thrust is neutral, not an edge of the dead band.
+        return np.where(f == 0.0, PWM_NEUTRAL, pwm) if 0.0 in values else pwm
 
 
 @functools.cache

@@ -21,12 +21,17 @@ class InputError(ValueError):
     pass
 
 
+def all_finite(values: list) -> bool:
+    """Whether every float of ``values`` is finite, for the handful of values
+    of one message or one tick (numpy's per-call overhead would dominate):
+    a finite sum has finite terms, so only a sum that is not finite needs
+    the terms checked."""
+    return math.isfinite(sum(values)) or all(map(math.isfinite, values))
+
+
 def _finite(name: str, v) -> list[float]:
-    # Plain-float checks: this runs on every message, and numpy's per-call
-    # overhead would dominate for a handful of values.
     values = list(map(float, v))
-    # A finite sum has finite terms; only a sum that is not finite needs the terms checked.
-    if not math.isfinite(sum(values)) and not all(map(math.isfinite, values)):
+    if not all_finite(values):
         raise InputError(f"{name} has NaN or infinite values")
     return values
 
@@ -41,7 +46,7 @@ def check_quaternion(q) -> np.ndarray:
     lo, hi = QUAT_NORM_RANGE
     if not lo <= n <= hi:
         raise InputError(f"orientation quaternion has norm {n:.3g}, outside [{lo}, {hi}]")
-    return np.array(q) / n
+    return np.array([a / n for a in q])
 
 
 def check_position(x) -> np.ndarray:
