@@ -35,6 +35,9 @@ import yaml
 HERE = Path(__file__).resolve().parent
 R_STEP = 1e-6  # rad/s per sequence number
 KD = 5.0
+#: s of each block not measured: the new subscriptions' first messages
+#: (every process is warm by then: one whole block per target is discarded first).
+WARM_UP = 0.25
 
 
 def start(args, log):
@@ -42,7 +45,7 @@ def start(args, log):
 
 
 def measure(node, ns: str, rate: float, seconds: float, replies) -> dict:
-    """One block: publish at ``rate`` for ``seconds`` (after 1 s of warm-up).
+    """One block: publish at ``rate`` for ``seconds`` (after WARM_UP s).
     ``replies`` maps a name to (topic, message type, decode); each reply
     stream is timed on the same requests."""
     import rclpy
@@ -72,8 +75,8 @@ def measure(node, ns: str, rate: float, seconds: float, replies) -> dict:
     msg = Odometry()
     msg.pose.pose.orientation.w = 1.0
     period = 1.0 / rate
-    n_total = int((seconds + 1.0) * rate)
-    n_warm = int(1.0 * rate)
+    n_total = int((seconds + WARM_UP) * rate)
+    n_warm = int(WARM_UP * rate)
     t_next = time.perf_counter()
     for k in range(1, n_total + 1):
         while True:
@@ -85,7 +88,7 @@ def measure(node, ns: str, rate: float, seconds: float, replies) -> dict:
         sent[k] = time.perf_counter_ns()
         pub.publish(msg)
         t_next += period
-    end = time.monotonic() + 1.0
+    end = time.monotonic() + 0.5  # the last replies (longer than any stall seen)
     while time.monotonic() < end:
         rclpy.spin_once(node, timeout_sec=0.01)
     gc.enable()
@@ -140,7 +143,7 @@ def interleaved(node, targets: dict, rate: float, seconds: float, blocks: int) -
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--seconds", type=float, default=12.0, help="measured seconds per node and rate")
-    ap.add_argument("--blocks", type=int, default=4,
+    ap.add_argument("--blocks", type=int, default=12,
                     help="the seconds are split into this many blocks, alternating echo and controller")
     ap.add_argument("--rates", type=float, nargs="+", default=[100.0, 1000.0], help="odometry rates (Hz)")
     ap.add_argument("--json", type=Path, default=HERE / "results" / "latency.json")

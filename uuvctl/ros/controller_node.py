@@ -255,14 +255,16 @@ class ControllerNode(Node):
         except InputError as exc:
             self._warn("odom-bad", f"rejected odometry: {exc}; keeping the last good state")
         else:
-            stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
-            frames = (msg.header.frame_id, msg.child_frame_id)
+            header = msg.header
+            stamp = header.stamp
+            stamp = stamp.sec * 1_000_000_000 + stamp.nanosec
+            frames = (header.frame_id, msg.child_frame_id)
             # A negative variance marks a component the estimator does not know (the
             # ardusub bridge before the autopilot has a position): no loop may close on it.
             cov = msg.pose.covariance
             known = (not (cov[0] < 0 or cov[7] < 0), not cov[14] < 0)
-            if self.loop.odometry(state, stamp, frames, mono, ros, known) and msg.header.frame_id:
-                self._frame_id = msg.header.frame_id
+            if self.loop.odometry(state, stamp, frames, mono, ros, known) and frames[0]:
+                self._frame_id = frames[0]
         self.tick(mono, ros)  # every odometry is answered, from the last good state if this one is refused
 
     def _on_joy(self, msg: Joy) -> None:
@@ -301,6 +303,29 @@ class ControllerNode(Node):
         if cfg.drive is not None:
             self._command_thrusters(cfg.drive, out.tau, 0.0 if last is None else mono - last)
 
+        if events:
+            self._log_events(events, res)
+        if self.recorder is not None:
+            self._record(ros * 1e-9, out.tau, res)
+        # Status topics at the control rate (and on events): a 1 kHz
+        # estimator must not pay for them on every message.
+        if events or mono - self._last_aux >= 0.9 / cfg.rate:  # 0.9: the timer's jitter must not halve it
+            self._last_aux = mono
+            self._ask_rclpy()
+            if mono - self._last_graph >= GRAPH_PERIOD:
+                self._check_graph(mono)
+            clock = self._clock_state(ros, mono)  # reports a stopped /clock whether or not anyone listens
+            if res.x_d is not None and self.pub_setpoint in self._listened:
+                self.pub_setpoint.publish(convert.pose_stamped(
+                    self.get_clock().now().to_msg(), self._frame_id, res.x_d, res.q_d, cfg.frame_convention))
+            if self.pub_error in self._listened:
+                self.pub_error.publish(Float64MultiArray(data=res.z.tolist()))
+            if self.pub_status in self._listened:
+                self._publish_status(res, out, events, clock)
+
+    def _log_events(self, events: set, res) -> None:
+        """What the pilot is told of the loop's events (arming, stale state, gain, logging)."""
+        cfg = self.config
         if "armed" in events or "disarmed" in events:
             self._log_arming("armed" if "armed" in events else "disarmed")
         if "arm_refused" in events:
@@ -318,24 +343,6 @@ class ControllerNode(Node):
                 done = self.recorder.toggle_interval()
                 if done is not None:
                     self.get_logger().info(f"interval ended: {done} is being finished in the background")
-        now = ros * 1e-9
-        if self.recorder is not None:
-            self._record(now, out.tau, res)
-        # Status topics at the control rate (and on events): a 1 kHz
-        # estimator must not pay for them on every message.
-        if events or mono - self._last_aux >= 0.9 / cfg.rate:  # 0.9: the timer's jitter must not halve it
-            self._last_aux = mono
-            self._ask_rclpy()
-            if mono - self._last_graph >= GRAPH_PERIOD:
-                self._check_graph(mono)
-            clock = self._clock_state(ros, mono)  # reports a stopped /clock whether or not anyone listens
-            if res.x_d is not None and self.pub_setpoint in self._listened:
-                self.pub_setpoint.publish(convert.pose_stamped(
-                    self.get_clock().now().to_msg(), self._frame_id, res.x_d, res.q_d, cfg.frame_convention))
-            if self.pub_error in self._listened:
-                self.pub_error.publish(Float64MultiArray(data=res.z.tolist()))
-            if self.pub_status in self._listened:
-                self._publish_status(res, out, events, clock)
 
     def _command_thrusters(self, drive, tau, dt: float) -> None:
         """Allocate tau and publish the thrusts and the PWM (the controller's

@@ -24,7 +24,8 @@ def odometry_to_state(msg, convention: str):
     """(x, q, nu) in NED/FRD from nav_msgs/Odometry; raises InputError."""
     x, q = _pose_arrays(msg.pose.pose)
     t = msg.twist.twist
-    nu = [t.linear.x, t.linear.y, t.linear.z, t.angular.x, t.angular.y, t.angular.z]
+    v, w = t.linear, t.angular  # each field read is a Python property call
+    nu = [v.x, v.y, v.z, w.x, w.y, w.z]
     x, q, nu = check_state(x, q, nu)
     if convention == "enu":
         x, q = frames.pose_enu_to_ned(x, q)
