@@ -89,6 +89,26 @@ def test_direction_mode_keeps_the_attitude_better_than_per_thruster_clipping():
     assert cos.min() < 0.99
 
 
+def test_the_clipping_baseline_reports_its_own_clip_to_the_output_stage():
+    """The controller's output stage (and with it the anti-windup) asks the
+    drive's allocate(), not command(). For the clipping baseline that must be
+    the clip: a pure yaw of 34 N m is within the Heavy's reach (its direction
+    allocator reproduces it), but the minimum-norm thrusts exceed the reverse
+    limit of 39.9 N, so clipping them cuts, and the flag says so."""
+    clip, direction = thrusters(ROV, mode="clip").drive, thrusters(ROV).drive
+    tau = np.array([0.0, 0.0, 0.0, 0.0, 0.0, 34.0])
+    assert not direction.allocate(tau).saturated
+    lo, hi = ROV.thruster_limits(16.0)
+    f0 = np.linalg.pinv(T) @ tau  # independent: numpy's pseudo-inverse, then the clip
+    f = np.clip(f0, lo, hi)
+    assert np.any(f != f0)
+    a = clip.allocate(tau)
+    assert a.saturated
+    np.testing.assert_allclose(a.f, f, atol=1e-9)
+    np.testing.assert_allclose(a.achieved, T @ f, atol=1e-9)
+    np.testing.assert_allclose(clip.command(tau).f, f, atol=1e-9)
+
+
 def test_a_thruster_lag_turns_the_undamped_yaw_into_a_sustained_oscillation():
     """Table 4.2's 90 deg yaw with Kd = 0 is damped by the water alone. On the
     ideal wrench it keeps a ~1 deg wobble at 40 Hz control; a first-order

@@ -17,9 +17,9 @@ import dataclasses
 
 import numpy as np
 
-from ..core.allocation import MODES
-from ..core.drive import Command, Drive, check_failed, t200
-from ..core.thruster_model import ThrusterLag, command_to_thrust, thrust_to_command
+from ..core.allocation import MODES, Allocation
+from ..core.drive import Drive, check_failed, t200
+from ..core.thruster_model import ThrusterLag, command_to_thrust
 from ..model.vehicle import Vehicle
 
 ALLOCATION_MODES = MODES
@@ -80,11 +80,13 @@ class ClipDrive(Drive):
         self.T_pinv = np.linalg.pinv(T)
         self.mode = "clip"
 
-    def command(self, tau) -> Command:
+    def allocate(self, tau) -> Allocation:
+        """f = clip(T^+ tau), the wrench T f it gives, and whether the clip
+        cut: the flag the controller's anti-windup hears (its output stage
+        allocates), and :meth:`Drive.command` turns into PWM."""
         f0 = self.T_pinv @ np.asarray(tau, dtype=float)
         f = np.clip(f0, self.f_min, self.f_max)
-        pwm = thrust_to_command(self.model, f, self.voltage, self.reversed)
-        return Command(f, pwm, self.vehicle.T @ f, bool(np.any(f != f0)))
+        return Allocation(f, self.vehicle.T @ f, bool(np.any(f != f0)))
 
 
 @dataclasses.dataclass
