@@ -200,7 +200,7 @@ def test_a_failed_thruster_stays_neutral_and_the_others_make_up_for_it():
 
     for given in (5, array.array("q", [5])):  # a plain integer, and rclpy's integer array
         assert ardusub.vehicle_output("bluerov2_heavy", "thrusters", failed=given)[0].pwm(tau, 16.0)[0][4] == 1500
-    for bad in ([9], [-1], ["5"], [True], "5", 2.5):
+    for bad in ([9], [-1], ["5"], [True], "5", 2.5, [5, 5], [1, 2, 3, 4, 5, 6, 7, 8]):  # as the controller refuses
         with pytest.raises(ConfigError, match="thrusters.failed"):
             ardusub.vehicle_output("bluerov2_heavy", "thrusters", failed=bad)
 

@@ -78,6 +78,7 @@ def test_allocate_writes_thrusts_pwm_achieved_and_flag(tmp_path, capsys):
         ("X,Y,Z,K,M,N\n1,2,3,4,5,6\n", ["--failed", "9"], "motor numbers 1..8"),
         ("X,Y,Z,K,M,N\n1,2,3,4,5,6\n", ["--failed", "a"], "motor numbers"),
         ("X,Y,Z,K,M,N\n1,2,3,4,5,6\n", ["--failed", "1,2,3,4,5,6,7,8"], "every thruster"),
+        ("X,Y,Z,K,M,N\n1,2,3,4,5,6\n", ["--failed", "3,3"], "listed twice"),
         ("X,Y,Z,K,M,N\n1,2,3,4,5,6\n", ["--voltage", "30"], "10-20 V"),
         ("X,Y,Z,K,M,N\n1,2,3,4,5,6\n", ["--mode", "clip"], "invalid choice"),
         ("X,Y,Z,K,M,N\n1,2,3,4,5,6\n", ["--vehicle", "nope"], "unknown vehicle"),

@@ -633,6 +633,7 @@ def vehicle_output(name: str, output: str, mode: str = "direction", failed=(0,))
     left out; raises ValueError naming the problem."""
     from ..core.allocation import Allocator
     from ..core.config import ConfigError
+    from ..core.drive import check_failed
     from ..core.thruster_model import T200, thrust_to_command
     from ..model.vehicle import ProfileError, load_vehicle
 
@@ -651,10 +652,13 @@ def vehicle_output(name: str, output: str, mode: str = "direction", failed=(0,))
         failed = [failed]
     elif isinstance(failed, array.array):  # how rclpy gives an integer array
         failed = failed.tolist()
-    if not isinstance(failed, (list, tuple)) or not all(isinstance(k, int) and not isinstance(k, bool) and 0 <= k <= n
+    if not isinstance(failed, (list, tuple)) or not all(isinstance(k, int) and not isinstance(k, bool)
                                                    for k in failed):
         raise ConfigError("thrusters.failed", f"must be motor numbers 1..{n} (or [0] for none), got {failed!r}")
-    broken = sorted({k - 1 for k in failed if k > 0})
+    try:  # as the controller's parameter is checked (0: none, as ROS has no empty integer array)
+        broken = [k - 1 for k in check_failed([k for k in failed if k != 0], n)]
+    except ValueError as exc:
+        raise ConfigError("thrusters.failed", f"{exc} (or [0] for none)") from None
     model = T200()
     reversed_ = [t.reversed for t in vehicle.thrusters]
 

@@ -12,6 +12,7 @@ import numpy as np
 from ..core import quaternion as quat
 from ..core.allocation import AXES, Allocator
 from ..core.control import Gains, pd_law
+from ..core.drive import check_failed
 from ..core.thruster_model import T200, thrust_to_command
 from ..model.vehicle import Vehicle
 
@@ -34,18 +35,17 @@ SLICES = ((0, 1), (0, 2), (1, 2), (3, 4), (3, 5), (4, 5))
 
 
 def parse_failed(text: str | None, n: int) -> tuple[int, ...]:
-    """``--failed 3,7``: motor numbers (1-based) -> 0-based indices."""
+    """``--failed 3,7``: motor numbers (1-based, checked as the parameter's
+    are: :func:`~uuvctl.core.drive.check_failed`) -> 0-based indices."""
     if not text:
         return ()
-    out = []
-    for part in text.split(","):
-        part = part.strip()
-        if not part.isdigit() or not 1 <= int(part) <= n:
-            raise ValueError(f"--failed takes motor numbers 1..{n} separated by commas, got {text!r}")
-        out.append(int(part) - 1)
-    if len(set(out)) == n:
-        raise ValueError("--failed: every thruster would be failed")
-    return tuple(sorted(set(out)))
+    parts = [part.strip() for part in text.split(",")]
+    if not all(part.isdigit() for part in parts):
+        raise ValueError(f"--failed takes motor numbers 1..{n} separated by commas, got {text!r}")
+    try:
+        return tuple(k - 1 for k in check_failed([int(part) for part in parts], n))
+    except ValueError as exc:
+        raise ValueError(f"--failed takes motor numbers 1..{n} separated by commas: {exc}") from None
 
 
 def report(vehicle: Vehicle, voltage: float | None = None, failed=()) -> dict:
