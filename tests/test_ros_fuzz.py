@@ -113,3 +113,23 @@ def test_zero_and_nan_quaternions_are_rejected_and_the_last_good_state_stays(nod
     # A quaternion of norm 1.5 is normalised, not rejected.
     node._on_odometry(odometry(good[:3] + (1.5, 0.0, 0.0, 0.0) + good[7:]))
     np.testing.assert_allclose(node.published[-1], ref, atol=1e-9)
+
+
+def test_a_stream_of_bad_input_warns_once_per_kind_per_period(monkeypatch):
+    """The nodes' warning throttle: per key, one line per WARN_PERIOD of the
+    steady clock, whatever the message rate; another key is not held back."""
+    from uuvctl.ros import runtime
+
+    clock = [100.0]
+    monkeypatch.setattr(runtime.time, "monotonic", lambda: clock[0])
+    lines = []
+    warn = runtime.Throttle(lines.append, period=2.0)
+    for _ in range(1000):  # 1000 bad messages over 1.0 s
+        warn("odom-bad", "rejected odometry")
+        clock[0] += 0.001
+    warn("setpoint-bad", "rejected setpoint")
+    clock[0] = 101.999  # just short of 2 s after the first line: still held back
+    warn("odom-bad", "rejected odometry")
+    clock[0] = 102.0  # 2 s after it
+    warn("odom-bad", "rejected odometry")
+    assert lines == ["rejected odometry", "rejected setpoint", "rejected odometry"]

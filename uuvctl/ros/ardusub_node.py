@@ -21,7 +21,6 @@ import os
 import signal
 import sys
 import threading
-import time
 
 from geometry_msgs.msg import Wrench
 from nav_msgs.msg import Odometry
@@ -39,7 +38,6 @@ from . import runtime
 
 PARAMETERS = ardusub.PARAMETERS  # for `uuvctl ardusub --help`
 STATUS_PERIOD = 0.5  # s
-WARN_PERIOD = 2.0  # s between repeats of one throttled warning
 
 
 class ArduSubNode(Node):
@@ -56,7 +54,7 @@ class ArduSubNode(Node):
                                                     values["allocation.mode"], values["thrusters.failed"])
         self.bridge = ardusub.Bridge(self.settings, output, max_wrench, on_state=self._on_state,
                                      on_event=self._on_event)
-        self._warned: dict[str, float] = {}
+        self._warn = runtime.Throttle(self.get_logger().warning)
         self._controller_armed = None
         self._odom = Odometry()
         self._odom.header.frame_id, self._odom.child_frame_id = self.world_frame, self.body_frame
@@ -74,12 +72,6 @@ class ArduSubNode(Node):
         self._stopping = False
         self.get_logger().info(f"ardusub bridge on {self.settings.connection}: output {self.settings.output}, "
                                f"vehicle {values['vehicle']}; starts disarmed (neutral)")
-
-    def _warn(self, key: str, message: str) -> None:
-        now = time.monotonic()
-        if now - self._warned.get(key, -1e9) >= WARN_PERIOD:
-            self._warned[key] = now
-            self.get_logger().warning(message)
 
     def _on_event(self, level: str, text: str) -> None:
         # One call site per severity: rclpy refuses a site that changes it.

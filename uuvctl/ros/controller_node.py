@@ -48,9 +48,8 @@ from ..core.teleop import DOF_NAMES
 from ..core.validate import InputError
 from ..io.recorder import Recorder
 from . import convert
-from .runtime import arm_command, arm_hint, run
+from .runtime import Throttle, arm_command, arm_hint, run
 
-WARN_PERIOD = 2.0  # s between repeats of one throttled warning
 GRAPH_PERIOD = 1.0  # s between checks for other publishers on desired_wrench
 CLOCK_STOPPED = 1.0  # s (steady) without /clock advancing: reported as stopped
 
@@ -64,7 +63,7 @@ class ControllerNode(Node):
         self._vehicles: dict = {}
         values = {name: self.get_parameter(name).value for name in PARAMETERS}
         config = build_config(values, self._vehicles)  # raises ConfigError
-        self._warned: dict[str, float] = {}
+        self._warn = Throttle(self.get_logger().warning)
         self._reported_once: set[str] = set()
         self.loop = ControlLoop(config, armed=not config.values["arming.required"], report=self._warn)
         self._clock_seen = (-1, 0.0)  # (ROS ns, steady s) when ROS time last advanced
@@ -126,13 +125,6 @@ class ControllerNode(Node):
     def _ros_now(self) -> int:
         # Without use_sim_time, ROS time is the system clock (and reading it costs a tenth).
         return self.get_clock().now().nanoseconds if self._sim_time else time.time_ns()
-
-    def _warn(self, key: str, message: str) -> None:
-        """A warning at most every WARN_PERIOD seconds per key."""
-        now = time.monotonic()
-        if now - self._warned.get(key, -1e9) >= WARN_PERIOD:
-            self._warned[key] = now
-            self.get_logger().warning(message)
 
     def _report_once(self, key: str, message: str) -> None:
         if key not in self._reported_once:

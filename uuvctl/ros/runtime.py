@@ -7,6 +7,7 @@ import gc
 import signal
 import sys
 import threading
+import time
 from pathlib import Path
 from typing import Callable
 
@@ -18,6 +19,24 @@ from rclpy.signals import SignalHandlerOptions
 #: How every ROS command is pointed at a vehicle: the epilog of their --help.
 NAMESPACE_EPILOG = ("The vehicle's namespace and remaps go after --ros-args, as for any ROS 2 node: "
                     "--ros-args -r __ns:=/rov1 (parameters: -p name:=value, a file: --params-file FILE).")
+
+
+WARN_PERIOD = 2.0  # s between repeats of one throttled warning
+
+
+class Throttle:
+    """Log a message at most once every ``period`` seconds per key (steady
+    clock): a stream of bad input warns, it does not flood the log."""
+
+    def __init__(self, log: Callable[[str], None], period: float = WARN_PERIOD):
+        self.log, self.period = log, period
+        self._last: dict[str, float] = {}
+
+    def __call__(self, key: str, message: str) -> None:
+        now = time.monotonic()
+        if now - self._last.get(key, -1e9) >= self.period:
+            self._last[key] = now
+            self.log(message)
 
 
 def split_ros_args(argv: list[str]) -> tuple[list[str], list[str]]:

@@ -58,7 +58,7 @@ from ..sim.dynamics import pack
 from ..sim.simulator import Noise, substeps
 from ..sim.thrusters import ThrusterPlant
 from . import convert
-from .runtime import run
+from .runtime import Throttle, run
 
 PARAMETERS = {
     "vehicle": ("bluerov2_heavy", "vehicle profile name or YAML path"),
@@ -102,7 +102,6 @@ PARAMETERS = {
     "vehicles": ("", "namespaces of a fleet simulated by this node (\"/rov1 /rov2\", or a list); "
                      "empty: one vehicle on this node's own topics"),
 }
-WARN_PERIOD = 2.0
 PWM_VALID = (1000.0, 2000.0)  # us: ESC pulses outside are garbage (the T200 curve spans 1100-1900)
 WAIT_REPORT_PERIOD = 5.0  # s between "still waiting for a controller" lines
 MAX_LAG_STEPS = 2  # odometry periods the simulator may fall behind before it slows time
@@ -163,7 +162,7 @@ class SimulatorNode(Node):
         self.pub_applied = [self.create_publisher(WrenchStamped, f"{ns}simulator/wrench", qos) for ns in self.names]
         self.pub_thrust = None if self.plant is None else [
             self.create_publisher(Float64MultiArray, f"{ns}simulator/thrust", qos) for ns in self.names]
-        self._last_warn: dict[str, float] = {}
+        self._warn = Throttle(self.get_logger().warning)
         self.rejected = 0
         self.responses: list[list[float]] = [[] for _ in self.names]  # wall s from an odometry to the wrench
         self.unanswered = [0] * n
@@ -193,12 +192,8 @@ class SimulatorNode(Node):
     def _refuse(self, i: int, kind: str, what: str) -> None:
         """A bad input: counted, warned about (throttled per kind), the previous one kept."""
         self.rejected += 1
-        now = time.monotonic()
-        if now - self._last_warn.get(kind, -1e9) >= WARN_PERIOD:
-            self._last_warn[kind] = now
-            self.get_logger().warning(
-                f"refused {what}{' for ' + self.names[i].rstrip('/') if self.names[i] else ''} "
-                f"({self.rejected} so far); keeping the previous one")
+        self._warn(kind, f"refused {what}{' for ' + self.names[i].rstrip('/') if self.names[i] else ''} "
+                         f"({self.rejected} so far); keeping the previous one")
 
     def _on_wrench(self, i: int, msg: Wrench) -> None:
         tau = convert.wrench_to_tau(msg, self.convention)
