@@ -320,6 +320,26 @@ def test_t200_saturates_and_refuses_garbage():
         MODEL.pwm_to_thrust([float("inf")], 16)
 
 
+def test_the_drive_sends_neutral_for_the_allocators_rounding_noise(monkeypatch):
+    """The T200 inverse jumps any thrust over the dead band (above), so the
+    drive, which the controller and the ArduSub bridge both use, sends
+    neutral for what is no command: the allocator's rounding noise (here
+    1e-15 N). A real thrust of 1 mN still gets the dead band's edge."""
+    from uuvctl.core.allocation import Allocation
+    from uuvctl.core.drive import Drive
+
+    rov = load_vehicle("bluerov2_heavy")
+    drive = Drive(rov, 16.0)
+    f = np.array([1e-15, -1e-15, 1e-3, -1e-3, 0.0, 5e-324, 10.0, -10.0])
+    monkeypatch.setattr(drive, "allocate", lambda tau: Allocation(f, np.zeros(6), False))
+    pwm = drive.command(np.zeros(6)).pwm
+    rev = [t.reversed for t in rov.thrusters]
+    want = thrust_to_command(MODEL, np.where(np.abs(f) < 1e-6, 0.0, f), 16.0, rev)
+    np.testing.assert_array_equal(pwm, want)
+    assert list(pwm[[0, 1, 4, 5]]) == [1500] * 4
+    assert all(abs(p - 1500) >= 27.9 for p in pwm[[2, 3]])  # the edge, 28 us from neutral at 16 V
+
+
 def test_reversed_thruster_pwm_mirrors_its_thrust():
     f = np.array([20.0, 20.0, -20.0])
     rev = [False, True, True]

@@ -46,6 +46,11 @@ def check_failed(failed, n: int) -> tuple[int, ...]:
     return tuple(sorted(out))
 
 
+#: N: a smaller thrust is the allocator's rounding noise (1e-15 N), not a
+#: command: the T200 inverse would jump it over the dead band to its edge.
+ZERO_THRUST = 1e-6
+
+
 class Drive:
     """The thruster chain of ``vehicle`` (a profile with thrusters).
 
@@ -91,6 +96,8 @@ class Drive:
         """Allocate one wrench and turn the thrusts into PWM."""
         a = self.allocate(tau)
         f = np.where(self.working, a.f, 0.0) if self.failed else a.f  # a failed ESC gets neutral, not a rounding error
+        if any(0.0 < abs(x) < ZERO_THRUST for x in f.tolist()):  # (floats: on every tick)
+            f = np.where(np.abs(f) < ZERO_THRUST, 0.0, f)
         pwm = thrust_to_command(self.model, f, self.voltage, self.reversed)
         return Command(f, pwm, a.achieved, bool(a.saturated))
 

@@ -107,7 +107,7 @@ class Bridge:
         self.original: dict[str, float] | None = None
         self.tau = None
         self.channels = None  # the last chan1..8 computed from a wrench
-        self.allocation = None  # and its Allocation (thrusts, achieved wrench, saturated)
+        self.allocation = None  # and its drive Command (thrusts, PWM, achieved wrench, saturated)
         self.manual = (0, 0, 500, 0)
         self.sent = None  # the last chan1..8 (or manual control) put on the wire
         self.neutral_reason = "starting"
@@ -631,10 +631,8 @@ def vehicle_output(name: str, output: str, mode: str = "direction", failed=(0,))
     """(ThrusterOutput or None, the attainable wrench as 6 (min, max) pairs)
     for a vehicle profile, with ``failed`` (1-based motor numbers, 0 = none)
     left out; raises ValueError naming the problem."""
-    from ..core.allocation import Allocator
     from ..core.config import ConfigError
-    from ..core.drive import check_failed
-    from ..core.thruster_model import T200, thrust_to_command
+    from ..core.drive import Drive, check_failed
     from ..model.vehicle import ProfileError, load_vehicle
 
     try:
@@ -656,19 +654,15 @@ def vehicle_output(name: str, output: str, mode: str = "direction", failed=(0,))
                                                    for k in failed):
         raise ConfigError("thrusters.failed", f"must be motor numbers 1..{n} (or [0] for none), got {failed!r}")
     try:  # as the controller's parameter is checked (0: none, as ROS has no empty integer array)
-        broken = [k - 1 for k in check_failed([k for k in failed if k != 0], n)]
+        failed = check_failed([k for k in failed if k != 0], n)
     except ValueError as exc:
         raise ConfigError("thrusters.failed", f"{exc} (or [0] for none)") from None
-    model = T200()
-    reversed_ = [t.reversed for t in vehicle.thrusters]
 
-    def make_allocator(voltage: float):
-        return Allocator.from_vehicle(vehicle, model_voltage(voltage), mode, broken)
+    def make_drive(voltage: float) -> Drive:
+        return Drive(vehicle, model_voltage(voltage), mode, failed)
 
-    max_wrench = make_allocator(vehicle.thruster_voltage).max_wrench()
     if output != "thrusters":
-        return None, max_wrench
-    out = mav.ThrusterOutput([t.channel for t in vehicle.thrusters], make_allocator,
-                             lambda f, v: thrust_to_command(model, f, model_voltage(v), reversed_))
-    out.pwm([1.0, 0, 0, 0, 0, 0], vehicle.thruster_voltage)  # compile (or load) the solver now, not at the first wrench
-    return out, max_wrench
+        return None, make_drive(vehicle.thruster_voltage).allocator.max_wrench()
+    out = mav.ThrusterOutput([t.channel for t in vehicle.thrusters], make_drive)
+    # The drive at the profile's voltage now (its solvers compile or load), not at the first wrench.
+    return out, out.drive(vehicle.thruster_voltage).allocator.max_wrench()

@@ -54,7 +54,6 @@ SUB_MODES = {0: "STABILIZE", 1: "ACRO", 2: "ALT_HOLD", 3: "AUTO", 4: "GUIDED", 7
 #: (the convention of sensor_msgs for "no estimate").
 UNKNOWN = -1.0
 
-ZERO_THRUST = 1e-6  # N: below this a thruster is off
 MAX_WRENCH = 1e4  # N, N m: beyond any thruster set a bridge drives; larger is garbage
 
 
@@ -198,48 +197,42 @@ def neutral_channels(channels) -> list[int]:
 
 
 class ThrusterOutput:
-    """tau -> per-thruster thrust (the vehicle's allocator, within the limits
-    at the battery voltage) -> PWM (the thruster model, which also handles
-    reversed thrusters) -> RC_CHANNELS_OVERRIDE chan1..8.
+    """tau -> the vehicle's thruster chain (:class:`uuvctl.core.drive.Drive`,
+    as the controller's: the allocation within the limits at the battery
+    voltage, the T200 PWM, reversed thrusters) -> RC_CHANNELS_OVERRIDE
+    chan1..8.
 
-    ``make_allocator(voltage)`` returns an object with ``allocate(tau) ->
-    Allocation(f, achieved, saturated)``; it is built again when the voltage
-    moves by more than ``VOLTAGE_STEP``, so saturation keeps the wrench's
-    direction instead of clipping at the PWM limits of a sagging battery.
-    ``thrust_to_pwm(f, voltage)`` gives the PWM of each thruster.
+    ``make_drive(voltage)`` returns the Drive at that battery voltage; it is
+    built again when the voltage moves by more than ``VOLTAGE_STEP``, so
+    saturation keeps the wrench's direction instead of clipping at the PWM
+    limits of a sagging battery.
     """
 
     VOLTAGE_STEP = 0.2  # V
 
-    def __init__(self, channels, make_allocator, thrust_to_pwm):
+    def __init__(self, channels, make_drive):
         self.channels = [int(c) for c in channels]
         if len(set(self.channels)) != len(self.channels) or not all(1 <= c <= 8 for c in self.channels):
             raise ValueError(f"thruster channels must be distinct and within 1..8, got {self.channels}")
-        self.make_allocator = make_allocator
-        self.thrust_to_pwm = thrust_to_pwm
+        self.make_drive = make_drive
         self.neutral = neutral_channels(self.channels)
-        self._allocator = None
-        self._allocator_voltage = None
+        self._drive = None
+        self._drive_voltage = None
 
-    def allocator(self, voltage: float):
-        if self._allocator is None or abs(voltage - self._allocator_voltage) > self.VOLTAGE_STEP:
-            self._allocator, self._allocator_voltage = self.make_allocator(voltage), voltage
-        return self._allocator
+    def drive(self, voltage: float):
+        if self._drive is None or abs(voltage - self._drive_voltage) > self.VOLTAGE_STEP:
+            self._drive, self._drive_voltage = self.make_drive(voltage), voltage
+        return self._drive
 
     def pwm(self, tau, voltage: float):
-        """(chan1..8 for RC_CHANNELS_OVERRIDE, the allocation)."""
-        alloc = self.allocator(voltage).allocate(np.asarray(tau, dtype=float))
-        f = np.asarray(alloc.f, dtype=float)
-        if not np.all(np.isfinite(f)):  # never command garbage
-            return list(self.neutral), alloc
-        # The solver's rounding noise (1e-15 N) is no command: the thruster
-        # model would jump it over the dead band to its edge.
-        f = np.where(np.abs(f) < ZERO_THRUST, 0.0, f)
-        pwm = np.clip(np.rint(self.thrust_to_pwm(f, voltage)), PWM_MIN, PWM_MAX).astype(int)
+        """(chan1..8 for RC_CHANNELS_OVERRIDE, the drive's Command: thrust,
+        PWM, achieved wrench, saturation). A non-finite tau raises."""
+        cmd = self.drive(voltage).command(np.asarray(tau, dtype=float))
+        pwm = np.clip(np.rint(cmd.pwm), PWM_MIN, PWM_MAX).astype(int)
         out = list(self.neutral)
         for ch, value in zip(self.channels, pwm):
             out[ch - 1] = int(value)
-        return out, alloc
+        return out, cmd
 
 
 def manual_control(tau, max_wrench) -> tuple[int, int, int, int]:
