@@ -95,11 +95,28 @@ class Drive:
     def command(self, tau) -> Command:
         """Allocate one wrench and turn the thrusts into PWM."""
         a = self.allocate(tau)
-        f = np.where(self.working, a.f, 0.0) if self.failed else a.f  # a failed ESC gets neutral, not a rounding error
-        if any(0.0 < abs(x) < ZERO_THRUST for x in f.tolist()):  # (floats: on every tick)
+        f = self._sent(a.f)
+        return Command(f, thrust_to_command(self.model, f, self.voltage, self.reversed), a.achieved, bool(a.saturated))
+
+    def allocate_many(self, taus) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(f k x n, achieved k x 6, saturated k) for k wrenches (k x 6)."""
+        return self.allocator.allocate_many(taus)
+
+    def command_many(self, taus) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """(f, pwm, achieved, saturated) for k wrenches (k x 6): :meth:`command`
+        on each, in the allocator's compiled batch loop."""
+        f, achieved, saturated = self.allocate_many(taus)
+        f = self._sent(f)
+        return f, thrust_to_command(self.model, f, self.voltage, self.reversed), achieved, saturated
+
+    def _sent(self, f) -> np.ndarray:
+        """The thrusts the ESCs are sent: zero, so neutral, for a failed
+        thruster and for the allocator's rounding noise (not a command)."""
+        if self.failed:
+            f = np.where(self.working, f, 0.0)
+        if any(0.0 < abs(x) < ZERO_THRUST for x in f.ravel().tolist()):  # (floats: on every tick)
             f = np.where(np.abs(f) < ZERO_THRUST, 0.0, f)
-        pwm = thrust_to_command(self.model, f, self.voltage, self.reversed)
-        return Command(f, pwm, a.achieved, bool(a.saturated))
+        return f
 
     @functools.cached_property
     def max_wrench(self) -> dict:

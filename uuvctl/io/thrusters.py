@@ -12,8 +12,7 @@ import numpy as np
 from ..core import quaternion as quat
 from ..core.allocation import AXES, Allocator
 from ..core.control import Gains, pd_law
-from ..core.drive import check_failed
-from ..core.thruster_model import T200, thrust_to_command
+from ..core.drive import Drive, check_failed
 from ..model.vehicle import Vehicle
 
 UNITS = ("N", "N", "N", "N m", "N m", "N m")
@@ -199,12 +198,9 @@ def allocate_file(vehicle: Vehicle, src: Path, dst: Path, failed=(), mode: str =
     """Allocate every wrench of src and write dst: the inputs, then t1..tn
     (N), pwm1..pwmn (us), aX..aN (achieved) and saturated (0/1)."""
     taus = read_wrenches(src)
-    alloc = Allocator.from_vehicle(vehicle, voltage, mode=mode, failed=failed)
-    volts = vehicle.thruster_voltage if voltage is None else float(voltage)
-    f, achieved, saturated = alloc.allocate_many(taus)
-    rev = [t.reversed for t in vehicle.thrusters]
-    pwm = thrust_to_command(T200(), f, volts, rev)
-    pwm[:, list(failed)] = 1500.0  # a failed thruster gets neutral
+    drive = Drive(vehicle, voltage, mode, [k + 1 for k in failed])  # the controller's chain
+    volts = drive.voltage
+    f, pwm, achieved, saturated = drive.command_many(taus)
     n = f.shape[1]
     header = list(AXES) + [f"t{k}" for k in range(1, n + 1)] + [f"pwm{k}" for k in range(1, n + 1)]
     header += [f"a{a}" for a in AXES] + ["saturated"]

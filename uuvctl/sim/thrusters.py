@@ -84,9 +84,13 @@ class ClipDrive(Drive):
         """f = clip(T^+ tau), the wrench T f it gives, and whether the clip
         cut: the flag the controller's anti-windup hears (its output stage
         allocates), and :meth:`Drive.command` turns into PWM."""
-        f0 = self.T_pinv @ np.asarray(tau, dtype=float)
+        f, achieved, saturated = self.allocate_many(np.asarray(tau, dtype=float)[None])
+        return Allocation(f[0], achieved[0], bool(saturated[0]))
+
+    def allocate_many(self, taus) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        f0 = np.asarray(taus, dtype=float) @ self.T_pinv.T
         f = np.clip(f0, self.f_min, self.f_max)
-        return Allocation(f, self.vehicle.T @ f, bool(np.any(f != f0)))
+        return f, f @ np.asarray(self.vehicle.T).T, np.any(f != f0, axis=-1)
 
 
 @dataclasses.dataclass
