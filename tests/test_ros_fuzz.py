@@ -133,3 +133,53 @@ def test_a_stream_of_bad_input_warns_once_per_kind_per_period(monkeypatch):
     clock[0] = 102.0  # 2 s after it
     warn("odom-bad", "rejected odometry")
     assert lines == ["rejected odometry", "rejected setpoint", "rejected odometry"]
+
+
+def test_a_failing_tick_commands_zero_thrust_and_the_node_lives_on(ros_node):
+    """Should the tick itself fail (a bug: bad input is refused before it),
+    the odometry callback must not raise, which would end the node's spin and
+    leave the ESCs on their last command: zero wrench and neutral PWM go out,
+    and the next tick, working again, answers as before."""
+    from geometry_msgs.msg import Wrench
+    from rclpy.parameter import Parameter
+    from std_msgs.msg import Float64MultiArray
+
+    from uuvctl.ros.controller_node import ControllerNode
+
+    n = ControllerNode(parameter_overrides=[
+        Parameter("enable_controller", value=True), Parameter("odometry_timeout", value=1e6),
+        Parameter("arming.required", value=False)])
+    got = {"wrench": [], "pwm": []}
+    subs = [ros_node.create_subscription(Wrench, n.pub_wrench.topic_name,
+                                         lambda m: got["wrench"].append(m.torque.z), 10),
+            ros_node.create_subscription(Float64MultiArray, n.pub_pwm.topic_name,
+                                         lambda m: got["pwm"].append(list(m.data)), 10)]
+    try:
+        end = time.monotonic() + 10
+        while (n.pub_wrench.get_subscription_count() == 0 or n.pub_pwm.get_subscription_count() == 0) \
+                and time.monotonic() < end:
+            time.sleep(0.01)
+        n._ask_rclpy()  # as the next control-rate tick would
+        turning = odometry([0, 0, 0, 1, 0, 0, 0, 0, 0, 0, 0, 0, 0.5])  # yaw rate 0.5: the law damps it
+        n._on_odometry(turning)
+
+        def broken(*_):
+            raise RuntimeError("a bug")
+
+        working, n.loop.tick = n.loop.tick, broken
+        n._on_odometry(turning)  # must not raise
+        n.loop.tick = working
+        n._on_odometry(turning)
+
+        import rclpy
+
+        end = time.monotonic() + 5
+        while (len(got["wrench"]) < 3 or len(got["pwm"]) < 3) and time.monotonic() < end:
+            rclpy.spin_once(ros_node, timeout_sec=0.05)
+        kd = n.config.gains.Kd[5]
+        assert got["wrench"][:3] == pytest.approx([-kd * 0.5, 0.0, -kd * 0.5])
+        assert got["pwm"][1] == [1500.0] * 8 and got["pwm"][0] != [1500.0] * 8
+    finally:
+        for s in subs:
+            ros_node.destroy_subscription(s)
+        n.destroy_node()

@@ -64,6 +64,7 @@ class ControllerNode(Node):
         values = {name: self.get_parameter(name).value for name in PARAMETERS}
         config = build_config(values, self._vehicles)  # raises ConfigError
         self._warn = Throttle(self.get_logger().warning)
+        self._error = Throttle(self.get_logger().error)
         self._reported_once: set[str] = set()
         self.loop = ControlLoop(config, armed=not config.values["arming.required"], report=self._warn)
         self._clock_seen = (-1, 0.0)  # (ROS ns, steady s) when ROS time last advanced
@@ -283,6 +284,24 @@ class ControllerNode(Node):
 
     # -- the control tick ---------------------------------------------------------
     def tick(self, mono: float | None = None, ros: int | None = None) -> None:
+        """One control tick. Bad input never fails it (the core refuses it);
+        should a bug, the node must not die (rclpy would end the spin) and
+        leave the ESCs on the last command: zero thrust goes out, with an
+        error, and the next tick tries again."""
+        try:
+            self._tick(mono, ros)
+        except Exception as exc:  # noqa: BLE001 - see above
+            self._error("tick-failed", f"control tick failed ({exc!r}); commanding zero thrust")
+            try:
+                if self.pub_wrench in self._listened:
+                    self.pub_wrench.publish(convert.tau_to_wrench(np.zeros(6), self.config.frame_convention,
+                                                                  self._wrench))
+                if self.config.drive is not None:
+                    self._command_thrusters(self.config.drive, np.zeros(6), 0.0)
+            except Exception as again:  # noqa: BLE001 - nothing more this node can do
+                self._error("zero-failed", f"could not command zero thrust either ({again!r})")
+
+    def _tick(self, mono: float | None, ros: int | None) -> None:
         mono = time.monotonic() if mono is None else mono
         ros = self._ros_now() if ros is None else ros
         last = self.loop.last_tick
