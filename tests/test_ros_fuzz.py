@@ -123,7 +123,11 @@ def test_a_stream_of_bad_input_warns_once_per_kind_per_period(monkeypatch):
     clock = [100.0]
     monkeypatch.setattr(runtime.time, "monotonic", lambda: clock[0])
     lines = []
-    warn = runtime.Throttle(lines.append, period=2.0)
+
+    class Logger:
+        warning = staticmethod(lines.append)
+
+    warn = runtime.Throttle(Logger(), period=2.0)
     for _ in range(1000):  # 1000 bad messages over 1.0 s
         warn("odom-bad", "rejected odometry")
         clock[0] += 0.001
@@ -183,3 +187,18 @@ def test_a_failing_tick_commands_zero_thrust_and_the_node_lives_on(ros_node):
         for s in subs:
             ros_node.destroy_subscription(s)
         n.destroy_node()
+
+
+def test_a_node_warns_and_errs_through_its_throttles_on_one_logger():
+    """rclpy refuses a logging call site whose severity changes; a node's
+    warning and error throttles share its logger, so each severity must log
+    from its own line."""
+    import rclpy.logging
+
+    from uuvctl.ros import runtime
+
+    logger = rclpy.logging.get_logger("uuvctl_throttle_test")
+    warn, error = runtime.Throttle(logger), runtime.Throttle(logger, "error")
+    warn("a", "a warning")
+    error("b", "an error")  # raised ValueError when both logged from one line
+    warn("c", "another warning")

@@ -54,7 +54,7 @@ class ArduSubNode(Node):
                                                     values["allocation.mode"], values["thrusters.failed"])
         self.bridge = ardusub.Bridge(self.settings, output, max_wrench, on_state=self._on_state,
                                      on_event=self._on_event)
-        self._warn = runtime.Throttle(self.get_logger().warning)
+        self._warn = runtime.Throttle(self.get_logger())
         self._controller_armed = None
         self._odom = Odometry()
         self._odom.header.frame_id, self._odom.child_frame_id = self.world_frame, self.body_frame

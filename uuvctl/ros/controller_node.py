@@ -63,8 +63,8 @@ class ControllerNode(Node):
         self._vehicles: dict = {}
         values = {name: self.get_parameter(name).value for name in PARAMETERS}
         config = build_config(values, self._vehicles)  # raises ConfigError
-        self._warn = Throttle(self.get_logger().warning)
-        self._error = Throttle(self.get_logger().error)
+        self._warn = Throttle(self.get_logger())
+        self._error = Throttle(self.get_logger(), "error")
         self._reported_once: set[str] = set()
         self.loop = ControlLoop(config, armed=not config.values["arming.required"], report=self._warn)
         self._clock_seen = (-1, 0.0)  # (ROS ns, steady s) when ROS time last advanced

@@ -26,17 +26,25 @@ WARN_PERIOD = 2.0  # s between repeats of one throttled warning
 
 class Throttle:
     """Log a message at most once every ``period`` seconds per key (steady
-    clock): a stream of bad input warns, it does not flood the log."""
+    clock): a stream of bad input warns, it does not flood the log.
+    ``logger`` is a node's (``get_logger()``), ``severity`` "warning" or "error"."""
 
-    def __init__(self, log: Callable[[str], None], period: float = WARN_PERIOD):
-        self.log, self.period = log, period
+    def __init__(self, logger, severity: str = "warning", period: float = WARN_PERIOD):
+        if severity not in ("warning", "error"):
+            raise ValueError(f"severity: warning or error, got {severity!r}")
+        self.logger, self.severity, self.period = logger, severity, period
         self._last: dict[str, float] = {}
 
     def __call__(self, key: str, message: str) -> None:
         now = time.monotonic()
         if now - self._last.get(key, -1e9) >= self.period:
             self._last[key] = now
-            self.log(message)
+            # One call site per severity: rclpy refuses a call site of one
+            # logger whose severity changes (two throttles of a node).
+            if self.severity == "error":
+                self.logger.error(message)
+            else:
+                self.logger.warning(message)
 
 
 def split_ros_args(argv: list[str]) -> tuple[list[str], list[str]]:

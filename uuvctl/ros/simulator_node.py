@@ -162,7 +162,7 @@ class SimulatorNode(Node):
         self.pub_applied = [self.create_publisher(WrenchStamped, f"{ns}simulator/wrench", qos) for ns in self.names]
         self.pub_thrust = None if self.plant is None else [
             self.create_publisher(Float64MultiArray, f"{ns}simulator/thrust", qos) for ns in self.names]
-        self._warn = Throttle(self.get_logger().warning)
+        self._warn = Throttle(self.get_logger())
         self.rejected = 0
         self.responses: list[list[float]] = [[] for _ in self.names]  # wall s from an odometry to the wrench
         self.unanswered = [0] * n
