@@ -89,7 +89,10 @@ class Drive:
         tau = np.array(tau, dtype=float)
         key = tau.tobytes()  # the same bits, the same allocation (cheaper than np.array_equal)
         if self._last is None or key != self._last[0]:
-            self._last = (key, self.allocator.allocate(tau))
+            a = self.allocator.allocate(tau)
+            a.f.setflags(write=False)  # shared by the callers of one tick (and the Command's f): read-only
+            a.achieved.setflags(write=False)
+            self._last = (key, a)
         return self._last[1]
 
     def command(self, tau) -> Command:
