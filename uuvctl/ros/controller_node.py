@@ -293,11 +293,7 @@ class ControllerNode(Node):
         except Exception as exc:  # noqa: BLE001 - see above
             self._error("tick-failed", f"control tick failed ({exc!r}); commanding zero thrust")
             try:
-                if self.pub_wrench in self._listened:
-                    self.pub_wrench.publish(convert.tau_to_wrench(np.zeros(6), self.config.frame_convention,
-                                                                  self._wrench))
-                if self.config.drive is not None:
-                    self._command_thrusters(self.config.drive, np.zeros(6), 0.0)
+                self._publish_outputs(np.zeros(6), 0.0)
             except Exception as again:  # noqa: BLE001 - nothing more this node can do
                 self._error("zero-failed", f"could not command zero thrust either ({again!r})")
 
@@ -307,12 +303,7 @@ class ControllerNode(Node):
         last = self.loop.last_tick
         out = self.loop.tick(mono, ros)
         cfg, res, events = self.config, out.res, out.events
-        # The outputs first, and each only when someone listens: a message
-        # nobody matched reaches no one, and a publish costs more than the law.
-        if self.pub_wrench in self._listened:
-            self.pub_wrench.publish(convert.tau_to_wrench(out.tau, cfg.frame_convention, self._wrench))
-        if cfg.drive is not None:
-            self._command_thrusters(cfg.drive, out.tau, 0.0 if last is None else mono - last)
+        self._publish_outputs(out.tau, 0.0 if last is None else mono - last)  # the outputs first
 
         if events:
             self._log_events(events, res)
@@ -333,6 +324,15 @@ class ControllerNode(Node):
                 self.pub_error.publish(Float64MultiArray(data=res.z.tolist()))
             if self.pub_status in self._listened:
                 self._publish_status(res, out, events, clock)
+
+    def _publish_outputs(self, tau, dt: float) -> None:
+        """The wrench, and with thrusters its thrusts and PWM (``dt``: s since
+        the last tick), each only when someone listens: a message nobody
+        matched reaches no one, and a publish costs more than the law."""
+        if self.pub_wrench in self._listened:
+            self.pub_wrench.publish(convert.tau_to_wrench(tau, self.config.frame_convention, self._wrench))
+        if self.config.drive is not None:
+            self._command_thrusters(self.config.drive, tau, dt)
 
     def _log_events(self, events: set, res) -> None:
         """What the pilot is told of the loop's events (arming, stale state, gain, logging)."""
