@@ -129,8 +129,10 @@ class Operator:
         self._braking = np.zeros(6, dtype=bool)  # released, still moving ("stopped" release)
         self._brake_time = np.zeros(6)
         self._v_release = np.zeros(6)  # the DOF's velocity at release (world linear, body angular)
-        # Whether any of the above is set: kept where they change, as the
-        # masks are looked at only then (the common tick moves no stick).
+        # Whether any of the above may be set, so that the common tick (no
+        # stick moved) looks at no mask: set where the stick branch updates
+        # them (an A press that stops a braking DOF leaves it set for the one
+        # tick the branch needs to clear it).
         self._stick_history = False
 
     def _capture_all(self, x, q) -> None:

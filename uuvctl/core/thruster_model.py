@@ -112,13 +112,10 @@ class T200:
         1900 us.
         """
         c = self.curve(voltage)
-        f = np.asarray(f, dtype=float)
-        values = f.ravel().tolist()  # plain floats: this runs on every control tick
-        if not all_finite(values):
-            raise ValueError("thrust must be finite numbers")
+        f = _finite(f, "thrust")
         pwm = np.interp(f, c.f_inv, c.p_inv)  # one lookup in the two-branch table
         # Exactly zero thrust is neutral, not an edge of the dead band.
-        return np.where(f == 0.0, PWM_NEUTRAL, pwm) if 0.0 in values else pwm
+        return np.where(f == 0.0, PWM_NEUTRAL, pwm) if np.count_nonzero(f) < f.size else pwm
 
 
 @functools.cache
@@ -198,6 +195,6 @@ def _check_voltage(voltage, voltages: np.ndarray) -> float:
 
 def _finite(x, what: str) -> np.ndarray:
     a = np.asarray(x, dtype=float)
-    if not np.isfinite(a).all():
+    if not all_finite(a.ravel().tolist()):  # plain floats: the PWM runs on every control tick
         raise ValueError(f"{what} must be finite numbers")
     return a
