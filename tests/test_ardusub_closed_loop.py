@@ -3,9 +3,11 @@ ardusub bridge fly SITL's simulated BlueROV2 Heavy (its own physics, not
 ours). The response is judged on the simulator's ground truth (SIM_STATE),
 read on the independent SERIAL1 link, against the autopilot's clock.
 
-One SITL instance, bridge and controller serve the module; SITL runs at
-SPEEDUP times real time (the bridge streams on the wall clock, fast enough
-for RC_OVERRIDE_TIME at this speed-up).
+One SITL instance, bridge and controller serve the module. SITL boots at
+BOOT_SPEEDUP times real time, until its navigation filter has an origin and
+a heading, and the steps are flown at real time (SIM_SPEEDUP 1, checked on
+the autopilot's clock). A flight ends once the response has settled (in
+its band for 5 s), or at its 30 s.
 """
 
 from __future__ import annotations
@@ -20,14 +22,17 @@ import sitl
 from ros_harness import NodeProcess, unique_ns
 from uuvctl.core import quaternion as quat
 
-SPEEDUP = 1  # real time: a stalled process on a loaded machine costs no more simulated time than it takes
+# Boot fast: the filter's origin comes some 40 s of simulated time after boot,
+# and nothing is flown (disarmed) before it. Fly at real time: a stalled
+# process on a loaded machine then costs no more simulated time than it takes.
+BOOT_SPEEDUP = 4
 
 
 @pytest.fixture(scope="module")
 def loop(ros_node, tmp_path_factory):
     sitl.require_sitl()
     work = tmp_path_factory.mktemp("ardusub_loop")
-    sim = sitl.Sitl(work, speedup=SPEEDUP)
+    sim = sitl.Sitl(work, speedup=BOOT_SPEEDUP)
     procs, obs = [], None
     try:
         obs = sim.observer()
@@ -45,10 +50,14 @@ def loop(ros_node, tmp_path_factory):
         assert h.wait(lambda: h.odometry is not None and h.bridge_status.get("active"), 60), h.logs()
         # The navigation filter resets its heading and position when it gets
         # an origin (about 40 s of simulated time after boot): start after that.
-        assert h.wait(lambda: h.bridge_status.get("position_known"), 120 / SPEEDUP), h.logs()
+        assert h.wait(lambda: h.bridge_status.get("position_known"), 120), h.logs()
         # ... and once its heading agrees with the truth (within 2 degrees
         # for 3 s): the steps are commanded on the estimate, judged on the truth.
-        assert h.wait(lambda: _heading_converged(obs), 240 / SPEEDUP), "the filter's heading did not converge"
+        assert h.wait(lambda: _heading_converged(obs), 240), "the filter's heading did not converge"
+        assert obs.set_param("SIM_SPEEDUP", 1.0), "SITL did not take SIM_SPEEDUP 1"
+        rate = _clock_rate(h)
+        assert 0.7 < rate < 1.3, f"the autopilot's clock runs at {rate:.2f} x real time, not 1"
+        assert h.wait(lambda: _heading_converged(obs), 30), "the filter's heading did not stay converged"
         yield h
     finally:
         for p in reversed(procs):
@@ -90,9 +99,10 @@ class Loop:
         assert ok, message
         assert self.wait(lambda: self.bridge_status.get("autopilot_armed"), 10), self.logs()
 
-    def hold(self, x_d, q_d, sim_seconds: float):
-        """Send the setpoint for sim_seconds of the autopilot's time; the
-        SIM_STATE rows of that period as (t [s], yaw [rad], depth [m])."""
+    def hold(self, x_d, q_d, sim_seconds: float, done=None):
+        """Send the setpoint for sim_seconds of the autopilot's time, or
+        until ``done(rows)``; the SIM_STATE rows of that period as
+        (t [s], yaw [rad], depth [m])."""
         from geometry_msgs.msg import Pose
 
         sp = Pose()
@@ -101,14 +111,28 @@ class Loop:
         assert self.obs.wait(lambda: self.obs.sim_log, 10)
         start = self.obs.sim_log[-1][0]
         n0 = len(self.obs.sim_log)
+
+        def rows():
+            return np.array([((t - start) / 1000.0, m.yaw, -m.alt) for t, m, _ in self.obs.sim_log[n0:]])
+
         while self.obs.sim_log[-1][0] - start < sim_seconds * 1000:
             self.setpoint.publish(sp)
             self.wait(lambda: False, 0.05)
             assert all(p.proc.poll() is None for p in self.procs), self.logs()
-        return np.array([((t - start) / 1000.0, m.yaw, -m.alt) for t, m, _ in self.obs.sim_log[n0:]])
+            if done is not None and len(self.obs.sim_log) > n0 + 1 and done(rows()):
+                break
+        return rows()
 
     def level_q(self, yaw):
         return quat.from_euler(0.0, 0.0, yaw)
+
+
+def _clock_rate(loop, wall: float = 2.0) -> float:
+    """The autopilot's clock (ATTITUDE time_boot_ms) against the wall clock."""
+    assert loop.obs.wait(lambda: loop.obs.sim_log, 10)
+    t0, b0 = time.monotonic(), loop.obs.sim_log[-1][0]
+    loop.wait(lambda: False, wall)
+    return (loop.obs.sim_log[-1][0] - b0) / 1000.0 / (time.monotonic() - t0)
 
 
 def _heading_converged(obs, band_deg=2.0, seconds=3.0) -> bool:
@@ -155,8 +179,13 @@ def test_yaw_step_90_settles_within_5_degrees_in_30_s(loop):
     x_d = [x[0], x[1], max(x[2], 0.3)]
     loop.hold(x_d, loop.level_q(yaw), 5)  # hold depth and heading first
     yaw_truth, _, _, yaw = _start(loop)
-    rows = loop.hold(x_d, loop.level_q(yaw + np.pi / 2), 30)
-    err = np.degrees(_wrap(rows[:, 1] - (yaw_truth + np.pi / 2)))
+
+    def error(rows):
+        return np.degrees(_wrap(rows[:, 1] - (yaw_truth + np.pi / 2)))
+
+    rows = loop.hold(x_d, loop.level_q(yaw + np.pi / 2), 30,
+                     done=lambda r: _settling_time(r[:, 0], error(r), 5.0) is not None)
+    err = error(rows)
     settle = _settling_time(rows[:, 0], err, 5.0)
     print(f"yaw step 90 deg on ArduSub SITL: settles within 5 deg after {settle} s, final error {err[-1]:.2f} deg")
     print("yaw error [deg] every second:", np.round(err[::20], 1).tolist())
@@ -168,8 +197,9 @@ def test_depth_step_1m_settles_within_10_cm(loop):
     _, _, x, yaw = _start(loop)
     loop.hold(x, loop.level_q(yaw), 3)  # at rest first
     _, depth_truth, x, yaw = _start(loop)
-    rows = loop.hold([x[0], x[1], x[2] + 1.0], loop.level_q(yaw), 30)
     target = depth_truth + 1.0
+    rows = loop.hold([x[0], x[1], x[2] + 1.0], loop.level_q(yaw), 30,
+                     done=lambda r: _settling_time(r[:, 0], r[:, 2] - target, 0.1) is not None)
     err = rows[:, 2] - target
     settle = _settling_time(rows[:, 0], err, 0.1)
     print(f"depth step 1 m on ArduSub SITL: settles within 0.1 m after {settle} s, final error {err[-1]:.3f} m")

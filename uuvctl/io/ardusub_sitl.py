@@ -207,6 +207,19 @@ class Observer:
                 return self.params[name][1]
         return None
 
+    def set_param(self, name: str, value: float, timeout: float = 3.0) -> bool:
+        """Set a parameter; True once the autopilot reports the new value."""
+        from pymavlink import mavutil
+
+        for _ in range(3):
+            t0 = time.monotonic()
+            self.send(lambda m: m.param_set_send(self.system, 1, name.encode(), value,
+                                                 mavutil.mavlink.MAV_PARAM_TYPE_REAL32))
+            if self.wait(lambda: name in self.params and self.params[name][0] >= t0
+                         and abs(self.params[name][1] - value) <= 1e-6 * max(1.0, abs(value)), timeout / 3):
+                return True
+        return False
+
     def armed(self) -> bool | None:
         hb = self.latest.get("HEARTBEAT")
         return None if hb is None else bool(hb[1].base_mode & 128)
