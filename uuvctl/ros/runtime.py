@@ -13,6 +13,7 @@ from typing import Callable
 
 import rclpy
 import rclpy.executors
+from rclpy.clock import Clock, ClockType
 from rclpy.signals import SignalHandlerOptions
 
 
@@ -22,6 +23,7 @@ NAMESPACE_EPILOG = ("The vehicle's namespace and remaps go after --ros-args, as 
 
 
 WARN_PERIOD = 2.0  # s between repeats of one throttled warning
+STOP_POLL = 0.1  # s: the longest a spinning node takes to see SIGINT, SIGTERM or a stop request
 
 
 class Throttle:
@@ -123,6 +125,10 @@ def spin(*nodes, stop: threading.Event | None = None) -> None:
     executor = rclpy.executors.SingleThreadedExecutor()
     for node in nodes:
         executor.add_node(node)
+    # The loop looks at ``stop`` at least every STOP_POLL s, woken by one
+    # steady timer: spin_once(timeout) would make a new rcl timer for its
+    # timeout at every wake-up, that is, on every message.
+    wake = nodes[0].create_timer(STOP_POLL, lambda: None, clock=Clock(clock_type=ClockType.STEADY_TIME))
     # What exists now (the imports, the configuration: some 130k objects) is
     # kept for good: a full garbage collection that walked it took 25-40 ms,
     # a stall that at 1 kHz dropped odometry. Collections now walk only what
@@ -131,10 +137,11 @@ def spin(*nodes, stop: threading.Event | None = None) -> None:
     gc.freeze()
     try:
         while not stop.is_set() and rclpy.ok():
-            executor.spin_once(timeout_sec=0.1)
+            executor.spin_once()
     except (KeyboardInterrupt, rclpy.executors.ExternalShutdownException):
         pass
     finally:
+        nodes[0].destroy_timer(wake)
         executor.shutdown()
         for s, handler in previous.items():
             signal.signal(s, handler)
