@@ -320,6 +320,52 @@ def test_t200_saturates_and_refuses_garbage():
         MODEL.pwm_to_thrust([float("inf")], 16)
 
 
+@given(volts, st.lists(st.one_of(st.floats(-60.0, 60.0), st.sampled_from([0.0, -0.0, 5e-324, -5e-324, 1e9, -1e9]),
+                                 st.integers(0, 200)), min_size=1, max_size=12))
+def test_t200_inverse_in_floats_is_numpys_interpolation(voltage, values):
+    """The per-tick inverse (plain floats, bisect) against numpy's np.interp
+    on the same table: the same PWM to rounding, at every thrust, the
+    table's own points (the integers pick them), its ends and zero included."""
+    c = MODEL.curve(voltage)
+    f = [float(c.f_inv[v % c.f_inv.size]) if isinstance(v, int) else v for v in values]
+    np.testing.assert_allclose(MODEL.thrust_to_pwm_floats(f, voltage), MODEL.thrust_to_pwm(f, voltage),
+                               rtol=0, atol=1e-9)
+
+
+def test_t200_inverse_in_floats_refuses_garbage():
+    for bad in ([float("nan")], [1.0, float("inf")], [-float("inf")]):
+        with pytest.raises(ValueError, match="finite"):
+            MODEL.thrust_to_pwm_floats(bad, 16)
+    with pytest.raises(ValueError, match="voltage"):
+        MODEL.thrust_to_pwm_floats([1.0], 25)
+
+
+@given(st.lists(st.floats(-400.0, 400.0), min_size=6, max_size=6), st.sampled_from([(), (3,), (2, 7)]))
+def test_one_command_in_floats_is_the_batch_command(tau, failed):
+    """The node's per-tick command (floats) and the batch command (numpy)
+    give the same thrusts and PWM, with failed and reversed thrusters."""
+    drive = _drive(failed)
+    f, pwm, a = drive.command_floats(tau)
+    f_b, pwm_b, achieved_b, sat_b = drive.command_many([tau])
+    np.testing.assert_allclose(f, f_b[0], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(pwm, pwm_b[0], rtol=0, atol=1e-9)
+    assert bool(a.saturated) == bool(sat_b[0])
+    assert all(f[k - 1] == 0.0 and pwm[k - 1] == 1500.0 for k in failed)
+
+
+_DRIVES = {}
+
+
+def _drive(failed):
+    from uuvctl.core.drive import Drive
+
+    if failed not in _DRIVES:
+        data = heavy_dict()
+        data["thrusters"][1]["reversed"] = True  # one reversed motor
+        _DRIVES[failed] = Drive(Vehicle.from_dict(data), 14.8, failed=failed)
+    return _DRIVES[failed]
+
+
 def test_the_drive_sends_neutral_for_the_allocators_rounding_noise(monkeypatch):
     """The T200 inverse jumps any thrust over the dead band (above), so the
     drive, which the controller and the ArduSub bridge both use, sends

@@ -16,7 +16,7 @@ import functools
 import numpy as np
 
 from ..model.vehicle import Vehicle
-from .allocation import AXES, Allocator
+from .allocation import AXES, Allocation, Allocator
 from .thruster_model import t200, thrust_to_command
 
 
@@ -71,6 +71,9 @@ class Drive:
         self.working = np.ones(self.n, dtype=bool)
         self.working[[k - 1 for k in self.failed]] = False
         self.reversed = np.array([t.reversed for t in vehicle.thrusters])
+        # The same as lists of floats, for command_floats.
+        self._signs = [-1.0 if t.reversed else 1.0 for t in vehicle.thrusters]
+        self._working = self.working.tolist()
         self.allocator = Allocator.from_vehicle(vehicle, self.voltage, mode, [k - 1 for k in self.failed])
         self.f_min, self.f_max = self.allocator.f_min, self.allocator.f_max  # N, at this voltage
         self.model = t200()
@@ -97,9 +100,19 @@ class Drive:
 
     def command(self, tau) -> Command:
         """Allocate one wrench and turn the thrusts into PWM."""
+        f, pwm, a = self.command_floats(tau)
+        return Command(np.array(f), np.array(pwm), a.achieved, bool(a.saturated))
+
+    def command_floats(self, tau) -> tuple[list[float], list[float], Allocation]:
+        """:meth:`command` as lists of floats (the thrusts sent, N, and the
+        PWM, us) and the allocation: what the controller node sends on every
+        tick, in plain Python (for 8 values numpy's per-call cost, with cold
+        caches, was most of the time)."""
         a = self.allocate(tau)
-        f = self._sent(a.f)
-        return Command(f, thrust_to_command(self.model, f, self.voltage, self.reversed), a.achieved, bool(a.saturated))
+        # As _sent: zero for a failed thruster and for rounding noise.
+        f = [x if w and not abs(x) < ZERO_THRUST else 0.0 for x, w in zip(a.f.tolist(), self._working)]
+        pwm = self.model.thrust_to_pwm_floats([s * x for s, x in zip(self._signs, f)], self.voltage)
+        return f, pwm, a
 
     def allocate_many(self, taus) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(f k x n, achieved k x 6, saturated k) for k wrenches (k x 6)."""
@@ -113,13 +126,10 @@ class Drive:
         return f, thrust_to_command(self.model, f, self.voltage, self.reversed), achieved, saturated
 
     def _sent(self, f) -> np.ndarray:
-        """The thrusts the ESCs are sent: zero, so neutral, for a failed
-        thruster and for the allocator's rounding noise (not a command)."""
-        if self.failed:
-            f = np.where(self.working, f, 0.0)
-        if any(0.0 < abs(x) < ZERO_THRUST for x in f.ravel().tolist()):  # (floats: on every tick)
-            f = np.where(np.abs(f) < ZERO_THRUST, 0.0, f)
-        return f
+        """The thrusts (k x n) the ESCs are sent: zero, so neutral, for a
+        failed thruster and for the allocator's rounding noise (not a
+        command); a NaN stays, for the T200 lookup to refuse."""
+        return np.where(self.working & ~(np.abs(f) < ZERO_THRUST), f, 0.0)
 
     @functools.cached_property
     def max_wrench(self) -> dict:

@@ -14,6 +14,7 @@ along -d; :func:`thrust_to_command` handles that.
 
 from __future__ import annotations
 
+import bisect
 import dataclasses
 import functools
 from importlib import resources
@@ -41,6 +42,9 @@ class _Curve:
     # the right one (f = 0 itself is neutral, see thrust_to_pwm).
     f_inv: np.ndarray
     p_inv: np.ndarray
+    # The same table as floats, for one command's handful of thrusts.
+    f_inv_list: tuple = ()
+    p_inv_list: tuple = ()
 
 
 class T200:
@@ -60,11 +64,12 @@ class T200:
         kgf = data[:, 1:].T  # one row per voltage
         self._thrust = np.array([_envelope(self.pwm, G0 * row) for row in kgf])
         self.pwm_min, self.pwm_max = float(self.pwm[0]), float(self.pwm[-1])
+        self._v_range = (float(self.voltages[0]), float(self.voltages[-1]))
         self._curves: dict[float, _Curve] = {}
 
     # -- the curve at one voltage -------------------------------------------
     def curve(self, voltage: float) -> _Curve:
-        v = _check_voltage(voltage, self.voltages)
+        v = _check_voltage(voltage, self._v_range)
         curve = self._curves.get(v)
         if curve is None:
             curve = self._curves[v] = self._build(v)
@@ -82,11 +87,10 @@ class T200:
         # slope (at most 1e-7 N), used by both directions of the model.
         thrust[:lo] -= _RAMP * np.arange(lo, 0, -1)
         thrust[hi + 1:] += _RAMP * np.arange(1, len(thrust) - hi)
-        return _Curve(
-            pwm=self.pwm, thrust=thrust, deadband=(float(self.pwm[lo]), float(self.pwm[hi])),
-            f_inv=np.concatenate([thrust[: lo + 1], thrust[hi:]]),
-            p_inv=np.concatenate([self.pwm[: lo + 1], self.pwm[hi:]]),
-        )
+        f_inv = np.concatenate([thrust[: lo + 1], thrust[hi:]])
+        p_inv = np.concatenate([self.pwm[: lo + 1], self.pwm[hi:]])
+        return _Curve(pwm=self.pwm, thrust=thrust, deadband=(float(self.pwm[lo]), float(self.pwm[hi])),
+                      f_inv=f_inv, p_inv=p_inv, f_inv_list=tuple(f_inv.tolist()), p_inv_list=tuple(p_inv.tolist()))
 
     # -- conversions ----------------------------------------------------------
     def limits(self, voltage: float) -> tuple[float, float]:
@@ -116,6 +120,33 @@ class T200:
         pwm = np.interp(f, c.f_inv, c.p_inv)  # one lookup in the two-branch table
         # Exactly zero thrust is neutral, not an edge of the dead band.
         return np.where(f == 0.0, PWM_NEUTRAL, pwm) if np.count_nonzero(f) < f.size else pwm
+
+    def thrust_to_pwm_floats(self, f: list[float], voltage: float) -> list[float]:
+        """:meth:`thrust_to_pwm` for a list of floats (one command's
+        thrusts), in plain Python: on every control tick, where numpy's
+        per-call cost, with cold caches, was most of the time. np.interp's
+        rule: the segment j with xp[j] <= f < xp[j + 1] (so f < 0 reads the
+        reverse branch, f > 0 the forward one), clamped at the ends."""
+        c = self.curve(voltage)
+        if not all_finite(f):
+            raise ValueError("thrust must be finite numbers")
+        xp, fp = c.f_inv_list, c.p_inv_list
+        lo, hi, last = xp[0], xp[-1], len(xp) - 1
+        out = []
+        for x in f:
+            if x == 0.0:
+                out.append(PWM_NEUTRAL)
+            elif x <= lo:
+                out.append(fp[0])
+            elif x >= hi:
+                out.append(fp[last])
+            else:
+                j = bisect.bisect_right(xp, x) - 1
+                if xp[j] == x:
+                    out.append(fp[j])
+                else:
+                    out.append((fp[j + 1] - fp[j]) / (xp[j + 1] - xp[j]) * (x - xp[j]) + fp[j])
+        return out
 
 
 @functools.cache
@@ -182,13 +213,13 @@ def _envelope(pwm: np.ndarray, thrust: np.ndarray) -> np.ndarray:
     return out
 
 
-def _check_voltage(voltage, voltages: np.ndarray) -> float:
+def _check_voltage(voltage, v_range: tuple[float, float]) -> float:
     if isinstance(voltage, bool) or not isinstance(voltage, (int, float, np.floating, np.integer)):
         raise ValueError(f"voltage must be a number, got {voltage!r}")
     v = float(voltage)
-    if not (voltages[0] <= v <= voltages[-1]):  # also refuses NaN
+    if not (v_range[0] <= v <= v_range[1]):  # also refuses NaN
         raise ValueError(
-            f"voltage must be within the T200 data, {voltages[0]:g}-{voltages[-1]:g} V, got {voltage!r}"
+            f"voltage must be within the T200 data, {v_range[0]:g}-{v_range[1]:g} V, got {voltage!r}"
         )
     return v
 

@@ -92,7 +92,7 @@ class ControllerNode(Node):
                          self.pub_thrust, self.pub_pwm)
         self._ask_rclpy()
         self._thrust_msgs = _thruster_messages(self.config.drive)
-        self._command = None  # the last thruster command (core.drive.Command)
+        self._allocation = None  # the last allocation (core.allocation.Allocation)
         self._saturated_time = 0.0  # s (steady clock) the allocation spent saturated
         self.create_subscription(Odometry, "odometry", self._on_odometry, qos, event_callbacks=sub_ev)
         self.create_subscription(Joy, "joy", self._on_joy, qos_profile_sensor_data, event_callbacks=sub_ev)
@@ -359,20 +359,20 @@ class ControllerNode(Node):
         """Allocate tau and publish the thrusts and the PWM (the controller's
         output stage allocated the law's wrench already: its anti-windup hears
         the saturation, and the same wrench is not allocated twice)."""
-        if self._command is not None and self._command.saturated:
+        if self._allocation is not None and self._allocation.saturated:
             self._saturated_time += dt
         try:
-            cmd = drive.command(tau)  # the T200 lookup refuses a non-finite thrust; its PWM is then finite
+            # The T200 lookup refuses a non-finite thrust; its PWM is then finite.
+            f, pwm_us, self._allocation = drive.command_floats(tau)
         except Exception as exc:  # noqa: BLE001 - never leave the ESCs on a stale command
             self._warn("alloc-bad", f"allocation failed ({exc}); commanding zero thrust")
-            cmd = drive.command(np.zeros(6))
-        self._command = cmd
+            f, pwm_us, self._allocation = drive.command_floats(np.zeros(6))
         thrust, pwm = self._thrust_msgs
         if self.pub_pwm in self._listened:  # the ESCs' input first
-            pwm.data = cmd.pwm.tolist()
+            pwm.data = pwm_us
             self.pub_pwm.publish(pwm)
         if self.pub_thrust in self._listened:
-            thrust.data = cmd.f.tolist()
+            thrust.data = f
             self.pub_thrust.publish(thrust)
 
     def _record(self, now: float, tau, res) -> None:
@@ -413,8 +413,8 @@ class ControllerNode(Node):
         if res.x_d is not None:
             status["setpoint"] = {"position": [round(float(v), 4) for v in res.x_d],
                                   "orientation_wxyz": [round(float(v), 5) for v in res.q_d]}
-        if cfg.drive is not None and self._command is not None:
-            status.update(_allocation_status(cfg.drive, self._command, self._saturated_time, cfg.frame_convention))
+        if cfg.drive is not None and self._allocation is not None:
+            status.update(_allocation_status(cfg.drive, self._allocation, self._saturated_time, cfg.frame_convention))
         self.pub_status.publish(String(data=json.dumps(status)))
 
 
@@ -426,12 +426,12 @@ def _thruster_messages(drive) -> tuple[Float64MultiArray, Float64MultiArray] | N
     return convert.motor_array("thrust_N", drive.n), convert.motor_array("pwm_us", drive.n)
 
 
-def _allocation_status(drive, cmd, saturated_time: float, convention: str) -> dict:
+def _allocation_status(drive, alloc, saturated_time: float, convention: str) -> dict:
     """The status' allocation part: the achieved wrench (message convention,
     like desired_wrench), the saturation flag and the authority left."""
-    achieved = frames.wrench_frd_to_flu(cmd.achieved) if convention == "enu" else cmd.achieved
+    achieved = frames.wrench_frd_to_flu(alloc.achieved) if convention == "enu" else alloc.achieved
     return {
-        "saturated": cmd.saturated,
+        "saturated": bool(alloc.saturated),
         "achieved_wrench": [round(float(v), 4) for v in achieved],
         "saturated_time_s": round(saturated_time, 3),
         "thrusters": {"allocation": drive.mode, "voltage": drive.voltage, "failed": list(drive.failed),
