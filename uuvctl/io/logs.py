@@ -137,10 +137,11 @@ def _hold(t_src: np.ndarray, v_src: np.ndarray, t: np.ndarray, width: int) -> np
 
 def load_bag(path: Path, ns: str | None = None, convention: str = "ned") -> Log:
     from rosbags.highlevel import AnyReader
-    from rosbags.typesys import Stores, get_typestore
+
+    from .ros_types import typestore
 
     odom, held, wrench = [], [], []
-    with AnyReader([path], default_typestore=get_typestore(Stores.ROS2_JAZZY)) as reader:
+    with AnyReader([path], default_typestore=typestore()) as reader:
         vehicles = sorted({c.topic[: -len("odometry")] for c in reader.connections
                            if c.topic.endswith("/odometry")})  # prefixes: "/rov1/", or "/"
         prefix = _pick_vehicle(path, vehicles, ns)

@@ -28,6 +28,8 @@ from pathlib import Path
 
 import numpy as np
 
+from .ros_types import typestore
+
 #: Relative topic -> ROS 2 type, bridged when present.
 TOPICS = {
     "odometry": "nav_msgs/msg/Odometry",
@@ -51,11 +53,6 @@ STATUS_SCHEMA = {
         ("events", "string"))},
 }
 
-
-def typestore():
-    from rosbags.typesys import Stores, get_typestore
-
-    return get_typestore(Stores.ROS2_JAZZY)
 
 
 def _quat(q_wxyz):

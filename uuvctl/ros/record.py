@@ -59,10 +59,11 @@ class BagRecorder:
     def __init__(self, node, out: Path, topics, discover_s: float = 2.0):
         from rclpy.qos import QoSProfile
         from rosbags.rosbag2 import StoragePlugin, Writer
-        from rosbags.typesys import Stores, get_typestore
+
+        from ..io.ros_types import typestore
 
         self.node = node
-        self.typestore = get_typestore(Stores.ROS2_JAZZY)
+        self.typestore = typestore()
         self.writer = Writer(out, version=9, storage_plugin=StoragePlugin.MCAP)
         self.writer.open()
         self.counts: dict[str, int] = {}
