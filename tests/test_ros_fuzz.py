@@ -51,13 +51,16 @@ def node(ros_node):
 
 
 def odometry(values):
+    """A serialized nav_msgs/Odometry (the middleware's own serializer), as
+    the controller's raw odometry subscription takes it off the wire."""
     from nav_msgs.msg import Odometry
+    from rclpy.serialization import serialize_message
 
     m = Odometry()
     p, o, t = m.pose.pose.position, m.pose.pose.orientation, m.twist.twist
     (p.x, p.y, p.z, o.w, o.x, o.y, o.z, t.linear.x, t.linear.y, t.linear.z,
-     t.angular.x, t.angular.y, t.angular.z) = values
-    return m
+     t.angular.x, t.angular.y, t.angular.z) = map(float, values)  # an int would serialize as garbage
+    return serialize_message(m)
 
 
 message = st.one_of(
@@ -93,6 +96,19 @@ def test_published_wrench_is_always_finite(node, msgs):
     assert node.published
     for w in node.published:
         assert all(math.isfinite(v) for v in w), w
+
+
+def test_undecodable_odometry_is_refused_and_answered_from_the_last_good_state(node):
+    node.published.clear()
+    good = (1.0, 2.0, 3.0, 1.0, 0.0, 0.0, 0.0, 0.1, 0.0, 0.0, 0.0, 0.0, 0.2)
+    assert node._arm(True)[0]
+    node._on_odometry(odometry(good))
+    ref = node.published[-1]
+    raw = odometry(good)
+    for bad in (b"", b"\x00\x01\x00\x00", raw[:40], b"\xff" * len(raw), raw + b"\x00" * 64):
+        node._on_odometry(bad)  # must not raise
+        np.testing.assert_allclose(node.published[-1], ref)
+        assert all(math.isfinite(v) for v in node.published[-1])
 
 
 def test_zero_and_nan_quaternions_are_rejected_and_the_last_good_state_stays(node):

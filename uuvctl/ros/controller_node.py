@@ -37,6 +37,7 @@ from rclpy.clock import Clock, ClockType
 from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, qos_profile_sensor_data
+from rclpy.serialization import serialize_message
 from sensor_msgs.msg import Joy
 from std_msgs.msg import Float64MultiArray, String
 from std_srvs.srv import SetBool
@@ -94,7 +95,11 @@ class ControllerNode(Node):
         self._thrust_msgs = _thruster_messages(self.config.drive)
         self._allocation = None  # the last allocation (core.allocation.Allocation)
         self._saturated_time = 0.0  # s (steady clock) the allocation spent saturated
-        self.create_subscription(Odometry, "odometry", self._on_odometry, qos, event_callbacks=sub_ev)
+        # Raw: the odometry is decoded here (convert.odometry_from_cdr), in a
+        # fifth of the time rclpy's message conversion takes. The decoder is
+        # built now, not on the first message (about 0.1 s).
+        convert.odometry_from_cdr(serialize_message(Odometry()))
+        self.create_subscription(Odometry, "odometry", self._on_odometry, qos, event_callbacks=sub_ev, raw=True)
         self.create_subscription(Joy, "joy", self._on_joy, qos_profile_sensor_data, event_callbacks=sub_ev)
         self.create_subscription(Pose, "setpoint", self._on_setpoint, qos, event_callbacks=sub_ev)
         self.recorder = None
@@ -241,9 +246,11 @@ class ControllerNode(Node):
         return self.config.mode.name if self.config.operator.enabled else "teleoperation"
 
     # -- inputs -----------------------------------------------------------------
-    def _on_odometry(self, msg: Odometry) -> None:
+    def _on_odometry(self, raw: bytes) -> None:
+        """A nav_msgs/Odometry, serialized (the subscription is raw)."""
         mono, ros = time.monotonic(), self._ros_now()
         try:
+            msg = convert.odometry_from_cdr(raw)
             state = convert.odometry_to_state(msg, self.config.frame_convention)
         except InputError as exc:
             self._warn("odom-bad", f"rejected odometry: {exc}; keeping the last good state")

@@ -9,10 +9,28 @@ from __future__ import annotations
 
 import numpy as np
 from geometry_msgs.msg import Pose, PoseStamped, Wrench
+from nav_msgs.msg import Odometry
+from rclpy.serialization import deserialize_message
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
 from ..core import frames
-from ..core.validate import check_pose, check_state
+from ..core.validate import InputError, check_pose, check_state
+from ..io.ros_types import typestore
+
+
+def odometry_from_cdr(raw: bytes):
+    """A nav_msgs/Odometry from its serialized form (a raw subscription's
+    message), with the message's field names. rosbags decodes plain CDR (the
+    wire form of every ROS 2 middleware) in a fifth of the time rclpy's
+    conversion takes, which the controller pays on every message; any other
+    encoding goes to the middleware's own deserializer. Raises InputError."""
+    try:
+        return typestore().deserialize_cdr(raw, "nav_msgs/msg/Odometry")
+    except Exception:  # noqa: BLE001 - not plain CDR (or not an Odometry): the middleware decides
+        try:
+            return deserialize_message(raw, Odometry)
+        except Exception as exc:  # noqa: BLE001 - garbage is refused, never raised in a callback
+            raise InputError(f"cannot decode the message as nav_msgs/Odometry ({exc})") from exc
 
 
 def _pose_arrays(pose) -> tuple[list, list]:

@@ -1,0 +1,77 @@
+"""The controller's odometry decoding (a raw subscription, decoded by
+rosbags) against the middleware's own serializer: every field of any
+nav_msgs/Odometry comes back as rclpy would give it."""
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+
+from uuvctl.core.validate import InputError
+from uuvctl.ros import convert
+
+floats = st.floats(allow_nan=True, allow_infinity=True)
+text = st.text(st.characters(blacklist_categories=("Cs",), blacklist_characters="\x00"), max_size=20)
+
+
+def _same(a, b) -> bool:
+    return a == b or (math.isnan(a) and math.isnan(b))
+
+
+def _odometry(stamp, frame, child, pose, pose_cov, twist, twist_cov):
+    from nav_msgs.msg import Odometry
+
+    m = Odometry()
+    m.header.stamp.sec, m.header.stamp.nanosec = stamp
+    m.header.frame_id, m.child_frame_id = frame, child
+    p, o = m.pose.pose.position, m.pose.pose.orientation
+    p.x, p.y, p.z, o.x, o.y, o.z, o.w = pose
+    v, w = m.twist.twist.linear, m.twist.twist.angular
+    v.x, v.y, v.z, w.x, w.y, w.z = twist
+    m.pose.covariance = np.array(pose_cov)
+    m.twist.covariance = np.array(twist_cov)
+    return m
+
+
+def _fields(m):
+    p, o = m.pose.pose.position, m.pose.pose.orientation
+    v, w = m.twist.twist.linear, m.twist.twist.angular
+    return ((m.header.stamp.sec, m.header.stamp.nanosec), m.header.frame_id, m.child_frame_id,
+            [p.x, p.y, p.z, o.x, o.y, o.z, o.w], [float(c) for c in m.pose.covariance],
+            [v.x, v.y, v.z, w.x, w.y, w.z], [float(c) for c in m.twist.covariance])
+
+
+odometries = st.builds(
+    _odometry, st.tuples(st.integers(-2**31, 2**31 - 1), st.integers(0, 2**32 - 1)), text, text,
+    st.lists(floats, min_size=7, max_size=7), st.lists(floats, min_size=36, max_size=36),
+    st.lists(floats, min_size=6, max_size=6), st.lists(floats, min_size=36, max_size=36))
+
+
+@given(odometries)
+def test_decoded_odometry_has_every_field_of_the_message(msg):
+    from rclpy.serialization import serialize_message
+
+    want = _fields(msg)
+    got = _fields(convert.odometry_from_cdr(serialize_message(msg)))
+    assert got[:3] == want[:3]
+    for g, w in zip(got[3:], want[3:]):
+        assert len(g) == len(w) and all(_same(a, b) for a, b in zip(g, w))
+
+
+def test_an_encoding_rosbags_refuses_goes_to_the_middlewares_deserializer(monkeypatch):
+    from rclpy.serialization import serialize_message
+
+    msg = _odometry((5, 6), "world", "base_link", [1.0, 2.0, 3.0, 0.0, 0.0, 0.0, 1.0], [0.0] * 36, [0.1] * 6,
+                    [0.0] * 36)
+    raw = serialize_message(msg)
+
+    class Refuses:
+        def deserialize_cdr(self, *_):
+            raise ValueError("unsupported encapsulation")
+
+    monkeypatch.setattr(convert, "typestore", lambda: Refuses())
+    assert _fields(convert.odometry_from_cdr(raw)) == _fields(msg)
+    with pytest.raises(InputError, match="nav_msgs/Odometry"):
+        convert.odometry_from_cdr(b"\x00\x01\x00\x00garbage")
