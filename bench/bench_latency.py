@@ -11,8 +11,14 @@ PWM: ``controller+pwm`` is the round trip to the ``thrusters/pwm`` message
 (decoded through the T200 curve and the allocation matrix), the output the
 ESCs take, timed against ``echo+pwm``, a bare echo that answers with the
 same message (type, layout and size). Rates: 100 Hz and 1 kHz (``--rates``).
-Target: controller p50 and p99 within 1.25x the echo's, with the
-allocation; no message dropped at 1 kHz.
+
+Each reply is timed twice. At its DDS receipt (``received_timestamp``, set by
+the middleware's receive thread when the sample arrives in this process),
+the round trip the nodes are judged on: this process' own executor is not in
+it. And when this process' callback runs (``cb_p50_us``...), what a Python
+subscriber sees, which adds the bench's executor, busy with publishing.
+Target: controller p50 and p99 within 1.25x the echo's at DDS receipt, with
+the allocation; no message dropped at 1 kHz.
 """
 
 from __future__ import annotations
@@ -44,34 +50,35 @@ def start(args, log):
     return subprocess.Popen(args, stdout=log, stderr=subprocess.STDOUT)
 
 
-def measure(node, ns: str, rate: float, seconds: float, replies) -> dict:
+def measure(executor, node, ns: str, rate: float, seconds: float, replies) -> dict:
     """One block: publish at ``rate`` for ``seconds`` (after WARM_UP s).
     ``replies`` maps a name to (topic, message type, decode); each reply
     stream is timed on the same requests."""
-    import rclpy
     from nav_msgs.msg import Odometry
     from rclpy.qos import QoSProfile
 
     qos = QoSProfile(depth=1000)
     pub = node.create_publisher(Odometry, f"{ns}/odometry", qos)
-    # Replies are kept with their arrival time and decoded after the block:
-    # decoding the PWM costs a T200 lookup, which would delay the next receipt.
+    # Replies are kept with their receipt times (the middleware's, system
+    # clock, and the callback's) and decoded after the block: decoding the
+    # PWM costs a T200 lookup, which would delay the next callback.
     arrived: dict[str, list] = {name: [] for name in replies}
     subs = []
     for name, (topic, msg_type, _) in replies.items():
-        def on_reply(msg, got=arrived[name]):
-            got.append((time.perf_counter_ns(), msg))
+        def on_reply(msg, info, got=arrived[name]):
+            # A middleware that gives no reception time (0): the callback's, on the same clock.
+            got.append((info["received_timestamp"] or time.time_ns(), time.perf_counter_ns(), msg))
 
         subs.append(node.create_subscription(msg_type, f"{ns}/{topic}", on_reply, qos))
     end = time.monotonic() + 20
     while (pub.get_subscription_count() == 0 or any(s.get_publisher_count() == 0 for s in subs)) \
             and time.monotonic() < end:
-        rclpy.spin_once(node, timeout_sec=0.05)
+        executor.spin_once(timeout_sec=0.05)
     # Warm up, then measure, with this process' garbage collector off: a
     # full collection here would delay the receipts by tens of ms.
     gc.collect()
     gc.disable()
-    sent: dict[int, int] = {}
+    sent: dict[int, tuple[int, int]] = {}  # k: (system clock, perf counter) ns
     msg = Odometry()
     msg.pose.pose.orientation.w = 1.0
     period = 1.0 / rate
@@ -83,45 +90,54 @@ def measure(node, ns: str, rate: float, seconds: float, replies) -> dict:
             wait = t_next - time.perf_counter()
             if wait <= 0:
                 break
-            rclpy.spin_once(node, timeout_sec=wait)
+            executor.spin_once(timeout_sec=wait)
         msg.twist.twist.angular.z = k * R_STEP
-        sent[k] = time.perf_counter_ns()
+        sent[k] = (time.time_ns(), time.perf_counter_ns())
         pub.publish(msg)
         t_next += period
     end = time.monotonic() + 0.5  # the last replies (longer than any stall seen)
     while time.monotonic() < end:
-        rclpy.spin_once(node, timeout_sec=0.01)
+        executor.spin_once(timeout_sec=0.01)
     gc.enable()
     node.destroy_publisher(pub)
     for sub in subs:
         node.destroy_subscription(sub)
-    recv: dict[str, dict[int, int]] = {name: {} for name in replies}
+    recv: dict[str, dict[int, tuple[int, int]]] = {name: {} for name in replies}
     for name, (_, _, decode) in replies.items():
-        for t, reply in arrived[name]:
+        for t_dds, t_cb, reply in arrived[name]:
             k = decode(reply)
             if k is not None and k not in recv[name]:
-                recv[name][k] = t
+                recv[name][k] = (t_dds, t_cb)
     keys = [k for k in sent if k > n_warm]
-    return {name: {"sent": len(keys), "latencies_us": [(got[k] - sent[k]) / 1e3 for k in keys if k in got]}
+    return {name: {"sent": len(keys),
+                   "latencies_us": [(got[k][0] - sent[k][0]) / 1e3 for k in keys if k in got],
+                   "callback_us": [(got[k][1] - sent[k][1]) / 1e3 for k in keys if k in got]}
             for name, got in recv.items()}
 
 
 def summarise(name: str, rate: float, blocks: list[dict]) -> dict:
     lat = np.array([v for b in blocks for v in b["latencies_us"]])
+    cb = np.array([v for b in blocks for v in b["callback_us"]])
     sent = sum(b["sent"] for b in blocks)
+
+    def pct(a, q):
+        return float(np.percentile(a, q)) if a.size else float("nan")
+
     return {
         "node": name,
         "rate_hz": rate,
         "sent": sent,
         "received": int(lat.size),
         "dropped": sent - int(lat.size),
-        "p50_us": float(np.percentile(lat, 50)) if lat.size else float("nan"),
-        "p99_us": float(np.percentile(lat, 99)) if lat.size else float("nan"),
-        "max_us": float(lat.max()) if lat.size else float("nan"),
+        "p50_us": pct(lat, 50),  # at DDS receipt
+        "p99_us": pct(lat, 99),
+        "max_us": pct(lat, 100),
+        "cb_p50_us": pct(cb, 50),  # when the bench's callback ran
+        "cb_p99_us": pct(cb, 99),
     }
 
 
-def interleaved(node, targets: dict, rate: float, seconds: float, blocks: int) -> list[dict]:
+def interleaved(executor, node, targets: dict, rate: float, seconds: float, blocks: int) -> list[dict]:
     """Measure each target ((namespace, its replies), see :func:`measure`) for
     ``seconds`` at ``rate``, in ``blocks`` alternating blocks so that slow
     drifts of the machine hit all alike; one summary row per reply stream,
@@ -129,14 +145,15 @@ def interleaved(node, targets: dict, rate: float, seconds: float, blocks: int) -
     got: dict[str, list] = {}
     for _ in range(blocks):
         for ns, replies in targets:
-            for name, block in measure(node, ns, rate, seconds / blocks, replies).items():
+            for name, block in measure(executor, node, ns, rate, seconds / blocks, replies).items():
                 got.setdefault(name, []).append(block)
     rows = []
     for name in got:
         r = summarise(name, rate, got[name])
         rows.append(r)
         print(f"{name:14s} {rate:6.0f} Hz  sent {r['sent']:6d}  dropped {r['dropped']:4d}  "
-              f"p50 {r['p50_us']:8.1f} us  p99 {r['p99_us']:8.1f} us  max {r['max_us']:8.1f} us", flush=True)
+              f"p50 {r['p50_us']:8.1f} us  p99 {r['p99_us']:8.1f} us  max {r['max_us']:8.1f} us  "
+              f"(callback p50 {r['cb_p50_us']:8.1f} us  p99 {r['cb_p99_us']:8.1f} us)", flush=True)
     return rows
 
 
@@ -152,6 +169,7 @@ def main() -> None:
     os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 
     import rclpy
+    import rclpy.executors
     from geometry_msgs.msg import Wrench
     from std_msgs.msg import Float64MultiArray
 
@@ -181,6 +199,8 @@ def main() -> None:
     }
     rclpy.init()
     node = rclpy.create_node("latency_bench")
+    executor = rclpy.executors.SingleThreadedExecutor()  # one for the run: rclpy.spin_once adds and removes the node
+    executor.add_node(node)
     # One reply stream per block, so that each is timed alike: the test node
     # takes one message per request in every block.
     decoders = [
@@ -200,10 +220,11 @@ def main() -> None:
         # controller builds its allocator at start), discovered and warm
         # before anything is measured.
         for ns, replies in decoders:
-            measure(node, ns, 100.0, 1.0, replies)
+            measure(executor, node, ns, 100.0, 1.0, replies)
         for rate in args.rates:
-            rows += interleaved(node, decoders, rate, args.seconds, args.blocks)
+            rows += interleaved(executor, node, decoders, rate, args.seconds, args.blocks)
     finally:
+        executor.shutdown()
         node.destroy_node()
         rclpy.shutdown()
         for p in procs.values():
@@ -219,13 +240,16 @@ def main() -> None:
             e = next(r for r in rows if r["node"] == echo_name and r["rate_hz"] == rate)
             c = next(r for r in rows if r["node"] == name and r["rate_hz"] == rate)
             key = f"{int(rate)}hz" + ("" if name == "controller" else "_pwm")
-            ratios[key] = {"p50_ratio": c["p50_us"] / e["p50_us"], "p99_ratio": c["p99_us"] / e["p99_us"]}
-            print(f"{int(rate):5d} Hz: {name}/{echo_name} p50 x{ratios[key]['p50_ratio']:.2f}, "
-                  f"p99 x{ratios[key]['p99_ratio']:.2f}")
+            ratios[key] = {"p50_ratio": c["p50_us"] / e["p50_us"], "p99_ratio": c["p99_us"] / e["p99_us"],
+                           "cb_p50_ratio": c["cb_p50_us"] / e["cb_p50_us"],
+                           "cb_p99_ratio": c["cb_p99_us"] / e["cb_p99_us"]}
+            r = ratios[key]
+            print(f"{int(rate):5d} Hz: {name}/{echo_name} p50 x{r['p50_ratio']:.2f}, p99 x{r['p99_ratio']:.2f} "
+                  f"(callback p50 x{r['cb_p50_ratio']:.2f}, p99 x{r['cb_p99_ratio']:.2f})")
     result = {"benchmark": "odometry -> wrench round trip", "rmw": os.environ.get("RMW_IMPLEMENTATION", "default"),
               "seconds_per_case": args.seconds, "rows": rows, "ratios": ratios,
-              "target": "controller p50 and p99 <= 1.25 x echo, with the allocation (controller+pwm "
-                        "against echo+pwm, the same message); no drops at 1 kHz"}
+              "target": "controller p50 and p99 <= 1.25 x echo at DDS receipt, with the allocation "
+                        "(controller+pwm against echo+pwm, the same message); no drops at 1 kHz"}
     args.json.parent.mkdir(parents=True, exist_ok=True)
     args.json.write_text(json.dumps(result, indent=2) + "\n")
     print(f"wrote {args.json}")
