@@ -54,7 +54,6 @@ STATUS_SCHEMA = {
 }
 
 
-
 def _quat(q_wxyz):
     import foxglove.messages as fm
 
