@@ -920,3 +920,13 @@
   to:
   - thrusters=thrusters, thruster_voltage=voltage,
   reason: 'the model is validated to be one of THRUSTER_MODELS, which holds only T200, the dataclass default'
+- file: uuvctl/core/thruster_model.py
+  function: T200.thrust_to_pwm_floats
+  from: ["elif x <= lo:"]
+  to: ["elif x < lo:"]
+  reason: "x == lo then takes the table branch, where bisect finds j = 0 and xp[0] == x gives fp[0], as the clamp does"
+- file: uuvctl/core/thruster_model.py
+  function: T200.thrust_to_pwm_floats
+  from: ["elif x >= hi:"]
+  to: ["elif x > hi:"]
+  reason: "x == hi then takes the table branch, where bisect finds the last index and xp[last] == x gives fp[last], as the clamp does"

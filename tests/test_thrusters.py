@@ -334,7 +334,7 @@ def test_t200_inverse_in_floats_is_numpys_interpolation(voltage, values):
 
 def test_t200_inverse_in_floats_refuses_garbage():
     for bad in ([float("nan")], [1.0, float("inf")], [-float("inf")]):
-        with pytest.raises(ValueError, match="finite"):
+        with pytest.raises(ValueError, match="^thrust must be finite numbers$"):
             MODEL.thrust_to_pwm_floats(bad, 16)
     with pytest.raises(ValueError, match="voltage"):
         MODEL.thrust_to_pwm_floats([1.0], 25)

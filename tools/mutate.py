@@ -43,6 +43,8 @@ TARGETS = {
     "uuvctl/core/frames.py": ["test_quaternion.py", "test_frames_batch.py"],
     "uuvctl/model/vehicle.py": ["test_model.py", "test_model_profiles.py", "test_thrusters.py", "test_allocation.py",
                                 "test_thruster_cli.py", "test_surface.py"],
+    "uuvctl/core/thruster_model.py": ["test_thrusters.py"],
+    "uuvctl/core/drive.py": ["test_thrusters.py", "test_allocation.py", "test_mavlink.py"],
     "uuvctl/core/teleop.py": ["test_operator.py"],
     "uuvctl/core/config.py": ["test_operator.py"],
     "uuvctl/sim/dynamics.py": ["test_sim.py"],
