@@ -351,6 +351,25 @@ def test_one_command_in_floats_is_the_batch_command(tau, failed):
     np.testing.assert_allclose(pwm, pwm_b[0], rtol=0, atol=1e-9)
     assert bool(a.saturated) == bool(sat_b[0])
     assert all(f[k - 1] == 0.0 and pwm[k - 1] == 1500.0 for k in failed)
+    cmd = drive.command(tau)  # the same as arrays, with the achieved wrench
+    np.testing.assert_array_equal(cmd.f, f)
+    np.testing.assert_array_equal(cmd.pwm, pwm)
+    np.testing.assert_allclose(cmd.achieved, achieved_b[0], rtol=0, atol=1e-9)
+    assert cmd.saturated == bool(sat_b[0])
+
+
+def test_a_thrust_of_exactly_the_noise_threshold_is_a_command(monkeypatch):
+    """Below ZERO_THRUST (1e-6 N) is rounding noise and gets neutral; the
+    threshold itself is a command, in the single and the batch path alike."""
+    from uuvctl.core.allocation import Allocation
+    from uuvctl.core.drive import ZERO_THRUST, Drive
+
+    drive = Drive(load_vehicle("bluerov2_heavy"), 16.0)
+    f = np.array([ZERO_THRUST, -ZERO_THRUST, 0.999 * ZERO_THRUST, -0.999 * ZERO_THRUST, 0.0, 0.0, 0.0, 0.0])
+    monkeypatch.setattr(drive, "allocate", lambda tau: Allocation(f, np.zeros(6), False))
+    sent, _, _ = drive.command_floats(np.zeros(6))
+    assert sent[:4] == [ZERO_THRUST, -ZERO_THRUST, 0.0, 0.0]
+    np.testing.assert_array_equal(drive._sent(f[None])[0], sent)
 
 
 _DRIVES = {}
