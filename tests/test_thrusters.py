@@ -266,6 +266,7 @@ MODEL = T200()
     [(16.0, 51.4, -39.9, (1472, 1528)), (12.0, 36.4, -28.6, (1464, 1536))],
 )
 def test_t200_matches_blue_robotics_figures(voltage, f_1900, f_1100, band):
+    MODEL = T200()  # built in the test, not shared: the table's reading and the curves are under test
     assert MODEL.pwm_to_thrust(1900, voltage) == pytest.approx(f_1900, abs=0.1)
     lo, hi = MODEL.limits(voltage)
     assert lo == pytest.approx(f_1100, abs=0.1) and hi == pytest.approx(f_1900, abs=0.1)
@@ -276,12 +277,14 @@ def test_t200_matches_blue_robotics_figures(voltage, f_1900, f_1100, band):
 
 
 def test_t200_published_points_at_16v():
+    MODEL = T200()  # (as above)
     # Rows of the 16 V sheet (PWM us, kgf).
     for pwm, kgf in ((1100, -4.07), (1184, -2.94), (1308, -1.35), (1624, 0.87), (1728, 2.22), (1840, 4.25)):
         assert MODEL.pwm_to_thrust(pwm, 16) == pytest.approx(kgf * 9.80665, abs=1e-6)
 
 
 def test_t200_thrust_grows_with_voltage():
+    MODEL = T200()  # (as above)
     f = [MODEL.limits(v)[1] for v in (10, 12, 14, 16, 18, 20)]
     assert np.all(np.diff(f) > 0)
     f = [MODEL.limits(v)[0] for v in (10, 12, 14, 16, 18, 20)]
