@@ -345,6 +345,9 @@ def test_demo_flies_on_thrusters_and_reports_them(demo_run):
     assert np.all(f[:, 1:] >= -39.95) and np.all(f[:, 1:] <= 51.45)
     np.testing.assert_allclose(np.array(thr["peak_thrust_N"]), np.column_stack([f[:, 1:].min(0), f[:, 1:].max(0)]))
     assert max(hi for _, hi in thr["peak_thrust_N"]) > 10.0  # the steps worked the thrusters
+    # Compared over the time the simulator applied a wrench (its first and
+    # last stamp): before it, the controller's zero wrench was flown by no one.
+    wanted = wanted[(wanted[:, 0] >= applied[0, 0]) & (wanted[:, 0] <= applied[-1, 0])]
     for i, axis in enumerate("XYZKMN"):
         w = thr["wrench"][axis]
         assert w["peak_desired"] == pytest.approx(np.abs(wanted[:, i + 1]).max(), abs=1e-9)

@@ -452,10 +452,14 @@ class Demo:
             doc["time_saturated_by_segment_s"] = {name: counter(t1) - counter(t0)
                                                   for name, (t0, t1) in self.segments().items()}
         if v.applied and v.wrench:
-            # One sample per tick of each. A Wrench carries no stamp, so the
-            # two streams are compared as wholes, not sample by sample.
-            doc["wrench"] = met.wrench_comparison([w[1] for w in v.wrench], [a[1] for a in v.applied],
-                                                  aligned=False)
+            # One sample per tick of each, over the time the simulator applied
+            # a wrench: the controller's zero wrench while it waited for the
+            # first odometry was flown by no one, and a slow start would make
+            # more of it. A Wrench carries no stamp, so the two streams are
+            # compared as wholes, not sample by sample.
+            t0, t1 = v.applied[0][0], v.applied[-1][0]
+            wanted = [w for t, w in v.wrench if t0 <= t <= t1] or [w for _, w in v.wrench]
+            doc["wrench"] = met.wrench_comparison(wanted, [a[1] for a in v.applied], aligned=False)
         return doc
 
     def write_logs(self, v: Pair) -> None:
