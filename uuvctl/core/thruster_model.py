@@ -43,8 +43,8 @@ class _Curve:
     f_inv: np.ndarray
     p_inv: np.ndarray
     # The same table as floats, for one command's handful of thrusts.
-    f_inv_list: tuple = ()
-    p_inv_list: tuple = ()
+    f_inv_list: tuple
+    p_inv_list: tuple
 
 
 class T200:
@@ -128,8 +128,7 @@ class T200:
         rule: the segment j with xp[j] <= f < xp[j + 1] (so f < 0 reads the
         reverse branch, f > 0 the forward one), clamped at the ends."""
         c = self.curve(voltage)
-        if not all_finite(f):
-            raise ValueError("thrust must be finite numbers")
+        _check_finite(f, "thrust")
         xp, fp = c.f_inv_list, c.p_inv_list
         lo, hi, last = xp[0], xp[-1], len(xp) - 1
         out = []
@@ -226,6 +225,10 @@ def _check_voltage(voltage, v_range: tuple[float, float]) -> float:
 
 def _finite(x, what: str) -> np.ndarray:
     a = np.asarray(x, dtype=float)
-    if not all_finite(a.ravel().tolist()):  # plain floats: the PWM runs on every control tick
-        raise ValueError(f"{what} must be finite numbers")
+    _check_finite(a.ravel().tolist(), what)  # plain floats: the PWM runs on every control tick
     return a
+
+
+def _check_finite(values: list, what: str) -> None:
+    if not all_finite(values):
+        raise ValueError(f"{what} must be finite numbers")

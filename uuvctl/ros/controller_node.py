@@ -95,9 +95,8 @@ class ControllerNode(Node):
         self._thrust_msgs = _thruster_messages(self.config.drive)
         self._allocation = None  # the last allocation (core.allocation.Allocation)
         self._saturated_time = 0.0  # s (steady clock) the allocation spent saturated
-        # Raw: the odometry is decoded here (convert.odometry_from_cdr), in a
-        # fifth of the time rclpy's message conversion takes. The decoder is
-        # built now, not on the first message (about 0.1 s).
+        # Raw: the odometry is decoded here, by convert.odometry_from_cdr (see
+        # there why). Its decoder is built now, not on the first message (0.1 s).
         convert.odometry_from_cdr(serialize_message(Odometry()))
         self.create_subscription(Odometry, "odometry", self._on_odometry, qos, event_callbacks=sub_ev, raw=True)
         self.create_subscription(Joy, "joy", self._on_joy, qos_profile_sensor_data, event_callbacks=sub_ev)
