@@ -2,11 +2,20 @@
 skip with the reason printed where the binary is absent (set
 ``$UUVCTL_ARDUSUB_SITL`` to point at your own build)."""
 
+import json
 import time
 
 import pytest
 
-from uuvctl.io.ardusub_sitl import ENV, Observer, Sitl, find_sitl, free_udp_port  # noqa: F401
+from ros_harness import NodeProcess, unique_ns
+from uuvctl.io.ardusub_sitl import ENV, ROOT, Observer, Sitl, find_sitl, free_udp_port  # noqa: F401
+
+DEAD_BAND = 25  # us: SITL's thrusters do nothing within 1475-1525 us
+ORIGINAL = {f"SERVO{i}_FUNCTION": 32.0 + i for i in range(1, 9)} | {"RC_OVERRIDE_TIME": 3.0}  # sub-6dof.parm
+
+
+def neutral(servos, band=DEAD_BAND) -> bool:
+    return all(abs(s - 1500) <= band for s in servos)
 
 
 def require_sitl():
@@ -27,3 +36,64 @@ def spin_until(node, predicate, timeout: float) -> bool:
             return True
         rclpy.spin_once(node, timeout_sec=0.01)
     return bool(predicate())
+
+
+class BridgeProcess:
+    """A ``uuvctl ardusub`` process and the test node's view of it."""
+
+    def __init__(self, ros_node, tmp_path, sim, saved, params=None):
+        from geometry_msgs.msg import Wrench
+        from nav_msgs.msg import Odometry
+        from rclpy.qos import QoSProfile
+        from std_msgs.msg import String
+
+        self.node, self.ns = ros_node, unique_ns("ardusub")
+        self.proc = NodeProcess("ardusub", tmp_path, self.ns, {
+            "connection": sim.connection, "saved_params": str(saved), **(params or {})})
+        qos = QoSProfile(depth=50)
+        self.pub = ros_node.create_publisher(Wrench, f"{self.ns}/desired_wrench", qos)
+        self.status: list[dict] = []
+        self.sim = sim
+        self.odometry: list = []
+        self._subs = [
+            ros_node.create_subscription(String, f"{self.ns}/ardusub/status",
+                                         lambda m: self.status.append(json.loads(m.data)), qos),
+            ros_node.create_subscription(Odometry, f"{self.ns}/odometry", self.odometry.append, qos),
+        ]
+
+    def spin(self, seconds: float) -> None:
+        self.wait(lambda: False, seconds)
+
+    def wait(self, predicate, timeout: float) -> bool:
+        return spin_until(self.node, predicate, timeout)
+
+    def wait_active(self, timeout: float = 30.0) -> dict:
+        ok = self.wait(lambda: (self.status and self.status[-1]["active"]) or self.proc.proc.poll() is not None,
+                       timeout)
+        assert self.proc.proc.poll() is None, f"bridge exited:\n{self.proc.log()}"
+        assert ok, f"bridge not streaming in {timeout} s:\n{self.proc.log()}"
+        return self.status[-1]
+
+    def arm(self, want: bool = True):
+        from uuvctl.ros.arm import call_arm
+
+        return call_arm(self.node, want, service=f"{self.ns}/ardusub/arm")
+
+    def send(self, tau) -> None:
+        from geometry_msgs.msg import Wrench
+
+        w = Wrench()
+        w.force.x, w.force.y, w.force.z, w.torque.x, w.torque.y, w.torque.z = (float(v) for v in tau)
+        self.pub.publish(w)
+
+    def stream(self, tau, seconds: float, rate: float = 50.0) -> None:
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            self.send(tau)
+            self.spin(1.0 / rate)
+
+    def close(self) -> int:
+        for sub in self._subs:
+            self.node.destroy_subscription(sub)
+        self.node.destroy_publisher(self.pub)
+        return self.proc.stop()

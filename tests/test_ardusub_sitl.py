@@ -20,10 +20,10 @@ import numpy as np
 import pytest
 
 import sitl
-from ros_harness import NodeProcess, unique_ns
+from ros_harness import NodeProcess
 
-DEAD_BAND = 25  # us: SITL's thrusters do nothing within 1475-1525 us
-ORIGINAL = {f"SERVO{i}_FUNCTION": 32.0 + i for i in range(1, 9)} | {"RC_OVERRIDE_TIME": 3.0}  # sub-6dof.parm
+DEAD_BAND = sitl.DEAD_BAND
+ORIGINAL = sitl.ORIGINAL
 
 
 @pytest.fixture(scope="module")
@@ -44,82 +44,20 @@ def vehicle(tmp_path_factory):
         sim.stop()
 
 
-class Bridge:
-    """A ``uuvctl ardusub`` process and the test node's view of it."""
-
-    def __init__(self, ros_node, tmp_path, sim, saved, params=None):
-        from geometry_msgs.msg import Wrench
-        from nav_msgs.msg import Odometry
-        from rclpy.qos import QoSProfile
-        from std_msgs.msg import String
-
-        self.node, self.ns = ros_node, unique_ns("ardusub")
-        self.proc = NodeProcess("ardusub", tmp_path, self.ns, {
-            "connection": sim.connection, "saved_params": str(saved), **(params or {})})
-        qos = QoSProfile(depth=50)
-        self.pub = ros_node.create_publisher(Wrench, f"{self.ns}/desired_wrench", qos)
-        self.status: list[dict] = []
-        self.odometry: list = []
-        self._subs = [
-            ros_node.create_subscription(String, f"{self.ns}/ardusub/status",
-                                         lambda m: self.status.append(json.loads(m.data)), qos),
-            ros_node.create_subscription(Odometry, f"{self.ns}/odometry", self.odometry.append, qos),
-        ]
-
-    def spin(self, seconds: float) -> None:
-        self.wait(lambda: False, seconds)
-
-    def wait(self, predicate, timeout: float) -> bool:
-        return sitl.spin_until(self.node, predicate, timeout)
-
-    def wait_active(self, timeout: float = 30.0) -> dict:
-        ok = self.wait(lambda: (self.status and self.status[-1]["active"]) or self.proc.proc.poll() is not None,
-                       timeout)
-        assert self.proc.proc.poll() is None, f"bridge exited:\n{self.proc.log()}"
-        assert ok, f"bridge not streaming in {timeout} s:\n{self.proc.log()}"
-        return self.status[-1]
-
-    def arm(self, want: bool = True):
-        from uuvctl.ros.arm import call_arm
-
-        return call_arm(self.node, want, service=f"{self.ns}/ardusub/arm")
-
-    def send(self, tau) -> None:
-        from geometry_msgs.msg import Wrench
-
-        w = Wrench()
-        w.force.x, w.force.y, w.force.z, w.torque.x, w.torque.y, w.torque.z = (float(v) for v in tau)
-        self.pub.publish(w)
-
-    def stream(self, tau, seconds: float, rate: float = 50.0) -> None:
-        end = time.monotonic() + seconds
-        while time.monotonic() < end:
-            self.send(tau)
-            self.spin(1.0 / rate)
-
-    def close(self) -> int:
-        for sub in self._subs:
-            self.node.destroy_subscription(sub)
-        self.node.destroy_publisher(self.pub)
-        return self.proc.stop()
-
-
 @pytest.fixture
 def bridge(ros_node, tmp_path, vehicle):
+    """A pass-through bridge (this SITL has no scripting, so no guard)."""
     started = []
 
     def start(params=None, saved=None):
-        b = Bridge(ros_node, tmp_path, vehicle[0], saved or tmp_path / "saved.json", params)
+        b = sitl.BridgeProcess(ros_node, tmp_path, vehicle[0], saved or tmp_path / "saved.json",
+                               {"output": "passthrough", **(params or {})})
         started.append(b)
         return b
 
     yield start
     for b in started:
         b.close()
-
-
-def _neutral(servos, band=DEAD_BAND) -> bool:
-    return all(abs(s - 1500) <= band for s in servos)
 
 
 def _read_params(obs) -> dict:
@@ -209,19 +147,19 @@ def test_controller_killed_gives_neutral_within_wrench_timeout(ros_node, tmp_pat
         q_d = quat.multiply([q.w, q.x, q.y, q.z], quat.from_euler(0, 0, np.pi / 2))
         sp.orientation.w, sp.orientation.x, sp.orientation.y, sp.orientation.z = (float(v) for v in q_d)
         end = time.monotonic() + 20  # the controller arms ArduSub through its status
-        while time.monotonic() < end and not (obs.armed() and not _neutral(obs.servo_log[-1][1])):
+        while time.monotonic() < end and not (obs.armed() and not sitl.neutral(obs.servo_log[-1][1])):
             pub.publish(sp)
             b.spin(0.05)
         assert obs.armed(), f"ArduSub not armed with the controller:\n{b.proc.log()}"
-        assert not _neutral(obs.servo_log[-1][1]), "the controller's torque never reached the thrusters"
+        assert not sitl.neutral(obs.servo_log[-1][1]), "the controller's torque never reached the thrusters"
         os.kill(ctl.proc.pid, signal.SIGKILL)
         t_kill = time.monotonic()
-        assert obs.wait(lambda: obs.servo_log[-1][0] > t_kill and _neutral(obs.servo_log[-1][1]), 3)
-        first = next(t for t, s in obs.servo_log if t > t_kill and _neutral(s))
+        assert obs.wait(lambda: obs.servo_log[-1][0] > t_kill and sitl.neutral(obs.servo_log[-1][1]), 3)
+        first = next(t for t, s in obs.servo_log if t > t_kill and sitl.neutral(s))
         assert first - t_kill <= 0.5 + 0.2, f"neutral {first - t_kill:.3f} s after the controller died"
         # and it stays neutral
         b.spin(0.5)
-        assert all(_neutral(s) for t, s in obs.servo_log if t > first)
+        assert all(sitl.neutral(s) for t, s in obs.servo_log if t > first)
         ros_node.destroy_publisher(pub)
     finally:
         ctl.stop()
@@ -236,11 +174,11 @@ def test_kill9_of_the_bridge_the_autopilot_goes_neutral_and_the_next_start_resto
     assert _read_params(obs)["RC_OVERRIDE_TIME"] == 0.5  # short while the bridge runs
     assert b.arm(True)[0]
     b.stream([0, 0, 0, 0, 0, 3], 1.0)
-    assert not _neutral(obs.servo_log[-1][1])
+    assert not sitl.neutral(obs.servo_log[-1][1])
     os.kill(b.proc.proc.pid, signal.SIGKILL)
     t_kill = time.monotonic()
-    assert obs.wait(lambda: obs.servo_log[-1][0] > t_kill and _neutral(obs.servo_log[-1][1], 0), 3)
-    first = next(t for t, s in obs.servo_log if t > t_kill and _neutral(s, 0))
+    assert obs.wait(lambda: obs.servo_log[-1][0] > t_kill and sitl.neutral(obs.servo_log[-1][1], 0), 3)
+    first = next(t for t, s in obs.servo_log if t > t_kill and sitl.neutral(s, 0))
     assert first - t_kill <= 1.5, f"neutral {first - t_kill:.3f} s after kill -9"
     b.proc.proc.wait()
     # The originals are on disk, the autopilot still has ours.

@@ -4,16 +4,29 @@ One thread owns the link: it reads every message, keeps the GCS heartbeat
 (system id 255, 2 Hz), streams the output at ``rate`` Hz and runs the
 failsafes on the monotonic clock, so they act even if the caller (the ROS
 node) stalls. Other threads call :meth:`Bridge.command`, :meth:`Bridge.arm`
-and :meth:`Bridge.stop`.
+and :meth:`Bridge.stop`. Arming follows :mod:`uuvctl.io.authority`: the
+pilot's disarm wins, from any source, and latches.
 
-Direct thruster control (``output="thrusters"``) goes through ArduSub's RC
-input pass-through: at start the bridge saves SERVOn_FUNCTION and
-RC_OVERRIDE_TIME to disk (:class:`~uuvctl.io.mavlink.SavedParams`), sets
-SERVOn_FUNCTION = RCINn and a short RC_OVERRIDE_TIME, and then streams
-RC_CHANNELS_OVERRIDE with the PWM of each thruster. At stop it sends
-neutral, disarms and puts the saved values back. After a ``kill -9`` the
-autopilot drops the overrides by itself after RC_OVERRIDE_TIME, and the next
-start (or :func:`restore`) puts the saved values back.
+Direct thruster control has two ways in:
+
+* ``output="thrusters"`` (the default): through the guard, a Lua script on
+  the autopilot (:mod:`uuvctl.io.guard`). The bridge streams each
+  thruster's PWM in ACTUATOR_CONTROL_TARGET; the guard writes it with a
+  short timeout, only while ArduSub is armed, for one bridge at a time. No
+  parameter is changed, so a dead bridge leaves nothing to undo. At start
+  the bridge checks that the guard runs, is this package's version and
+  follows nobody else, and refuses to drive otherwise.
+* ``output="passthrough"``, the fallback for autopilots without scripting:
+  ArduSub's RC input pass-through. At start the bridge saves
+  SERVOn_FUNCTION and RC_OVERRIDE_TIME to disk
+  (:class:`~uuvctl.io.mavlink.SavedParams`, locked while it runs), sets
+  SERVOn_FUNCTION = RCINn and a short RC_OVERRIDE_TIME, and then streams
+  RC_CHANNELS_OVERRIDE with the PWM of each thruster. At stop it sends
+  neutral, disarms and puts the saved values back; after a ``kill -9`` its
+  watchdog process does (:mod:`uuvctl.io.passthrough_watchdog`).
+
+A second bridge on the same autopilot (seen by its heartbeat or by the
+guard) refuses to start, so two bridges never flap the outputs.
 """
 
 from __future__ import annotations
@@ -21,6 +34,7 @@ from __future__ import annotations
 import array
 import dataclasses
 import os
+import secrets
 import threading
 import time
 from typing import Callable
@@ -29,6 +43,8 @@ os.environ.setdefault("MAVLINK20", "1")  # RC_CHANNELS_OVERRIDE's 18 channels, M
 
 from pymavlink import mavutil  # noqa: E402
 
+from . import authority as auth  # noqa: E402
+from . import guard  # noqa: E402
 from . import mavlink as mav  # noqa: E402
 
 DEFAULT_CONNECTION = "udpin:0.0.0.0:14550"  # the BlueOS topside endpoint
@@ -38,6 +54,9 @@ MIN_SEND_GAP = 0.004  # s: a wrench is sent at once unless the last send was thi
 PARAM_TIMEOUT = 1.0  # s per attempt
 PARAM_RETRIES = 4
 ARM_RETRY = 1.0  # s
+LISTEN = 1.5  # s at start: heartbeats of other bridges (2 Hz) and the guard's report (2 Hz)
+GUARD_WAIT = 3.0  # s for the guard's first report
+OUTPUTS = ("thrusters", "passthrough", "manual_control")
 
 
 class BridgeError(RuntimeError):
@@ -47,7 +66,7 @@ class BridgeError(RuntimeError):
 @dataclasses.dataclass(frozen=True)
 class BridgeSettings:
     connection: str = DEFAULT_CONNECTION
-    output: str = "thrusters"  # or "manual_control"
+    output: str = "thrusters"  # (the guard), "passthrough" or "manual_control"
     wrench_timeout: float = 0.5  # s without a wrench: neutral
     heartbeat_timeout: float = 2.0  # s without the vehicle's heartbeat: no state
     rate: float = 50.0  # Hz, the output stream
@@ -70,8 +89,10 @@ class Bridge:
     def __init__(self, settings: BridgeSettings, output=None, max_wrench=None,
                  on_state: Callable | None = None, on_event: Callable | None = None,
                  clock: Callable[[], float] = time.monotonic, connect=None):
-        if settings.output == "thrusters" and output is None:
-            raise ValueError("output 'thrusters' needs the vehicle's thrusters")
+        if settings.output not in OUTPUTS:
+            raise ValueError(f"output must be one of {', '.join(OUTPUTS)}, got {settings.output!r}")
+        if settings.output != "manual_control" and output is None:
+            raise ValueError(f"output '{settings.output}' needs the vehicle's thrusters")
         if settings.output == "manual_control" and max_wrench is None:
             raise ValueError("output 'manual_control' needs the vehicle's attainable wrench")
         self.settings = settings
@@ -86,9 +107,19 @@ class Bridge:
         self.conn = None
         self.tracker = mav.StateTracker()
         self.saved = mav.SavedParams(settings.saved_params)
+        self.token = secrets.randbelow(0xFFFF) + 1  # this run's session, for the guard and other bridges
+        self.own = (settings.source_system * 256 + settings.source_component, self.token)
+        self.authority = auth.Authority(retry=ARM_RETRY)
+        self.report = guard.Report()
+        self._disarms_seen: int | None = None  # the guard's disarm count already taken
+        self.others: dict[tuple[int, int, int], float] = {}  # other bridges (system, component, token): last seen
+        self.conflict: str | None = None
+        self.texts: list[tuple[float, str]] = []  # the autopilot's latest STATUSTEXTs (receipt, text)
+        self._watchdog = None
         self._send_lock = threading.Lock()
         self._lock = threading.Lock()  # the command (tau, channels) shared with command()
         self._stop = threading.Event()
+        self._arm_lock = threading.RLock()  # the authority, shared by the link thread and arm()
         self._thread: threading.Thread | None = None
         self._peer = None  # UDP server: the vehicle's address, once heard
         self._last_from = None
@@ -101,8 +132,7 @@ class Bridge:
         self.vehicle_armed = False
         self.mode = None
         self.voltage = None  # V, reported
-        self.want_armed = False
-        self.active = False  # streaming output (pass-through set, for thrusters)
+        self.active = False  # streaming output (guard checked, or pass-through set)
         self.changed_params = False  # the autopilot holds our values, the originals are on disk
         self.original: dict[str, float] | None = None
         self.tau = None
@@ -119,8 +149,6 @@ class Bridge:
         self._acks: dict[int, tuple[int, float]] = {}
         self._last_hb_sent = -1e9
         self._last_out = -1e9
-        self._last_arm_try = -1e9
-        self._arm_tries = 0
         self._streams_requested = -1e9
         self._arm_result = threading.Event()
 
@@ -155,20 +183,27 @@ class Bridge:
         if now - self._last_out >= MIN_SEND_GAP:
             self._send_output(now)
 
+    @property
+    def want_armed(self) -> bool:
+        return self.authority.want_armed
+
     def arm(self, want: bool, timeout: float = 3.0) -> tuple[bool, str]:
-        """Disarm: neutral at once, then ArduSub force-disarmed. Arm: ask
-        ArduSub and wait for its answer."""
+        """An explicit request. Disarm: neutral at once, then ArduSub
+        force-disarmed. Arm: ask ArduSub and wait for its answer; this also
+        clears a latched disarm (the request comes after it)."""
+        now = self.clock()
         if not want:
-            self.want_armed = False
-            self._send_output(self.clock())
+            with self._arm_lock:
+                self.authority.request(False, now)
+            self._send_output(now)
             if self.system is not None:
                 self._send_arm(False)
             return True, "disarmed"
         if not self.link_ok:
             return False, "refused: no heartbeat from the autopilot"
         self._arm_result.clear()
-        self.want_armed = True
-        self._arm_tries = 0
+        with self._arm_lock:
+            self.authority.request(True, now)
         self._send_arm(True)
         deadline = time.monotonic() + timeout
         while time.monotonic() < deadline and not self.vehicle_armed:
@@ -188,7 +223,13 @@ class Bridge:
             "autopilot_armed": self.vehicle_armed,
             "autopilot_mode": self.mode,
             "armed": self.want_armed,
+            "latched": self.authority.latch,  # why it will not arm until asked again
+            "latches": self.authority.latches,
             "output": self.settings.output,
+            "source": f"{self.settings.source_system}/{self.settings.source_component}",
+            "session": self.token,
+            "guard": self._guard_status(now),
+            "conflict": self.conflict,
             "active": self.active,
             "neutral": self.neutral_reason,
             "heartbeat_age": None if age is None else round(age, 3),
@@ -207,17 +248,26 @@ class Bridge:
             "error": self.error,
         }
 
+    def _guard_status(self, now: float) -> dict | None:
+        if self.settings.output != "thrusters":
+            return None
+        r = self.report
+        return {"answers": r.fresh(now), "version": r.version,
+                "follows": None if r.follows() is None else f"{guard.ident(r.owner)} session {r.token}"}
+
     # -- the link thread ---------------------------------------------------------
     def _run(self) -> None:
         try:
             self._open()
             if self._wait(lambda: self.system is not None, None, "the autopilot's heartbeat"):
                 self._request_streams(self.clock())
-                if self.settings.output == "thrusters":
-                    self._take_over_outputs()
+                self._prepare(again=False)
                 self.active = True
                 self.on_event("info", f"streaming {self.settings.output} to system {self.system}")
                 while not self._stop.is_set():
+                    if self.authority.recheck and self.link_ok:
+                        self.authority.recheck = False
+                        self._prepare(again=True)
                     self._poll(self._idle_time())
         except BridgeError as exc:
             self.error = str(exc)
@@ -301,6 +351,8 @@ class Bridge:
             self.bad_data += 1
             return
         src = msg.get_srcSystem()
+        if kind == "HEARTBEAT" and self._other_bridge(msg, now):
+            return
         if self.system is None:
             target = self.settings.target_system
             if kind == "HEARTBEAT" and msg.type == mav.MAV_TYPE_SUBMARINE and (target == 0 or src == target):
@@ -318,8 +370,13 @@ class Bridge:
             if self._peer is None:
                 self._peer = self._last_from
             self.heartbeat.feed(now)
-            self.vehicle_armed = bool(msg.base_mode & mav.MAV_MODE_FLAG_SAFETY_ARMED)
-            self.mode = mav.SUB_MODES.get(msg.custom_mode, str(msg.custom_mode))
+            armed = bool(msg.base_mode & mav.MAV_MODE_FLAG_SAFETY_ARMED)
+            mode = mav.SUB_MODES.get(msg.custom_mode, str(msg.custom_mode))
+            with self._arm_lock:
+                events = self.authority.heartbeat(armed, mode, now)
+            self.vehicle_armed, self.mode = armed, mode
+            for level, text in events:
+                self.on_event(level, text)
             if not self.link_ok:
                 self.link_ok = True
                 if self._streams_requested > 0:
@@ -328,6 +385,11 @@ class Bridge:
             if self.want_armed and self.vehicle_armed:
                 self._arm_result.set()
         elif kind in ("ATTITUDE_QUATERNION", "LOCAL_POSITION_NED", "GLOBAL_POSITION_INT", "VFR_HUD"):
+            if kind == "ATTITUDE_QUATERNION":
+                with self._arm_lock:
+                    events = self.authority.boot_time(msg.time_boot_ms / 1000.0)
+                for level, text in events:
+                    self.on_event(level, text)
             if self.tracker.update(msg, now) and self.link_ok:
                 est = self.tracker.estimate(now)
                 if est is not None:
@@ -336,31 +398,69 @@ class Bridge:
             v = mav.battery_voltage(msg)
             if v is not None:
                 self.voltage = v
+        elif kind == "STATUSTEXT":
+            self.texts.append((now, msg.text))
+            del self.texts[:-50]
+        elif kind == "NAMED_VALUE_FLOAT":
+            if self.report.take(msg.name, msg.value, now) and msg.name.rstrip("\x00") == "UVG_DIS":
+                self._guard_reported(now)
         elif kind == "PARAM_VALUE":
             self._params[msg.param_id] = (float(msg.param_value), now)
         elif kind == "COMMAND_ACK":
             self._acks[msg.command] = (msg.result, now)
             if msg.command == mav.MAV_CMD_COMPONENT_ARM_DISARM and self.want_armed and msg.result not in (0, 5):
-                self.want_armed = False  # refused (not "accepted" or "in progress")
+                with self._arm_lock:
+                    self.authority.refused(f"MAV_RESULT {msg.result}")  # not "accepted" or "in progress"
                 self.on_event("warn", f"the autopilot refused to arm (MAV_RESULT {msg.result})")
                 self._arm_result.set()
+
+    def _other_bridge(self, msg, now: float) -> bool:
+        """Another uuvctl bridge's heartbeat (forwarded by the autopilot):
+        noted, and a conflict once this bridge drives. True if it was one."""
+        token = guard.bridge_token(msg)
+        if token is None:
+            return False
+        key = (msg.get_srcSystem(), msg.get_srcComponent(), token)
+        if key[0] * 256 + key[1] == self.own[0] and token == self.token:
+            return True  # our own, echoed by a router
+        if key not in self.others and self.active:
+            self.conflict = f"another uuvctl bridge ({key[0]}/{key[1]}, session {token}) is on this autopilot"
+            self.on_event("error", self.conflict)
+        self.others[key] = now
+        return True
+
+    def _guard_reported(self, now: float) -> None:
+        """A whole report from the guard: its disarm count, whom it follows."""
+        r = self.report
+        if self._disarms_seen is not None and r.disarms > self._disarms_seen:
+            with self._arm_lock:
+                events = self.authority.guard_disarm(r.disarmed_by, now)
+            for level, text in events:
+                self.on_event(level, text)
+        self._disarms_seen = r.disarms
+        follows = r.follows()
+        if self.active and self.settings.output == "thrusters" and follows not in (None, self.own):
+            raise BridgeError(f"the guard now follows {guard.ident(follows[0])} (session {follows[1]}): "
+                              "another bridge took this vehicle; this one stops")
 
     def _duties(self, now: float) -> None:
         """Heartbeat, link watchdog, arming retries, the output stream."""
         if now - self._last_hb_sent >= HEARTBEAT_PERIOD:
             self._last_hb_sent = now
-            self._send(lambda m: m.heartbeat_send(mav.MAV_TYPE_GCS, mav.MAV_AUTOPILOT_INVALID, 0, 0, 0))
+            mode = guard.heartbeat_mode(self.token)
+            self._send(lambda m: m.heartbeat_send(mav.MAV_TYPE_GCS, mav.MAV_AUTOPILOT_INVALID, 0, mode, 0))
         if self.link_ok and self.heartbeat.expired(now):
             self.link_ok = False
+            with self._arm_lock:
+                self.authority.link_lost()
             self._peer = None  # the vehicle may come back from another address
             self.on_event("warn", f"vehicle heartbeat lost for > {self.settings.heartbeat_timeout:g} s: "
-                                  "odometry stopped")
+                                  "odometry stopped, no arming until a new arm request")
         if self.system is not None and self.link_ok:
-            if self.want_armed and not self.vehicle_armed and now - self._last_arm_try >= ARM_RETRY:
-                if self._arm_tries < 3:
-                    self._send_arm(True)
-            elif not self.want_armed and self.vehicle_armed and now - self._last_arm_try >= ARM_RETRY:
-                self._send_arm(False)  # disarmed in uuvctl: the autopilot must follow
+            with self._arm_lock:
+                act = self.authority.action(now)
+            if act is not None:
+                self._send_arm(act == "arm", counted=True)
             if self.tracker.q is None and now - self._streams_requested > 2.0:
                 self._request_streams(now)
         if self.active and now - self._last_out >= 1.0 / self.settings.rate:
@@ -375,10 +475,10 @@ class Bridge:
             except OSError:
                 pass  # a dead socket: the watchdog and the autopilot's own timeout act
 
-    def _send_arm(self, arm: bool) -> None:
-        self._last_arm_try = self.clock()
-        if arm:
-            self._arm_tries += 1
+    def _send_arm(self, arm: bool, counted: bool = False) -> None:
+        if not counted:
+            with self._arm_lock:
+                self.authority.sent(arm, self.clock())
         comp = self.component
         self._send(lambda m: m.command_long_send(self.system or 1, comp, mav.MAV_CMD_COMPONENT_ARM_DISARM, 0,
                                                  1 if arm else 0, 0 if arm else mav.FORCE_DISARM, 0, 0, 0, 0, 0))
@@ -398,7 +498,7 @@ class Bridge:
 
     def _neutral_reason(self, now: float) -> str | None:
         if not self.want_armed:
-            return "disarmed"
+            return self.authority.latch or "disarmed"
         if not self.vehicle_armed:
             return "autopilot disarmed"
         if self.wrench.expired(now):
@@ -416,11 +516,18 @@ class Bridge:
                 self.on_event("info", "output follows desired_wrench")
             self.neutral_reason = reason
         self._last_out = now
-        if self.settings.output == "thrusters":
+        if self.settings.output != "manual_control":
             with self._lock:
                 chans = self.output.neutral if reason is not None or self.channels is None else self.channels
             chans = list(chans)
-            self._send(lambda m: m.rc_channels_override_send(self.system, self.component, *chans))
+            if self.settings.output == "thrusters":
+                # Disarmed here: the guard hands the outputs to ArduSub (the
+                # pilot may fly it). Armed, neutral is written.
+                t, controls, drive = guard.command(self.token, [0 if c == mav.UINT16_MAX else c for c in chans],
+                                                   self.want_armed)
+                self._send(lambda m: m.actuator_control_target_send(t, drive, controls))
+            else:
+                self._send(lambda m: m.rc_channels_override_send(self.system, self.component, *chans))
             self.sent = chans
         else:
             with self._lock:
@@ -469,25 +576,81 @@ class Bridge:
             pending = {n: v for n, v in pending.items() if not confirmed(n)}
         return sorted(pending)
 
+    # -- before driving ------------------------------------------------------------
+    def _prepare(self, again: bool) -> None:
+        """One bridge per vehicle, then the output's own checks: the guard
+        runs and follows nobody else, or pass-through is set."""
+        self._stop_wait(lambda: False, LISTEN)  # hear the heartbeats of other bridges
+        now = self.clock()
+        alive = [k for k, t in self.others.items() if now - t <= 2 * LISTEN]
+        if alive and not again:
+            s, c, token = alive[0]
+            raise BridgeError(f"another uuvctl bridge ({s}/{c}, session {token}) is on this autopilot: "
+                              "one bridge per vehicle; this one does not drive")
+        if self.settings.output == "thrusters":
+            self._check_guard()
+        elif self.settings.output == "passthrough":
+            if again:
+                failed = self._set_params(mav.passthrough_params(self.output.channels,
+                                                                 self.settings.rc_override_time))
+                if failed:
+                    raise BridgeError(f"after the restart the autopilot did not accept {', '.join(failed)}")
+            else:
+                self._take_over_outputs()
+
+    def _check_guard(self) -> None:
+        t0 = self.clock()
+        self._stop_wait(lambda: self.report.fresh(self.clock()) and self.report.time > t0, GUARD_WAIT)
+        if not self.report.fresh(self.clock()):
+            raise BridgeError("the guard does not run on the autopilot: "
+                              f"{guard.scripting_off_hint(self._read_param_or_none('SCR_ENABLE'))}; "
+                              "direct thruster output refused")
+        # An owner that just died is released after OWNER_TIMEOUT.
+        self._stop_wait(lambda: guard.problem(self.report, self.clock(), self.own) is None,
+                        guard.OWNER_TIMEOUT + 3 * guard.REPORT_PERIOD)
+        why = guard.problem(self.report, self.clock(), self.own)
+        if why is not None:
+            raise BridgeError(f"{why}; direct thruster output refused")
+        self._disarms_seen = self.report.disarms
+        self.on_event("info", f"the guard (version {guard.VERSION}) runs on the autopilot")
+
+    def _read_param_or_none(self, name: str) -> float | None:
+        try:
+            return self._read_params([name])[name]
+        except BridgeError:
+            return None
+
     def _take_over_outputs(self) -> None:
         """Save the autopilot's values on disk, then set pass-through."""
         want = mav.passthrough_params(self.output.channels, self.settings.rc_override_time)
         try:
+            self.saved.lock()
+        except mav.LockedError as exc:
+            raise BridgeError(str(exc)) from None
+        try:
             previous = self.saved.load(self.system)
         except ValueError as exc:
             raise BridgeError(f"{exc}; fix or remove it (uuvctl ardusub --restore puts it back)") from None
-        if previous is not None and set(previous) >= set(want):
+        if previous is not None and set(previous) >= set(want) and not mav.is_passthrough(previous):
             self.original = previous
             self.on_event("warn", f"found parameters saved by a bridge that did not exit cleanly "
                                   f"({self.saved.path}); they are restored at exit")
         else:
-            self.original = self._read_params(sorted(want))
+            found = self._read_params(sorted(want))
+            self.original = mav.originals(found, self.output.channels)
+            if self.original != found:
+                self.on_event("warn", "found pass-through values on the autopilot ("
+                              + ", ".join(f"{k}={v:g}" for k, v in found.items() if self.original[k] != v)
+                              + ") left by a bridge that died; ArduSub's defaults for the frame are restored "
+                                "at exit instead (" + ", ".join(f"{k}={v:g}" for k, v in self.original.items()
+                                                                  if found[k] != v) + ")")
             try:
                 self.saved.save(self.system, self.original)
             except OSError as exc:
                 raise BridgeError(f"cannot save the autopilot's parameters to {self.saved.path} ({exc}); "
                                   "nothing was changed") from None
         self.changed_params = True
+        self._start_watchdog()
         failed = self._set_params(want)
         if failed:
             raise BridgeError(f"the autopilot did not accept {', '.join(failed)}")
@@ -506,16 +669,23 @@ class Bridge:
         return True
 
     def _shutdown(self) -> None:
+        """Neutral; disarm if this bridge armed the vehicle (one a pilot
+        armed stays armed); put the saved parameters back."""
         try:
-            self.want_armed = False
+            ours = self.want_armed
+            with self._arm_lock:
+                self.authority.request(False, self.clock())
             if self.active and self.conn is not None:
                 for _ in range(3):  # neutral, a few times: UDP may drop one
                     self._send_output(self.clock())
                     time.sleep(0.01)
+            self.active = False
             if self.conn is not None and self.system is not None and self.link_ok:
-                t0 = self.clock()
-                self._send_arm(False)
-                self._stop_wait(lambda: self._acks.get(mav.MAV_CMD_COMPONENT_ARM_DISARM, (0, -1e9))[1] >= t0, 1.0)
+                if ours:
+                    t0 = self.clock()
+                    self._send_arm(False)
+                    self._stop_wait(lambda: self._acks.get(mav.MAV_CMD_COMPONENT_ARM_DISARM,
+                                                           (0, -1e9))[1] >= t0, 1.0)
                 if self.changed_params and self.original is not None:
                     self._restore()
             elif self.changed_params:
@@ -528,6 +698,29 @@ class Bridge:
                     self.conn.close()
                 except OSError:
                     pass
+            self._stop_watchdog()
+            self.saved.unlock()
+
+    def _start_watchdog(self) -> None:
+        """Pass-through only: a process that outlives a ``kill -9`` of this
+        one and puts the saved parameters back (it holds the lock meanwhile)."""
+        import subprocess
+        import sys
+
+        self._watchdog = subprocess.Popen(
+            [sys.executable, "-m", "uuvctl.io.passthrough_watchdog", self.settings.connection,
+             str(self.saved.path), str(self.saved.lock_fd)],
+            stdin=subprocess.PIPE, pass_fds=(self.saved.lock_fd,), start_new_session=True)
+
+    def _stop_watchdog(self) -> None:
+        """The watchdog sees its pipe close; with the parameters back, it exits."""
+        if self._watchdog is not None:
+            self._watchdog.stdin.close()
+            try:
+                self._watchdog.wait(2.0)
+            except Exception:  # noqa: BLE001 - it restores on its own; never block the exit on it
+                pass
+            self._watchdog = None
 
     def _stop_wait(self, done: Callable[[], bool], timeout: float) -> None:
         end = self.clock() + timeout
@@ -535,10 +728,60 @@ class Bridge:
             self._poll(0.02)
 
 
-def restore(settings: BridgeSettings, on_event: Callable, timeout: float = 30.0) -> bool:
-    """``uuvctl ardusub --restore``: put back the parameters a bridge saved."""
+def restore(settings: BridgeSettings, on_event: Callable, timeout: float = 30.0, locked: bool = False) -> bool:
+    """``uuvctl ardusub --restore``: put back the parameters a bridge saved
+    or, with none saved, ArduSub's defaults where pass-through values are
+    found. Refused while a live bridge holds the file (unless ``locked``:
+    the caller holds it, as the watchdog does)."""
     bridge = Bridge(dataclasses.replace(settings, output="manual_control"), max_wrench=[(0, 0)] * 6,
                     on_event=on_event)
+    if not locked:
+        try:
+            bridge.saved.lock()
+        except (mav.LockedError, OSError) as exc:
+            on_event("error", str(exc))
+            return False
+    try:
+        return _restore_with(bridge, on_event, timeout)
+    finally:
+        bridge.saved.unlock()
+
+
+def install_guard(settings: BridgeSettings, on_event: Callable, timeout: float = 30.0) -> bool:
+    """``uuvctl ardusub --install-guard``: upload the guard, restart
+    scripting, check that it answers with this package's version."""
+    bridge = Bridge(dataclasses.replace(settings, output="manual_control"), max_wrench=[(0, 0)] * 6,
+                    on_event=on_event)
+    bridge._open()
+    if bridge.conn is None:
+        return False
+    try:
+        bridge._wait(lambda: bridge.system is not None, timeout, "the autopilot's heartbeat")
+        scr = bridge._read_param_or_none("SCR_ENABLE")
+        if not scr:
+            on_event("error", guard.scripting_off_hint(scr))
+            return False
+
+        def wait_report(limit: float):
+            t0 = bridge.clock()
+            started = lambda: any(t >= t0 and text.startswith("uuvctl guard: version")  # noqa: E731
+                                  for t, text in bridge.texts)
+            bridge._stop_wait(started, limit)
+            if not started():
+                return None
+            t1 = bridge.clock()
+            bridge._stop_wait(lambda: bridge.report.time is not None and bridge.report.time >= t1, limit)
+            return bridge.report if bridge.report.time is not None and bridge.report.time >= t1 else None
+
+        return guard.install(bridge.conn, bridge.system, bridge.component, on_event, wait_report)
+    except BridgeError as exc:
+        on_event("error", str(exc))
+        return False
+    finally:
+        bridge.conn.close()
+
+
+def _restore_with(bridge: Bridge, on_event: Callable, timeout: float) -> bool:
     bridge._open()
     try:
         if bridge.conn is None:
@@ -550,8 +793,19 @@ def restore(settings: BridgeSettings, on_event: Callable, timeout: float = 30.0)
             on_event("error", str(exc))
             return False
         if saved is None:
-            on_event("info", f"nothing to restore: no saved parameters in {bridge.saved.path}")
-            return True
+            names = sorted(mav.passthrough_params(range(1, 9), 0.0))
+            try:
+                found = bridge._read_params(names)
+            except BridgeError as exc:
+                on_event("error", str(exc))
+                return False
+            saved = mav.originals(found, range(1, 9))
+            if saved == found:
+                on_event("info", f"nothing to restore: no saved parameters in {bridge.saved.path}, "
+                                 "and no pass-through values on the autopilot")
+                return True
+            on_event("warn", "no saved parameters, but pass-through values on the autopilot: "
+                             "putting back ArduSub's defaults for the frame")
         bridge.original = saved
         return bridge._restore()
     finally:
@@ -568,18 +822,20 @@ PARAMETERS: dict[str, tuple] = {
     "connection": (DEFAULT_CONNECTION, "pymavlink connection string: udpin:0.0.0.0:14550 (the BlueOS "
                                        "endpoint), tcp:HOST:PORT, /dev/ttyACM0,115200, ..."),
     "vehicle": ("bluerov2_heavy", "vehicle profile name or YAML path (thrusters, attainable wrench)"),
-    "output": ("thrusters", "thrusters (direct control through RCIN pass-through) or manual_control "
+    "output": ("thrusters", "thrusters (direct control through the guard on the autopilot: "
+                            "uuvctl ardusub --install-guard), passthrough (the fallback without Lua "
+                            "scripting: RCIN pass-through, see the README's Safety table) or manual_control "
                             "(ArduSub's own mixer, MANUAL_CONTROL)"),
     "wrench_timeout": (0.5, "no desired_wrench for this long [s]: neutral on every thruster"),
     "heartbeat_timeout": (2.0, "no vehicle heartbeat for this long [s]: odometry stops"),
-    "rate": (50.0, "output stream [Hz] (RC_CHANNELS_OVERRIDE or MANUAL_CONTROL)"),
+    "rate": (50.0, "output stream [Hz] (ACTUATOR_CONTROL_TARGET, RC_CHANNELS_OVERRIDE or MANUAL_CONTROL)"),
     "telemetry_rate": (50.0, "rate requested of ATTITUDE_QUATERNION and the position messages [Hz]"),
-    "rc_override_time": (0.5, "RC_OVERRIDE_TIME while the bridge runs [s]: the autopilot's own "
-                              "neutral after a dead bridge (restored at exit)"),
+    "rc_override_time": (0.5, "passthrough only: RC_OVERRIDE_TIME while the bridge runs [s], the "
+                              "autopilot's own neutral after a dead bridge (restored at exit)"),
     "voltage": (16.0, "battery voltage [V] for the thruster model until the autopilot reports one"),
     "target_system": (0, "MAVLink system id of the vehicle; 0 = the first submarine heard"),
-    "saved_params": (DEFAULT_SAVED_PARAMS, "file that keeps the autopilot's original parameters while "
-                                           "the bridge runs"),
+    "saved_params": (DEFAULT_SAVED_PARAMS, "passthrough only: file that keeps the autopilot's original "
+                                           "parameters while the bridge runs (locked: one bridge per file)"),
     "frame_convention": ("ned", "ned (NED/FRD messages) or enu (REP-103 ENU/FLU)"),
     "world_frame": ("world", "header.frame_id of the odometry"),
     "body_frame": ("base_link", "child_frame_id of the odometry"),
@@ -598,7 +854,7 @@ def build_settings(values) -> BridgeSettings:
     for name in ("connection", "vehicle", "saved_params", "world_frame", "body_frame"):
         if not isinstance(values[name], str) or not values[name].strip():
             raise ConfigError(name, f"must be a non-empty string, got {values[name]!r}")
-    choice(values, "output", ("thrusters", "manual_control"))
+    choice(values, "output", OUTPUTS)
     choice(values, "frame_convention", ("ned", "enu"))
     boolean(values, "follow_controller")
     sysid = values["target_system"]
@@ -661,7 +917,7 @@ def vehicle_output(name: str, output: str, mode: str = "direction", failed=(0,))
     def make_drive(voltage: float) -> Drive:
         return Drive(vehicle, model_voltage(voltage), mode, failed)
 
-    if output != "thrusters":
+    if output == "manual_control":
         return None, make_drive(vehicle.thruster_voltage).allocator.max_wrench()
     out = mav.ThrusterOutput([t.channel for t in vehicle.thrusters], make_drive)
     # The drive at the profile's voltage now (its solvers compile or load), not at the first wrench.

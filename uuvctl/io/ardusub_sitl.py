@@ -70,8 +70,11 @@ def free_instance() -> int:
 class Sitl:
     """One ArduSub SITL process. Stop it with :meth:`stop` (or use ``with``)."""
 
-    def __init__(self, workdir: Path, speedup: float = 1.0, wipe: bool = True, extra=(), binary=None):
-        binary, params, reason = find_sitl(binary)
+    def __init__(self, workdir: Path, speedup: float = 1.0, wipe: bool = True, extra=(), binary=None,
+                 params: dict | None = None):
+        """``params``: parameter defaults on top of the frame's (a defaults
+        file of their own), e.g. ``{"SCR_ENABLE": 1}`` for Lua scripting."""
+        binary, params_dir, reason = find_sitl(binary)
         if binary is None:
             raise FileNotFoundError(reason)
         self.workdir = Path(workdir)
@@ -81,13 +84,25 @@ class Sitl:
         self.speedup = speedup
         args = [str(binary), "--model", "vectored_6dof", "--speedup", f"{speedup:g}", f"-I{self.instance}",
                 "--home", HOME, "--serial0", f"udpclient:127.0.0.1:{self.udp_port}"]
-        if params is not None:
-            args += ["--defaults", str(params / "sub-6dof.parm")]
-        if wipe:
-            args.append("-w")
+        defaults = [str(params_dir / "sub-6dof.parm")] if params_dir is not None else []
+        if params:
+            extra_parm = self.workdir / "extra.parm"
+            extra_parm.write_text("".join(f"{k} {v}\n" for k, v in params.items()))
+            defaults.append(str(extra_parm))
+        if defaults:
+            args += ["--defaults", ",".join(defaults)]
+        self._args = [*args, *extra]
         self.log_path = self.workdir / "sitl.log"
         self._log = open(self.log_path, "w")
-        self.proc = subprocess.Popen([*args, *extra], cwd=self.workdir, stdout=self._log, stderr=subprocess.STDOUT)
+        self.proc = subprocess.Popen([*self._args, *(["-w"] if wipe else [])], cwd=self.workdir,
+                                     stdout=self._log, stderr=subprocess.STDOUT)
+
+    def restart(self) -> None:
+        """Kill the autopilot and boot it again on the same ports, with its
+        saved parameters (a reboot, as a power cycle of the vehicle)."""
+        self.proc.kill()
+        self.proc.wait()
+        self.proc = subprocess.Popen(self._args, cwd=self.workdir, stdout=self._log, stderr=subprocess.STDOUT)
 
     @property
     def connection(self) -> str:
@@ -97,6 +112,11 @@ class Sitl:
     @property
     def observer_port(self) -> int:
         return 5762 + 10 * self.instance
+
+    @property
+    def second_port(self) -> int:
+        """SERIAL2: a second ground station's TCP link."""
+        return 5763 + 10 * self.instance
 
     def observer(self, timeout: float = 30.0) -> "Observer":
         return Observer(self.observer_port, timeout)
@@ -145,6 +165,8 @@ class Observer:
             raise RuntimeError("no heartbeat on the observer link")
         self.system = hb.get_srcSystem()
         self.servo_log: list[tuple[float, list[int]]] = []
+        self.heartbeats: list[tuple[float, bool]] = []  # the autopilot's: (receipt, armed)
+        self.texts: list[tuple[float, str]] = []  # STATUSTEXT
         self.latest: dict[str, tuple[float, object]] = {}
         self.params: dict[str, tuple[float, float]] = {}
         # (time_boot_ms of the latest ATTITUDE, SIM_STATE: the truth, that ATTITUDE: the estimate)
@@ -168,6 +190,10 @@ class Observer:
                 self.servo_log.append((now, [getattr(msg, f"servo{i}_raw") for i in range(1, 9)]))
             elif kind == "PARAM_VALUE":
                 self.params[msg.param_id] = (now, float(msg.param_value))
+            elif kind == "HEARTBEAT" and msg.get_srcComponent() == 1:
+                self.heartbeats.append((now, bool(msg.base_mode & 128)))
+            elif kind == "STATUSTEXT":
+                self.texts.append((now, msg.text))
             elif kind == "SIM_STATE" and "ATTITUDE" in self.latest:
                 att = self.latest["ATTITUDE"][1]
                 self.sim_log.append((att.time_boot_ms, msg, att))

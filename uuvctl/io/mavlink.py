@@ -6,7 +6,9 @@ its own (every function takes ``now``, a monotonic time in seconds).
 * :class:`ThrusterOutput` and :func:`manual_control` turn a body wrench tau
   into what goes on the wire (RC_CHANNELS_OVERRIDE PWM or MANUAL_CONTROL);
 * :class:`SavedParams` keeps the autopilot parameters the bridge changes on
-  disk, so a bridge killed with ``kill -9`` can put them back at its next start;
+  disk (locked while a bridge runs), so a bridge killed with ``kill -9``
+  can put them back; :func:`originals` never takes pass-through values for
+  ArduSub's own;
 * :func:`check_wrench` refuses NaN and absurd wrenches.
 
 Message fields are read by name (``msg.q1``), so anything with those
@@ -16,6 +18,7 @@ attributes works: pymavlink messages or plain test doubles.
 from __future__ import annotations
 
 import dataclasses
+import fcntl
 import json
 import math
 import os
@@ -35,6 +38,9 @@ MAV_CMD_COMPONENT_ARM_DISARM = 400
 MAV_CMD_SET_MESSAGE_INTERVAL = 511
 FORCE_DISARM = 21196  # param2 of ARM_DISARM: disarm whatever the autopilot thinks
 SERVO_FUNCTION_RCIN1 = 51  # SERVOn_FUNCTION = 50 + k: output n follows RC input k
+SERVO_FUNCTION_RCIN16 = 66
+SERVO_FUNCTION_MOTOR1 = 33  # ArduSub's default: output n drives motor n (SERVOn_FUNCTION = 32 + n)
+RC_OVERRIDE_TIME_DEFAULT = 3.0  # s, ArduSub's default
 PWM_NEUTRAL = 1500
 PWM_MIN, PWM_MAX = 1100, 1900  # the T200's ESC range
 UINT16_MAX = 65535  # RC_CHANNELS_OVERRIDE: "ignore this channel"
@@ -253,17 +259,47 @@ def manual_control(tau, max_wrench) -> tuple[int, int, int, int]:
             int(round(500 - 500 * axis(2))), int(round(1000 * axis(5))))
 
 
+class LockedError(RuntimeError):
+    """Another live bridge holds the saved-parameter file."""
+
+
 class SavedParams:
     """The autopilot parameters the bridge changes, saved on disk before it
     changes them and removed once they are back.
 
     The file is JSON, ``{"system_id": 1, "params": {"SERVO1_FUNCTION": 33, ...}}``,
     written to a temporary file, flushed to disk and renamed, so a crash or a
-    full disk never leaves a half-written file in its place.
+    full disk never leaves a half-written file in its place. A bridge that
+    uses it holds an exclusive lock on ``PATH.lock`` (flock: the kernel
+    drops it when the process dies, however it dies), so a second bridge
+    never mistakes a live bridge's file for one left by a crash.
     """
 
     def __init__(self, path):
         self.path = Path(os.path.expanduser(str(path)))
+        self.lock_path = self.path.with_name(self.path.name + ".lock")
+        self.lock_fd: int | None = None
+
+    def lock(self) -> None:
+        """Take the lock for this process; raises LockedError naming the
+        holder, or OSError if the folder cannot be written."""
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        fd = os.open(self.lock_path, os.O_RDWR | os.O_CREAT, 0o644)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            holder = os.read(fd, 64).decode(errors="replace").strip() or "?"
+            os.close(fd)
+            raise LockedError(f"another bridge (pid {holder}) is using {self.path}: one bridge per vehicle; "
+                              "this one does not drive") from None
+        os.ftruncate(fd, 0)
+        os.write(fd, f"{os.getpid()}\n".encode())
+        self.lock_fd = fd
+
+    def unlock(self) -> None:
+        if self.lock_fd is not None:
+            os.close(self.lock_fd)
+            self.lock_fd = None
 
     def load(self, system_id: int) -> dict[str, float] | None:
         """The saved values for this autopilot, or None if there are none.
@@ -304,6 +340,29 @@ class SavedParams:
             self.path.unlink()
         except FileNotFoundError:
             pass
+
+
+def is_passthrough(params: dict[str, float]) -> bool:
+    """Some SERVOn_FUNCTION follows an RC input (RCIN1..16): what a bridge sets."""
+    return any(k.startswith("SERVO") and k.endswith("_FUNCTION")
+               and SERVO_FUNCTION_RCIN1 <= v <= SERVO_FUNCTION_RCIN16 for k, v in params.items())
+
+
+def originals(found: dict[str, float], channels) -> dict[str, float]:
+    """The values to put back at exit, from those found on the autopilot.
+    Pass-through values are never originals: where they are found (a bridge
+    died with them set), ArduSub's defaults for the frame take their place:
+    SERVOn_FUNCTION = Motor n and RC_OVERRIDE_TIME 3 s."""
+    if not is_passthrough(found):
+        return dict(found)
+    out = dict(found)
+    for ch in channels:
+        key = f"SERVO{ch}_FUNCTION"
+        if key in out and SERVO_FUNCTION_RCIN1 <= out[key] <= SERVO_FUNCTION_RCIN16:
+            out[key] = float(SERVO_FUNCTION_MOTOR1 - 1 + ch)
+    if "RC_OVERRIDE_TIME" in out:
+        out["RC_OVERRIDE_TIME"] = RC_OVERRIDE_TIME_DEFAULT
+    return out
 
 
 def passthrough_params(channels, rc_override_time: float) -> dict[str, float]:

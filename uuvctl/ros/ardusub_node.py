@@ -1,6 +1,7 @@
 """The ROS 2 node ``ardusub``: a BlueROV2 (ArduSub over MAVLink) as a plant.
 
     uuvctl ardusub --ros-args -p connection:=tcp:127.0.0.1:5760 -p vehicle:=bluerov2_heavy
+    uuvctl ardusub --install-guard [--ros-args -p connection:=...]   put the guard on the autopilot, exit
     uuvctl ardusub --restore [--ros-args -p connection:=...]   put back saved parameters, exit
 
 Publishes ``odometry`` (nav_msgs/Odometry in the controller's conventions;
@@ -70,6 +71,7 @@ class ArduSubNode(Node):
         self.create_timer(STATUS_PERIOD, self._publish_status, clock=steady)
         self.bridge.start()
         self._stopping = False
+        self.exit_code = 0
         self.get_logger().info(f"ardusub bridge on {self.settings.connection}: output {self.settings.output}, "
                                f"vehicle {values['vehicle']}; starts disarmed (neutral)")
 
@@ -144,6 +146,7 @@ class ArduSubNode(Node):
             # The link gave up (its reason is logged; the outputs are neutral
             # and the parameters restored where it could): end the node too.
             self._stopping = True
+            self.exit_code = 1 if self.bridge.error else 0
             self.get_logger().error(f"the MAVLink link stopped: {self.bridge.error}; exiting")
             os.kill(os.getpid(), signal.SIGTERM)
 
@@ -153,8 +156,9 @@ class ArduSubNode(Node):
         return super().destroy_node()
 
 
-def _restore(ros_args: list[str]) -> int:
-    """--restore: the node's parameters, the saved values back, no ROS traffic."""
+def _offline(ros_args: list[str], action) -> int:
+    """--restore, --install-guard: the node's parameters, then ``action``
+    on the link alone, with no ROS traffic."""
     import rclpy
 
     runtime.init(["uuvctl ardusub", *ros_args])
@@ -171,7 +175,7 @@ def _restore(ros_args: list[str]) -> int:
     except ValueError as exc:
         print(f"uuvctl ardusub: invalid parameter {exc}", file=sys.stderr)
         return 2
-    ok = ardusub.restore(settings, lambda level, text: print(f"[{level}] {text}", flush=True))
+    ok = action(settings, lambda level, text: print(f"[{level}] {text}", flush=True))
     return 0 if ok else 1
 
 
@@ -180,11 +184,18 @@ def main(args: list[str] | None = None) -> int:
     args = list(sys.argv if args is None else args)
     own, ros_args = runtime.split_ros_args(args[1:])
     ap = argparse.ArgumentParser(prog="uuvctl ardusub", description=__doc__.split("\n\n")[0])
-    ap.add_argument("--restore", action="store_true",
-                    help="put back the autopilot parameters a bridge saved (after a crash), then exit")
+    what = ap.add_mutually_exclusive_group()
+    what.add_argument("--install-guard", action="store_true",
+                      help="upload the guard (a Lua script) to the autopilot, restart its scripting and check "
+                           "that the guard answers, then exit; needs SCR_ENABLE 1")
+    what.add_argument("--restore", action="store_true",
+                      help="put back the autopilot parameters a pass-through bridge saved (after a crash), "
+                           "then exit")
     opts = ap.parse_args(own)
+    if opts.install_guard:
+        return _offline(ros_args, ardusub.install_guard)
     if opts.restore:
-        return _restore(ros_args)
+        return _offline(ros_args, ardusub.restore)
     return runtime.run(ArduSubNode, [args[0], *ros_args], "ardusub")
 
 

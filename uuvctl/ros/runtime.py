@@ -149,7 +149,9 @@ def spin(*nodes, stop: threading.Event | None = None) -> None:
 
 def run(make_node: Callable[[], object], args: list[str] | None, name: str) -> int:
     """Init rclpy, build the node, spin until SIGINT/SIGTERM. A node that
-    refuses its parameters (ValueError) exits with code 2 and the reason."""
+    refuses its parameters (ValueError) exits with code 2 and the reason;
+    a node that gives up (its ``exit_code`` set, e.g. a bridge that refuses
+    to drive) exits with that code."""
     init(args)
     try:
         try:
@@ -162,4 +164,4 @@ def run(make_node: Callable[[], object], args: list[str] | None, name: str) -> i
     finally:
         if rclpy.ok():
             rclpy.shutdown()
-    return 0
+    return getattr(node, "exit_code", 0)

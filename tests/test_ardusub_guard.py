@@ -1,0 +1,208 @@
+"""The guard on the autopilot (output: thrusters, the default) against the
+real ArduSub firmware (SITL with Lua scripting, SCR_ENABLE 1).
+
+One SITL serves the module; its first test installs the guard the way a
+user does (``uuvctl ardusub --install-guard``). The vehicle is watched on
+SITL's SERIAL1 (:class:`sitl.Observer`); a second ground station (a pilot,
+system 255, or another GCS, system 254) talks on SERIAL2. Real time
+(speedup 1): the times asserted are the firmware's own.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+import sitl
+
+MOTORS = {f"SERVO{i}_FUNCTION": 32.0 + i for i in range(1, 9)}  # ArduSub's Motor1..8 on outputs 1..8
+CMD_ARM_DISARM, FORCE = 400, 21196
+
+
+@pytest.fixture(scope="module")
+def vehicle(tmp_path_factory):
+    sitl.require_sitl()
+    work = tmp_path_factory.mktemp("ardusub_guard")
+    sim = sitl.Sitl(work, speedup=1, params={"SCR_ENABLE": 1, "SCR_HEAP_SIZE": 100000})
+    obs = None
+    try:
+        obs = sim.observer()
+        obs.interval(36, 50)  # SERVO_OUTPUT_RAW
+        assert obs.servos(5) is not None, "no SERVO_OUTPUT_RAW on the observer link"
+        out = subprocess.run([sys.executable, "-m", "uuvctl.cli", "ardusub", "--install-guard", "--ros-args",
+                              "-p", f"connection:={sim.connection}"], capture_output=True, text=True, timeout=90)
+        sim.install_output = out
+        yield sim, obs
+    finally:
+        if obs is not None:
+            obs.close()
+        sim.stop()
+
+
+@pytest.fixture
+def bridge(ros_node, tmp_path, vehicle):
+    started = []
+
+    def start(params=None):
+        b = sitl.BridgeProcess(ros_node, tmp_path, vehicle[0], tmp_path / "saved.json", params)
+        started.append(b)
+        return b
+
+    yield start
+    for b in started:
+        b.close()
+
+
+class Station:
+    """A second ground station on SERIAL2: heartbeats, commands, sticks."""
+
+    def __init__(self, sim, system: int = 255):
+        self.link = sitl.Observer(sim.second_port, source_system=system)
+
+    def as_system(self, system: int) -> None:
+        self.link.conn.mav.srcSystem = system
+
+    def command(self, cmd: int, *params) -> None:
+        p = list(params) + [0] * (7 - len(params))
+        self.link.send(lambda m: m.command_long_send(1, 1, cmd, 0, *p))
+
+    def sticks(self, seconds: float, x=0, y=0, z=500, r=0) -> None:
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            self.link.send(lambda m: m.heartbeat_send(6, 8, 0, 0, 0))
+            self.link.send(lambda m: m.manual_control_send(1, x, y, z, r, 0))
+            time.sleep(0.02)
+
+    def close(self) -> None:
+        self.link.close()
+
+
+@pytest.fixture
+def station(vehicle):
+    made = []
+
+    def make(system: int = 255) -> Station:
+        s = Station(vehicle[0], system)
+        made.append(s)
+        return s
+
+    yield make
+    for s in made:
+        s.close()
+
+
+def _functions(obs) -> dict:
+    return {name: obs.param(name) for name in MOTORS}
+
+
+def _armed_and_driving(b, obs, tau, timeout=10.0) -> None:
+    ok, message = b.arm(True)
+    assert ok, message
+    assert obs.wait(lambda: obs.armed(), 5), "ArduSub did not arm"
+    end = time.monotonic() + timeout
+    while time.monotonic() < end and sitl.neutral(obs.servo_log[-1][1]):
+        b.stream(tau, 0.1)
+    assert not sitl.neutral(obs.servo_log[-1][1]), f"the wrench never reached the thrusters:\n{b.proc.log()}"
+
+
+def test_install_guard_uploads_the_script_and_it_answers(vehicle):
+    sim, obs = vehicle
+    out = sim.install_output
+    assert out.returncode == 0, out.stdout + out.stderr
+    assert "the guard runs on the autopilot (version" in out.stdout
+    assert (sim.workdir / "scripts" / "uuvctl_guard.lua").read_bytes() == \
+        (sitl.ROOT / "uuvctl" / "io" / "data" / "uuvctl_guard.lua").read_bytes()
+    assert _functions(obs) == MOTORS  # nothing changed on the autopilot's outputs
+
+
+def test_disarm_from_another_station_latches_until_a_new_arm(vehicle, bridge, station):
+    """Stream +Z 20 N at 50 Hz, disarm from a second ground station (system
+    254): no arm command and no non-neutral output for 10 s while the wrench
+    keeps coming; the status names who disarmed; a new ardusub/arm arms."""
+    sim, obs = vehicle
+    b = bridge()
+    b.wait_active()
+    _armed_and_driving(b, obs, [0, 0, 20, 0, 0, 0])
+    gcs = station(254)
+    gcs.command(CMD_ARM_DISARM, 0, FORCE)
+    assert obs.wait(lambda: obs.armed() is False, 3), "the second station could not disarm"
+    t_disarm = time.monotonic()
+    b.stream([0, 0, 20, 0, 0, 0], 10.0)
+    after = [(t, s) for t, s in obs.servo_log if t > t_disarm + 0.1]
+    assert len(after) > 100
+    assert all(sitl.neutral(s, 0) for _, s in after), "a thruster moved after the pilot's disarm"
+    hb = [h for h in obs.heartbeats if h[0] > t_disarm]
+    assert hb and not any(armed for _, armed in hb), "ArduSub was armed again behind the pilot's back"
+    status = b.status[-1]
+    assert status["latched"] == "disarmed by system 254 (component 191)", status
+    assert not status["armed"]
+    ok, message = b.arm(True)
+    assert ok, message
+    assert obs.wait(lambda: obs.armed(), 5)
+    b.stream([0, 0, 20, 0, 0, 0], 1.0)
+    assert not sitl.neutral(obs.servo_log[-1][1]), "the new arm request did not drive the thrusters"
+    assert b.status[-1]["latched"] is None
+    b.arm(False)
+    assert b.close() == 0
+
+
+def test_kill9_hands_the_outputs_back_and_the_sticks_move_only_ardusubs_mix(vehicle, bridge, station):
+    """kill -9 while streaming: all eight outputs neutral within 0.5 s, the
+    servo functions 33..40 throughout; disarmed, a forward stick moves no
+    thruster; armed by the pilot, only ArduSub's own forward mix moves."""
+    sim, obs = vehicle
+    b = bridge()
+    b.wait_active()
+    assert _functions(obs) == MOTORS
+    _armed_and_driving(b, obs, [0, 0, 0, 0, 0, 3])
+    os.kill(b.proc.proc.pid, signal.SIGKILL)
+    t_kill = time.monotonic()
+    assert obs.wait(lambda: obs.servo_log[-1][0] > t_kill + 0.6, 3)
+    first = next(t for t, s in obs.servo_log if t > t_kill and sitl.neutral(s, 0))
+    assert first - t_kill <= 0.5, f"neutral {first - t_kill:.3f} s after kill -9"
+    assert all(sitl.neutral(s, 0) for t, s in obs.servo_log if t > first)
+    b.proc.proc.wait()
+    assert _functions(obs) == MOTORS
+    pilot = station(255)
+    pilot.command(CMD_ARM_DISARM, 0, FORCE)
+    assert obs.wait(lambda: obs.armed() is False, 3)
+    n = len(obs.servo_log)
+    pilot.sticks(1.5, x=500)
+    assert all(sitl.neutral(s, 0) for _, s in obs.servo_log[n:]), "a stick moved a thruster while disarmed"
+    pilot.command(176, 1, 19)  # MANUAL
+    pilot.command(CMD_ARM_DISARM, 1)
+    assert obs.wait(lambda: obs.armed(), 5)
+    pilot.sticks(1.0, x=500)
+    mix = np.array(obs.servo_log[-1][1]) - 1500
+    pilot.command(CMD_ARM_DISARM, 0, FORCE)
+    assert np.array_equal(np.sign(mix), [-1, -1, 1, 1, 0, 0, 0, 0]), mix  # ArduSub's forward pattern
+    assert _functions(obs) == MOTORS
+
+
+def test_a_second_bridge_refuses_and_leaves_the_first_alone(vehicle, bridge, tmp_path):
+    """A second bridge on another link of the same autopilot refuses with a
+    one-line reason (exit 1); the first's outputs stay as they were for 10 s."""
+    sim, obs = vehicle
+    first = bridge()
+    first.wait_active()
+    _armed_and_driving(first, obs, [0, 0, 0, 0, 0, 3])
+    first.stream([0, 0, 0, 0, 0, 3], 0.5)
+    steady = obs.servo_log[-1][1]
+    t0 = time.monotonic()
+    second = bridge({"connection": f"tcp:127.0.0.1:{sim.second_port}"})
+    while time.monotonic() - t0 < 10.0:
+        first.stream([0, 0, 0, 0, 0, 3], 0.5)
+    window = [s for t, s in obs.servo_log if t > t0]
+    assert len(window) > 200
+    assert all(s == steady for s in window), "the second bridge changed the first one's outputs"
+    assert second.proc.proc.wait(10) == 1, second.proc.log()
+    assert "another uuvctl bridge" in second.proc.log() or "another bridge drives" in second.proc.log()
+    assert first.proc.proc.poll() is None
+    first.arm(False)
+    assert first.close() == 0
