@@ -661,12 +661,13 @@ def cmd_allocate(args, parser) -> int:
 ROS_VERBS = {
     "controller": ("uuvctl.ros.controller_node", "the controller node (topics and parameters: README)"),
     "simulator": ("uuvctl.ros.simulator_node", "the simulated vehicle node (odometry, /clock)"),
-    "ardusub": ("uuvctl.ros.ardusub_node", "the ArduSub (BlueROV2) MAVLink bridge node (--restore: put back "
-                                           "the parameters a crashed bridge changed)"),
+    "ardusub": ("uuvctl.ros.ardusub_node", "the ArduSub (BlueROV2) MAVLink bridge node (--install-guard: put "
+                                           "the guard on the autopilot; --restore: put back the parameters "
+                                           "a crashed pass-through bridge changed)"),
 }
 
 #: The few options of its own a node verb takes besides --ros-args.
-NODE_OPTIONS = {"ardusub": ("--restore",)}
+NODE_OPTIONS = {"ardusub": ("--restore", "--install-guard")}
 
 
 def node_help(verb: str, module) -> str:
