@@ -32,7 +32,7 @@ BOOT_SPEEDUP = 4
 def loop(ros_node, tmp_path_factory):
     sitl.require_sitl()
     work = tmp_path_factory.mktemp("ardusub_loop")
-    sim = sitl.Sitl(work, speedup=BOOT_SPEEDUP)
+    sim = sitl.Sitl(work, speedup=BOOT_SPEEDUP, guard=True)
     procs, obs = [], None
     try:
         obs = sim.observer()

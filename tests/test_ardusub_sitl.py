@@ -166,7 +166,41 @@ def test_controller_killed_gives_neutral_within_wrench_timeout(ros_node, tmp_pat
     assert b.close() == 0
 
 
-def test_kill9_of_the_bridge_the_autopilot_goes_neutral_and_the_next_start_restores(vehicle, bridge, tmp_path):
+def _watchdog_of(saved) -> int:
+    """The pid of the pass-through watchdog that guards ``saved``."""
+    for pid in filter(str.isdigit, os.listdir("/proc")):
+        try:
+            cmd = open(f"/proc/{pid}/cmdline", "rb").read().split(b"\0")
+        except OSError:
+            continue
+        if b"uuvctl.io.passthrough_watchdog" in cmd and str(saved).encode() in cmd:
+            return int(pid)
+    raise AssertionError(f"no watchdog for {saved}")
+
+
+def _forward_stick_moves_nothing_while_disarmed(sim, obs) -> None:
+    pilot = sitl.Observer(sim.second_port, source_system=255)
+    try:
+        pilot.send(lambda m: m.command_long_send(1, 1, 400, 0, 0, 21196, 0, 0, 0, 0, 0))
+        assert obs.wait(lambda: obs.armed() is False, 5)
+        n = len(obs.servo_log)
+        end = time.monotonic() + 1.5
+        while time.monotonic() < end:
+            pilot.send(lambda m: m.heartbeat_send(6, 8, 0, 0, 0))
+            pilot.send(lambda m: m.manual_control_send(1, 500, 0, 500, 0, 0))
+            time.sleep(0.02)
+        assert len(obs.servo_log) > n + 20
+        assert all(sitl.neutral(s, 0) for _, s in obs.servo_log[n:]), "a stick moved a thruster while disarmed"
+    finally:
+        pilot.close()
+
+
+def test_kill9_of_the_bridge_neutral_then_its_watchdog_restores_and_sticks_move_nothing(vehicle, bridge,
+                                                                                         tmp_path):
+    """kill -9 of a pass-through bridge: the autopilot goes neutral by itself
+    (RC_OVERRIDE_TIME), the bridge's watchdog puts the parameters back, and
+    then a ground station's forward stick moves no thruster of the disarmed
+    vehicle (before, pass-through outlived the bridge and it did)."""
     sim, obs = vehicle
     saved = tmp_path / "state" / "saved.json"
     b = bridge(saved=saved)
@@ -181,37 +215,56 @@ def test_kill9_of_the_bridge_the_autopilot_goes_neutral_and_the_next_start_resto
     first = next(t for t, s in obs.servo_log if t > t_kill and sitl.neutral(s, 0))
     assert first - t_kill <= 1.5, f"neutral {first - t_kill:.3f} s after kill -9"
     b.proc.proc.wait()
-    # The originals are on disk, the autopilot still has ours.
-    assert json.loads(saved.read_text())["params"] == ORIGINAL
-    assert _read_params(obs)["SERVO1_FUNCTION"] == 51.0
-
-    # The next start takes the saved originals (not the values it finds) and
-    # puts them back at SIGINT; it also disarms what the dead bridge left armed.
-    b2 = bridge(saved=saved)
-    b2.wait_active()
-    assert obs.wait(lambda: obs.armed() is False, 5), "the new bridge did not disarm ArduSub"
-    assert b2.close() == 0
+    assert obs.wait(lambda: not saved.exists(), 20), "the watchdog did not restore the parameters"
     assert _read_params(obs) == ORIGINAL
-    assert not saved.exists()
+    _forward_stick_moves_nothing_while_disarmed(sim, obs)
 
 
-def test_restore_command_puts_back_what_a_killed_bridge_changed(vehicle, bridge, tmp_path):
+def test_passthrough_values_are_never_saved_as_originals(vehicle, bridge, tmp_path):
+    """A bridge and its watchdog both killed (the companion computer dies)
+    leave pass-through set. A bridge started with another saved_params file
+    records ArduSub's defaults, not those values, and restores the defaults
+    at its clean exit; --restore of the first file puts its originals back."""
     import subprocess
     import sys
 
     sim, obs = vehicle
-    saved = tmp_path / "saved.json"
-    b = bridge(saved=saved)
+    first_file, other_file = tmp_path / "a.json", tmp_path / "b.json"
+    b = bridge(saved=first_file)
     b.wait_active()
+    os.kill(_watchdog_of(first_file), signal.SIGKILL)
     os.kill(b.proc.proc.pid, signal.SIGKILL)
     b.proc.proc.wait()
-    assert _read_params(obs)["SERVO8_FUNCTION"] == 58.0
+    assert _read_params(obs)["SERVO8_FUNCTION"] == 58.0 and first_file.exists()
+    b2 = bridge(saved=other_file)
+    b2.wait_active()
+    assert json.loads(other_file.read_text())["params"] == ORIGINAL
+    assert "found pass-through values on the autopilot" in b2.proc.log()
+    assert b2.close() == 0
+    assert _read_params(obs) == ORIGINAL and not other_file.exists()
+    assert first_file.exists()  # not its file: untouched
     out = subprocess.run([sys.executable, "-m", "uuvctl.cli", "ardusub", "--restore", "--ros-args",
-                          "-p", f"connection:={sim.connection}", "-p", f"saved_params:={saved}"],
+                          "-p", f"connection:={sim.connection}", "-p", f"saved_params:={first_file}"],
                          capture_output=True, text=True, timeout=60)
     assert out.returncode == 0, out.stdout + out.stderr
     assert _read_params(obs) == ORIGINAL
-    assert not saved.exists()
+    assert not first_file.exists()
+
+
+def test_a_second_passthrough_bridge_on_the_same_file_refuses(vehicle, bridge, tmp_path):
+    """The lock on saved_params: a second bridge with the same file, while
+    the first runs, refuses (exit 1) and never touches the saved values."""
+    sim, obs = vehicle
+    saved = tmp_path / "saved.json"
+    first = bridge(saved=saved)
+    first.wait_active()
+    before = saved.read_text()
+    second = bridge({"connection": f"tcp:127.0.0.1:{sim.second_port}"}, saved=saved)
+    assert second.proc.proc.wait(30) == 1, second.proc.log()
+    assert "one bridge per vehicle" in second.proc.log()
+    assert saved.read_text() == before and first.proc.proc.poll() is None
+    assert first.close() == 0
+    assert _read_params(obs) == ORIGINAL
 
 
 def test_bad_input_changes_nothing(ros_node, vehicle, bridge):
@@ -325,3 +378,21 @@ def test_manual_control_output_flies_through_ardusubs_mixer(vehicle, bridge):
     assert _read_params(obs) == before
     b.arm(False)
     assert b.close() == 0
+
+
+def test_without_scripting_direct_output_is_refused_and_install_guard_says_what_to_do(vehicle, bridge):
+    """SCR_ENABLE 0 (this SITL): the default output (the guard) refuses
+    with the way out, changing nothing; --install-guard says to enable
+    scripting and exits 1."""
+    import subprocess
+    import sys
+
+    sim, obs = vehicle
+    b = bridge({"output": "thrusters"})
+    assert b.proc.proc.wait(30) == 1, b.proc.log()
+    assert "SCR_ENABLE 0" in b.proc.log() and "direct thruster output refused" in b.proc.log()
+    assert _read_params(obs) == ORIGINAL
+    out = subprocess.run([sys.executable, "-m", "uuvctl.cli", "ardusub", "--install-guard", "--ros-args",
+                          "-p", f"connection:={sim.connection}"], capture_output=True, text=True, timeout=60)
+    assert out.returncode == 1, out.stdout + out.stderr
+    assert "set SCR_ENABLE 1" in out.stdout

@@ -119,6 +119,36 @@ def test_arming(controller):
     np.testing.assert_allclose(tau, 0.0)
 
 
+def test_a_disarm_latched_by_the_ardusub_bridge_disarms_the_controller_too(controller):
+    """The bridge's status (ardusub/status) reports a new latch (the pilot
+    disarmed ArduSub from another station): the controller disarms, says
+    why in its status, and arms again only when asked."""
+    from std_msgs.msg import String
+
+    proc, h = controller({"enable_controller": True, "rate": 40.0})
+    pub = h.node.create_publisher(String, f"{h.ns}/ardusub/status", 10)
+    try:
+        assert h.wait_for(lambda: pub.get_subscription_count() > 0, 5)
+        nu = [0, 0, 0, 0.2, -0.1, 0.3]
+        assert np.linalg.norm(h.wrench_after(h.odometry_msg(nu=nu))) > 1.0  # armed
+        status = {"latches": 0, "latched": None, "armed": True}
+        pub.publish(String(data=json.dumps(status)))
+        h.spin(0.3)
+        assert h.last_status().get("armed") is True  # the bridge's first status: nothing new
+        why = "disarmed by system 254 (component 190)"
+        pub.publish(String(data=json.dumps(status | {"latches": 1, "latched": why, "armed": False})))
+        assert h.wait_for(lambda: h.last_status().get("armed") is False, 3), h.last_status()
+        assert h.last_status()["disarmed_by"] == f"ArduSub: {why}"
+        np.testing.assert_allclose(h.wrench_after(h.odometry_msg(nu=nu)), 0.0)
+        pub.publish(String(data="not json"))  # garbage on the topic changes nothing
+        pub.publish(String(data=json.dumps(status | {"latches": 1, "latched": why})))  # the same latch again
+        assert h.arm(True)[0]
+        assert np.linalg.norm(h.wrench_after(h.odometry_msg(nu=nu))) > 1.0
+        assert h.wait_for(lambda: h.last_status().get("disarmed_by") is None, 2)
+    finally:
+        h.node.destroy_publisher(pub)
+
+
 def test_uuvctl_arm_and_status_commands(controller):
     """``uuvctl arm`` and ``uuvctl status``, for installs without the ros2
     command line: exit 0 and the effect on the wrench and the status, 1 on a

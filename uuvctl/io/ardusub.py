@@ -175,7 +175,7 @@ class Bridge:
         now = self.clock()
         with self._lock:
             self.tau = tau
-            if self.settings.output == "thrusters":
+            if self.settings.output != "manual_control":
                 self.channels, self.allocation = self.output.pwm(tau, self._voltage())
             else:
                 self.manual = mav.manual_control(tau, self.max_wrench)

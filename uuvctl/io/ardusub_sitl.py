@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import os
 import random
+import shutil
 import socket
 import subprocess
 import time
@@ -71,14 +72,22 @@ class Sitl:
     """One ArduSub SITL process. Stop it with :meth:`stop` (or use ``with``)."""
 
     def __init__(self, workdir: Path, speedup: float = 1.0, wipe: bool = True, extra=(), binary=None,
-                 params: dict | None = None):
+                 params: dict | None = None, guard: bool = False):
         """``params``: parameter defaults on top of the frame's (a defaults
-        file of their own), e.g. ``{"SCR_ENABLE": 1}`` for Lua scripting."""
+        file of their own), e.g. ``{"SCR_ENABLE": 1}`` for Lua scripting.
+        ``guard``: scripting on, with uuvctl's guard in its scripts folder
+        (as ``uuvctl ardusub --install-guard`` leaves a vehicle)."""
         binary, params_dir, reason = find_sitl(binary)
         if binary is None:
             raise FileNotFoundError(reason)
         self.workdir = Path(workdir)
         self.workdir.mkdir(parents=True, exist_ok=True)
+        if guard:
+            from .guard import SCRIPT
+
+            params = {"SCR_ENABLE": 1, "SCR_HEAP_SIZE": 100000, **(params or {})}
+            (self.workdir / "scripts").mkdir(exist_ok=True)
+            shutil.copyfile(SCRIPT, self.workdir / "scripts" / SCRIPT.name)
         self.instance = free_instance()
         self.udp_port = free_udp_port()
         self.speedup = speedup

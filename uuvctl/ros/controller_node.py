@@ -104,6 +104,12 @@ class ControllerNode(Node):
         self.recorder = None
         self._sync_recorder(None)
         self.create_service(SetBool, "arm", self._on_arm)
+        # The ArduSub bridge's latch: a disarm by the autopilot's pilot (or a
+        # restart) disarms the controller too, so that only a new arm
+        # request, made after it, arms both again.
+        self.disarmed_by: str | None = None
+        self._bridge_latches: int | None = None
+        self.create_subscription(String, "ardusub/status", self._on_bridge_status, qos)
         self.add_on_set_parameters_callback(self._on_set_parameters)
         # The steady clock: ROS time may jump, stop or never start.
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
@@ -220,8 +226,29 @@ class ControllerNode(Node):
         ok, message = self.loop.arm(want, time.monotonic())
         if not ok:
             return False, self._refusal()
+        if want:
+            self.disarmed_by = None
         self._log_arming(message)
         return True, message
+
+    def _on_bridge_status(self, msg: String) -> None:
+        try:
+            status = json.loads(msg.data)
+            latches, why = status["latches"], status["latched"]
+        except (ValueError, TypeError, KeyError):
+            return  # not a bridge's status: ignored
+        if not isinstance(latches, int) or isinstance(latches, bool):
+            return
+        before, self._bridge_latches = self._bridge_latches, latches
+        if before is None or latches <= before or not isinstance(why, str):
+            return
+        self.disarmed_by = f"ArduSub: {why}"
+        if self.armed:
+            self.get_logger().warning(f"{self.disarmed_by}: the controller disarms too; "
+                                      f"{arm_hint(self.get_namespace())} to arm both again")
+            self.loop.arm(False, time.monotonic())
+            self._log_arming("disarmed")
+            self.tick()
 
     def _log_arming(self, message: str) -> None:
         if message == "disarmed":
@@ -409,6 +436,7 @@ class ControllerNode(Node):
             "override": [n for n, o in zip(DOF_NAMES, res.override) if o],
             "logging_interval": self._logging_interval,
             "armed": self.armed,
+            "disarmed_by": self.disarmed_by,
             "gain": round(res.gain, 3),
             "frame_convention": cfg.frame_convention,
             "clock": clock,

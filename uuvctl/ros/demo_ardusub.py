@@ -45,7 +45,7 @@ class Plant:
         self.out, self.progress = out, progress
         self.ns = "/rov1"
         self.procs: list[subprocess.Popen] = []
-        self.sitl = Sitl(out / "sitl", speedup=speedup, binary=binary)  # FileNotFoundError if absent
+        self.sitl = Sitl(out / "sitl", speedup=speedup, binary=binary, guard=True)  # FileNotFoundError if absent
         self.observer = None
         self._logs = []
 

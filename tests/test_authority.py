@@ -1,0 +1,200 @@
+"""The ArduSub bridge's arming authority (io/authority.py) and the guard's
+protocol (io/guard.py), without a link.
+
+A stateful property test drives the authority with everything an
+autopilot and its pilots can do (explicit requests, heartbeats armed or
+not, disarms by the guard's report, restarts, lost heartbeats, time) and
+keeps an independent record of the one rule that matters: after a disarm
+the bridge did not ask for, no arm command goes out until an explicit arm
+request made after it.
+"""
+
+import struct
+
+import pytest
+from hypothesis import settings
+from hypothesis import strategies as st
+from hypothesis.stateful import RuleBasedStateMachine, invariant, rule
+
+from uuvctl.io import guard
+from uuvctl.io.authority import Authority
+
+
+class AuthorityMachine(RuleBasedStateMachine):
+    def __init__(self):
+        super().__init__()
+        self.a = Authority(retry=1.0, tries=3)
+        self.now = 0.0
+        self.ap_armed = False
+        # The model: may an arm command go out? Only after an explicit arm
+        # request with no foreign disarm, restart or link loss since.
+        self.may_arm = False
+        self.own_disarm_at = None
+        self.arms_since_request = 0
+
+    def _beat(self, armed: bool) -> None:
+        self.a.heartbeat(armed, "MANUAL", self.now)
+
+    @rule()
+    def request_arm(self):
+        self.a.request(True, self.now)
+        self.may_arm, self.arms_since_request = True, 0
+
+    @rule()
+    def request_disarm(self):
+        self.a.request(False, self.now)
+        self.may_arm = False
+        self.own_disarm_at = self.now
+
+    @rule(dt=st.sampled_from([0.02, 0.5, 1.0, 1.5, 4.0]))
+    def time_passes(self, dt):
+        self.now += dt
+        act = self.a.action(self.now)
+        if act == "arm":
+            assert self.may_arm, "an arm command without a standing explicit request"
+            self.arms_since_request += 1
+            assert self.arms_since_request <= 3, "more than 3 tries for one request"
+        if act == "disarm":
+            assert self.own_disarm_at is not None, "a disarm command the operator never asked for"
+
+    @rule()
+    def autopilot_arms(self):
+        self.ap_armed = True
+        self._beat(True)
+
+    @rule(by=st.sampled_from([0, 254 * 256 + 191]))
+    def someone_else_disarms(self, by):
+        if self.ap_armed and not (self.own_disarm_at is not None and self.now - self.own_disarm_at <= 3.0):
+            self.may_arm = False
+        self.ap_armed = False
+        self._beat(False)
+        self.a.guard_disarm(by, self.now)
+
+    @rule(by=st.sampled_from([0, 254 * 256 + 191]))
+    def guard_reports_a_disarm_first(self, by):
+        """The guard's report can arrive before the heartbeat shows it."""
+        if not (self.own_disarm_at is not None and self.now - self.own_disarm_at <= 3.0):
+            self.may_arm = False
+        self.a.guard_disarm(by, self.now)
+        self.ap_armed = False
+        self._beat(False)
+
+    @rule()
+    def autopilot_restarts(self):
+        self.a.boot_time(100.0)
+        self.a.boot_time(2.0)
+        self.may_arm = False
+
+    @rule()
+    def heartbeat_lost(self):
+        self.a.link_lost()
+        self.may_arm = False
+        self._beat(self.ap_armed)
+
+    @invariant()
+    def latched_means_not_wanted(self):
+        if self.a.latch is not None:
+            assert not self.a.want_armed
+
+
+TestAuthority = AuthorityMachine.TestCase
+TestAuthority.settings = settings(max_examples=300, stateful_step_count=40, deadline=None)
+
+
+def test_a_foreign_disarm_latches_and_names_the_sender_in_either_order():
+    for guard_first in (False, True):
+        a = Authority()
+        a.request(True, 0.0)
+        a.heartbeat(True, "MANUAL", 0.5)
+        if guard_first:
+            a.guard_disarm(254 * 256 + 190, 10.0)
+            a.heartbeat(False, "MANUAL", 10.1)
+        else:
+            a.heartbeat(False, "MANUAL", 10.0)
+            a.guard_disarm(254 * 256 + 190, 10.1)
+        assert a.latch == "disarmed by system 254 (component 190)"
+        assert a.latches == 1 and not a.want_armed and a.recheck
+        assert [a.action(t) for t in (11.0, 12.5, 14.0)] == [None, None, None]
+        a.request(True, 20.0)
+        assert a.latch is None and a.action(20.0) == "arm"
+
+
+def test_our_own_disarm_does_not_latch_and_is_repeated_until_it_holds():
+    a = Authority()
+    a.request(True, 0.0)
+    a.heartbeat(True, "MANUAL", 0.1)
+    a.request(False, 5.0)
+    assert a.action(5.0) == "disarm" and a.action(5.5) is None and a.action(6.1) == "disarm"
+    a.guard_disarm(255 * 256 + 190, 6.2)
+    a.heartbeat(False, "MANUAL", 6.3)
+    assert a.latch is None and a.latches == 0
+    # Armed later by a pilot: the bridge does not disarm it again.
+    a.heartbeat(True, "MANUAL", 20.0)
+    assert [a.action(t) for t in (21.0, 23.0, 25.0)] == [None, None, None]
+
+
+def test_a_restart_and_a_mode_change_are_reported():
+    a = Authority()
+    assert a.boot_time(50.0) == []
+    events = a.boot_time(1.5)
+    assert events and "restarted" in events[0][1] and a.latch == "the autopilot restarted" and a.recheck
+    a.heartbeat(False, "MANUAL", 0.0)
+    events = a.heartbeat(False, "STABILIZE", 1.0)
+    assert events == [("warn", "autopilot mode changed to STABILIZE (not by this bridge)")]
+
+
+def _frame(sys_id, comp, msgid, payload: bytes) -> bytes:
+    """ArduPilot's mavlink_message_t as a script receives it: checksum,
+    magic, len, flags, seq, sysid, compid, 24-bit msgid, then the payload."""
+    return struct.pack("<HBBBBBBB", 0, 0xFD, len(payload), 0, 0, 0, sys_id, comp) + \
+        msgid.to_bytes(3, "little") + payload
+
+
+def test_guard_command_is_what_the_script_reads_at_its_offsets():
+    """The script reads the sender at bytes 8 and 9, the token and MAGIC at
+    13 and 15, controls at 21 and the mode at 53 (1-based, Lua's
+    string.unpack): encode a real ACTUATOR_CONTROL_TARGET with pymavlink and
+    read it back at those offsets."""
+    from pymavlink.dialects.v20 import common
+
+    t, controls, mode = guard.command(4321, [1600, 1400, 0, 1500, 1900, 1100, 1500, 1500], True)
+    msg = common.MAVLink_actuator_control_target_message(t, mode, controls)
+    mav = common.MAVLink(None, srcSystem=255, srcComponent=190)
+    payload = msg.pack(mav)[10:-2]  # MAVLink 2 header of 10 bytes, the CRC
+    raw = _frame(255, 190, 140, payload.ljust(41, b"\0"))  # a receiver zero-fills a truncated payload
+    lua = lambda fmt, pos: struct.unpack_from("<" + fmt, raw, pos - 1)  # noqa: E731
+    assert lua("BB", 8) == (255, 190)
+    assert int.from_bytes(raw[9:12], "little") == 140
+    assert lua("HH", 13) == (4321, guard.MAGIC)
+    assert lua("8f", 21) == (1600, 1400, 0, 1500, 1900, 1100, 1500, 1500)
+    assert lua("B", 53) == (1,)
+    with pytest.raises(ValueError):
+        guard.command(0, [1500] * 8, True)
+
+
+def test_guard_report_and_problems():
+    r = guard.Report()
+    own = (255 * 256 + 190, 77)
+    assert guard.problem(r, 0.0, own) == "the guard does not answer"
+    for name, value in [("UVG_VER", guard.VERSION), ("UVG_OWN", 255 * 256 + 191), ("UVG_TOK", 12),
+                        ("UVG_DSQ", 2), ("UVG_DIS", 254 * 256 + 190)]:
+        assert r.take(name + "\x00" * 3, float(value), 1.0)
+    assert not r.take("CamTilt", 0.5, 1.0) and not r.take("UVG_OWN", 0.5, 1.0)
+    assert r.disarms == 2 and r.disarmed_by == 254 * 256 + 190
+    assert "the guard follows 255/191 (session 12)" in guard.problem(r, 1.2, own)
+    r.take("UVG_TOK", 77.0, 1.3)
+    r.take("UVG_OWN", float(own[0]), 1.3)
+    assert guard.problem(r, 1.3, own) is None
+    r.take("UVG_VER", guard.VERSION + 1.0, 1.4)
+    assert "version" in guard.problem(r, 1.4, own)
+    assert guard.problem(r, 1.4 + 10 * guard.REPORT_PERIOD, own) == "the guard does not answer"
+
+
+def test_a_bridges_heartbeat_is_told_from_a_ground_stations():
+    class Hb:
+        def __init__(self, type_, mode):
+            self.type, self.custom_mode = type_, mode
+
+    assert guard.bridge_token(Hb(6, guard.heartbeat_mode(99))) == 99
+    assert guard.bridge_token(Hb(6, 0)) is None  # QGroundControl
+    assert guard.bridge_token(Hb(12, guard.heartbeat_mode(99))) is None  # a vehicle
