@@ -2,6 +2,7 @@
 skip with the reason printed where the binary is absent (set
 ``$UUVCTL_ARDUSUB_SITL`` to point at your own build)."""
 
+import contextlib
 import json
 import time
 
@@ -24,6 +25,44 @@ def require_sitl():
         print(f"SKIP: {reason}")
         pytest.skip(reason)
     return binary, params
+
+
+@contextlib.contextmanager
+def vehicle(work, **sitl_args):
+    """A SITL and its observer (SERVO_OUTPUT_RAW at 50 Hz, attitude at 10 Hz),
+    stopped on the way out."""
+    require_sitl()
+    sim = Sitl(work, speedup=1, **sitl_args)
+    obs = None
+    try:
+        obs = sim.observer()
+        obs.interval(36, 50)  # SERVO_OUTPUT_RAW
+        obs.interval(31, 10)  # ATTITUDE_QUATERNION
+        assert obs.servos(5) is not None, "no SERVO_OUTPUT_RAW on the observer link"
+        yield sim, obs
+    finally:
+        if obs is not None:
+            obs.close()
+        sim.stop()
+
+
+@contextlib.contextmanager
+def bridges(ros_node, tmp_path, sim, defaults: dict | None = None):
+    """``start(params=None, saved=None)`` makes a :class:`BridgeProcess`
+    (``defaults`` under ``params``); each is closed on the way out."""
+    started = []
+
+    def start(params=None, saved=None):
+        b = BridgeProcess(ros_node, tmp_path, sim, saved or tmp_path / "saved.json",
+                          {**(defaults or {}), **(params or {})})
+        started.append(b)
+        return b
+
+    try:
+        yield start
+    finally:
+        for b in started:
+            b.close()
 
 
 def spin_until(node, predicate, timeout: float) -> bool:

@@ -27,36 +27,18 @@ CMD_ARM_DISARM, FORCE = 400, 21196
 
 @pytest.fixture(scope="module")
 def vehicle(tmp_path_factory):
-    sitl.require_sitl()
-    work = tmp_path_factory.mktemp("ardusub_guard")
-    sim = sitl.Sitl(work, speedup=1, params={"SCR_ENABLE": 1, "SCR_HEAP_SIZE": 100000})
-    obs = None
-    try:
-        obs = sim.observer()
-        obs.interval(36, 50)  # SERVO_OUTPUT_RAW
-        assert obs.servos(5) is not None, "no SERVO_OUTPUT_RAW on the observer link"
-        out = subprocess.run([sys.executable, "-m", "uuvctl.cli", "ardusub", "--install-guard", "--ros-args",
-                              "-p", f"connection:={sim.connection}"], capture_output=True, text=True, timeout=90)
-        sim.install_output = out
+    with sitl.vehicle(tmp_path_factory.mktemp("ardusub_guard"),
+                      params={"SCR_ENABLE": 1, "SCR_HEAP_SIZE": 100000}) as (sim, obs):
+        sim.install_output = subprocess.run(
+            [sys.executable, "-m", "uuvctl.cli", "ardusub", "--install-guard", "--ros-args",
+             "-p", f"connection:={sim.connection}"], capture_output=True, text=True, timeout=90)
         yield sim, obs
-    finally:
-        if obs is not None:
-            obs.close()
-        sim.stop()
 
 
 @pytest.fixture
 def bridge(ros_node, tmp_path, vehicle):
-    started = []
-
-    def start(params=None):
-        b = sitl.BridgeProcess(ros_node, tmp_path, vehicle[0], tmp_path / "saved.json", params)
-        started.append(b)
-        return b
-
-    yield start
-    for b in started:
-        b.close()
+    with sitl.bridges(ros_node, tmp_path, vehicle[0]) as start:
+        yield start
 
 
 class Station:
@@ -206,3 +188,35 @@ def test_a_second_bridge_refuses_and_leaves_the_first_alone(vehicle, bridge, tmp
     assert first.proc.proc.poll() is None
     first.arm(False)
     assert first.close() == 0
+
+
+def test_an_autopilot_restart_latches_and_the_guard_is_checked_again(vehicle, bridge):
+    """The autopilot reboots under an armed, streaming bridge: the bridge
+    latches (no arm command while the wrench keeps coming), checks the
+    guard again, and arms only for a new request. Last in the module: the
+    observer's link dies with the old process, and a new one watches."""
+    sim, obs = vehicle
+    b = bridge()
+    b.wait_active()
+    _armed_and_driving(b, obs, [0, 0, 20, 0, 0, 0])
+    sim.restart()
+    t_restart = time.monotonic()
+    new = sim.observer()
+    try:
+        new.interval(36, 50)
+        b.stream([0, 0, 20, 0, 0, 0], 5.0)
+        assert new.heartbeats and not any(armed for _, armed in new.heartbeats), "armed after the restart"
+        booted = [s for _, s in new.servo_log if any(s)]  # all 0: no pulses yet, while it boots
+        assert booted and all(sitl.neutral(s, 0) for s in booted)
+        status = b.status[-1]
+        assert status["latched"] in ("the autopilot restarted", "the autopilot's heartbeat was lost"), status
+        assert b.proc.log().count("runs on the autopilot") == 2, b.proc.log()
+        assert status["connected"] and status["guard"]["answers"]
+        assert time.monotonic() - t_restart > 5.0
+        ok, message = b.arm(True)
+        assert ok, message
+        assert new.wait(lambda: new.armed(), 5)
+        b.arm(False)
+    finally:
+        new.close()
+    assert b.close() == 0

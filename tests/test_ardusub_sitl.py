@@ -28,36 +28,15 @@ ORIGINAL = sitl.ORIGINAL
 
 @pytest.fixture(scope="module")
 def vehicle(tmp_path_factory):
-    sitl.require_sitl()
-    work = tmp_path_factory.mktemp("ardusub_sitl")
-    sim = sitl.Sitl(work, speedup=1)
-    obs = None
-    try:
-        obs = sim.observer()
-        obs.interval(36, 50)  # SERVO_OUTPUT_RAW
-        obs.interval(31, 10)  # ATTITUDE_QUATERNION
-        assert obs.servos(5) is not None, "no SERVO_OUTPUT_RAW on the observer link"
-        yield sim, obs
-    finally:
-        if obs is not None:
-            obs.close()
-        sim.stop()
+    with sitl.vehicle(tmp_path_factory.mktemp("ardusub_sitl")) as v:
+        yield v
 
 
 @pytest.fixture
 def bridge(ros_node, tmp_path, vehicle):
     """A pass-through bridge (this SITL has no scripting, so no guard)."""
-    started = []
-
-    def start(params=None, saved=None):
-        b = sitl.BridgeProcess(ros_node, tmp_path, vehicle[0], saved or tmp_path / "saved.json",
-                               {"output": "passthrough", **(params or {})})
-        started.append(b)
-        return b
-
-    yield start
-    for b in started:
-        b.close()
+    with sitl.bridges(ros_node, tmp_path, vehicle[0], {"output": "passthrough"}) as start:
+        yield start
 
 
 def _read_params(obs) -> dict:

@@ -113,7 +113,7 @@ def test_a_foreign_disarm_latches_and_names_the_sender_in_either_order():
             a.heartbeat(False, "MANUAL", 10.0)
             a.guard_disarm(254 * 256 + 190, 10.1)
         assert a.latch == "disarmed by system 254 (component 190)"
-        assert a.latches == 1 and not a.want_armed and a.recheck
+        assert a.latches == 1 and not a.want_armed and not a.recheck  # nothing to check again
         assert [a.action(t) for t in (11.0, 12.5, 14.0)] == [None, None, None]
         a.request(True, 20.0)
         assert a.latch is None and a.action(20.0) == "arm"

@@ -54,8 +54,9 @@ MIN_SEND_GAP = 0.004  # s: a wrench is sent at once unless the last send was thi
 PARAM_TIMEOUT = 1.0  # s per attempt
 PARAM_RETRIES = 4
 ARM_RETRY = 1.0  # s
-LISTEN = 1.5  # s at start: heartbeats of other bridges (2 Hz) and the guard's report (2 Hz)
+LISTEN = 1.1  # s at start: two heartbeats of another bridge (2 Hz), two reports of the guard (2 Hz)
 GUARD_WAIT = 3.0  # s for the guard's first report
+TELEMETRY_GAP = 1.0  # s without attitude (heartbeat alive): the telemetry is asked for again
 OUTPUTS = ("thrusters", "passthrough", "manual_control")
 
 
@@ -461,7 +462,11 @@ class Bridge:
                 act = self.authority.action(now)
             if act is not None:
                 self._send_arm(act == "arm", counted=True)
-            if self.tracker.q is None and now - self._streams_requested > 2.0:
+            # No attitude yet, or none for a while with the heartbeat alive:
+            # an autopilot that rebooted within heartbeat_timeout has
+            # forgotten the message intervals we asked for.
+            silent = self.tracker.attitude_time is None or now - self.tracker.attitude_time > TELEMETRY_GAP
+            if silent and now - self._streams_requested > 2.0:
                 self._request_streams(now)
         if self.active and now - self._last_out >= 1.0 / self.settings.rate:
             self._send_output(now)

@@ -102,21 +102,21 @@ class Authority:
         """The autopilot's time since boot (from its telemetry)."""
         before, self._boot = self._boot, seconds
         if before is not None and seconds < before - BOOT_STEP_BACK:
-            self._latch("the autopilot restarted")
+            self._latch("the autopilot restarted", recheck=True)
             return [("warn", "the autopilot restarted: neutral, no arming until a new arm request; "
                              "checking the guard and parameters again")]
         return []
 
     def link_lost(self) -> None:
         """The heartbeat timed out: what comes back may be another boot."""
-        self._latch("the autopilot's heartbeat was lost")
+        self._latch("the autopilot's heartbeat was lost", recheck=True)
         self.autopilot_armed = None
         self._boot = None
 
-    def _latch(self, why: str) -> None:
+    def _latch(self, why: str, recheck: bool = False) -> None:
         self.want_armed, self.latch = False, why
         self.latches += 1
-        self.recheck = True
+        self.recheck = self.recheck or recheck
         self._tried = self.tries  # no arming retries
 
     # -- what to send ----------------------------------------------------------------
