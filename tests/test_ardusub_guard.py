@@ -106,7 +106,8 @@ def test_install_guard_uploads_the_script_and_it_answers(vehicle):
 def test_disarm_from_another_station_latches_until_a_new_arm(vehicle, bridge, station):
     """Stream +Z 20 N at 50 Hz, disarm from a second ground station (system
     254): no arm command and no non-neutral output for 10 s while the wrench
-    keeps coming; the status names who disarmed; a new ardusub/arm arms."""
+    keeps coming; the status names who disarmed; that station's mode change
+    is reported; a new ardusub/arm arms."""
     sim, obs = vehicle
     b = bridge()
     b.wait_active()
@@ -124,6 +125,11 @@ def test_disarm_from_another_station_latches_until_a_new_arm(vehicle, bridge, st
     status = b.status[-1]
     assert status["latched"] == "disarmed by system 254 (component 191)", status
     assert not status["armed"]
+    gcs.command(176, 1, 0)  # STABILIZE, from the other station: reported
+    assert b.wait(lambda: "autopilot mode changed to STABILIZE (not by this bridge)" in b.proc.log(), 5), \
+        b.proc.log()
+    gcs.command(176, 1, 19)  # MANUAL again
+    assert b.wait(lambda: b.status[-1]["autopilot_mode"] == "MANUAL", 5)
     ok, message = b.arm(True)
     assert ok, message
     assert obs.wait(lambda: obs.armed(), 5)
@@ -199,6 +205,7 @@ def test_an_autopilot_restart_latches_and_the_guard_is_checked_again(vehicle, br
     b = bridge()
     b.wait_active()
     _armed_and_driving(b, obs, [0, 0, 20, 0, 0, 0])
+    obs.close()  # its TCP link dies with the process
     sim.restart()
     t_restart = time.monotonic()
     new = sim.observer()

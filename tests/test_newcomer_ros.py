@@ -85,6 +85,32 @@ def test_param_set_and_get_without_the_ros2_cli(tmp_path):
         assert run("param", "get", "controller", "gains.attitude", *where).stdout.strip() == "25"
         res = run("param", "get", "controller", "no.such.parameter", *where)
         assert res.returncode == 1 and "no parameter" in res.stderr
+        # A misspelt name is named, with the closest one; the value stays.
+        res = run("param", "set", "controller", "gains.atitude", "3", *where)
+        assert res.returncode == 1 and "'gains.atitude'" in res.stderr and "did you mean gains.attitude" in \
+            res.stderr, res.stderr
+        # 1e3 is a number (YAML 1.1 reads it as text) and within the bounds; 1e308 is not.
+        assert run("param", "set", "controller", "gains.attitude", "1e3", *where).returncode == 0
+        assert float(run("param", "get", "controller", "gains.attitude", *where).stdout) == 1000.0
+        for value in ("1e308", "1.0e+308"):
+            res = run("param", "set", "controller", "gains.attitude", value, *where)
+            assert res.returncode == 1 and "<= 10000" in res.stdout, res.stdout + res.stderr
+        res = run("param", "set", "controller", "odometry_timeout", "1.0e+9", *where)
+        assert res.returncode == 1 and "<= 5" in res.stdout, res.stdout
+        assert float(run("param", "get", "controller", "gains.attitude", *where).stdout) == 1000.0
     res = run("param", "get", "controller", "gains.attitude", "--timeout", "1", "--ros-args", "-r",
               f"__ns:={unique_ns()}")
     assert res.returncode == 3 and "namespace" in res.stderr
+
+
+def test_a_misspelt_start_parameter_is_refused_with_its_name(tmp_path):
+    """-p enable_controler:=true (or the typo in a YAML file) used to start
+    in pure teleoperation without a word: exit 2, the name, the closest."""
+    for verb, typo, right in (("controller", "enable_controler", "enable_controller"),
+                              ("simulator", "real_time_factr", "real_time_factor"),
+                              ("ardusub", "conection", "connection")):
+        res = run(verb, "--ros-args", "-r", f"__ns:={unique_ns()}", "-p", f"{typo}:=true", timeout=60)
+        assert res.returncode == 2, (verb, res.stdout, res.stderr)
+        assert f"{typo}: unknown parameter (did you mean {right}?)" in res.stderr, (verb, res.stderr)
+    with NodeProcess("controller", tmp_path, unique_ns(), {"enable_controler": True}) as ctl:
+        assert ctl.proc.wait(60) == 2 and "enable_controler: unknown parameter" in ctl.log()

@@ -182,6 +182,43 @@ def test_config_defaults_are_valid_and_errors_name_the_parameter():
         assert info.value.name == name
 
 
+def test_every_numeric_parameter_is_refused_beyond_its_physical_bounds():
+    """Each bound of BOUNDS, on each side: just inside is a valid
+    configuration, just outside (and 1e308) is refused naming the
+    parameter, for scalars and per component of vectors."""
+    from uuvctl.core.config import BOUNDS
+
+    vector_len = {"center_of_gravity": 3, "center_of_buoyancy": 3, "limits.per_axis": 6}
+    needs = {"integrator.gain": {"enable_integrator": True}, "integrator.limit": {"enable_integrator": True}}
+
+    def values(name, x):
+        filler = 0.0 if BOUNDS[name][0] < 0 else 0.5  # a value every such parameter takes
+        v = [x] + [filler] * (vector_len[name] - 1) if name in vector_len else x
+        return dict(defaults(), **needs.get(name, {}), **{name: v})
+
+    for name, (lo, hi, lo_open) in BOUNDS.items():
+        inside = [hi, lo + (hi - lo) * 1e-3 if lo_open else lo]
+        if name.startswith("center_of_"):
+            inside = [0.01, -0.01]  # 10 m is within the bound, but no vehicle's mass matrix (eq. 2.6) allows it
+        outside = [hi * (1 + 1e-6) + 1e-9, 1e308, lo - abs(lo) * 1e-6 - 1e-9] + ([lo] if lo_open else [])
+        for x in inside:
+            build_config(values(name, x))
+        for x in outside:
+            with pytest.raises(ConfigError) as info:
+                build_config(values(name, x))
+            assert info.value.name == name, (name, x)
+
+
+def test_the_readme_lists_the_bounds_of_every_numeric_parameter():
+    from pathlib import Path
+
+    from uuvctl.core.config import BOUNDS, bound_text
+
+    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    for name in BOUNDS:
+        assert f"| `{name}` | {bound_text(name)} |" in readme, name
+
+
 def test_arm_combination_is_configurable():
     pressed = [0] * 11
     pressed[6] = pressed[7] = 1  # Back + Start: the Xbox default

@@ -77,6 +77,44 @@ PARAMETERS: dict[str, tuple[Any, str]] = {
 }
 
 
+#: Physical bounds of every numeric parameter: (lo, hi, lo open). A value
+#: outside them is a typo or garbage, never a vehicle: a gain of 1e308
+#: overflows the simulator, and an odometry timeout of 1e9 s switches the
+#: stale-state failsafe off. Vector parameters are bounded per component.
+#: The README's "Parameter bounds" table is this one.
+BOUNDS: dict[str, tuple[float, float, bool]] = {
+    "weight": (0.0, 1e6, True),  # N: a 100 t vehicle
+    "buoyancy": (0.0, 1e6, True),
+    "center_of_gravity": (-10.0, 10.0, False),  # m from the body origin
+    "center_of_buoyancy": (-10.0, 10.0, False),
+    "gains.position": (0.0, 1e4, False),  # N/m
+    "gains.attitude": (0.0, 1e4, False),  # N m
+    "gains.damping": (0.0, 1e4, False),  # N s/m, N m s/rad
+    "integrator.gain": (0.0, 1e3, False),
+    "integrator.limit": (0.0, 1e4, False),  # N, N m
+    "sign_hysteresis": (0.0, 0.99, False),  # of |eta~| in [0, 1]
+    "teleop.scale_linear": (0.0, 1e4, False),  # N
+    "teleop.scale_angular": (0.0, 1e4, False),  # N m
+    "teleop.deadzone": (0.0, 0.9, False),  # of full deflection
+    "teleop.expo": (0.0, 1.0, False),
+    "teleop.gain": (GAIN_MIN, 1.0, False),
+    "odometry_timeout": (0.0, 5.0, True),  # s: longer is no failsafe
+    "odometry_stamp_tolerance": (0.0, 10.0, False),  # s
+    "joy_timeout": (0.0, 5.0, True),  # s
+    "limits.force": (0.0, 1e5, False),  # N, 0 = none
+    "limits.torque": (0.0, 1e5, False),  # N m, 0 = none
+    "limits.per_axis": (0.0, 1e5, True),
+    "rate": (1.0, 10_000.0, False),  # Hz
+    "thrusters.voltage": (10.0, 20.0, False),  # V: the T200 data
+}
+
+
+def bound_text(name: str) -> str:
+    """'0 < x <= 5' for the README and the refusals."""
+    lo, hi, lo_open = BOUNDS[name]
+    return f"{lo:g} {'<' if lo_open else '<='} x <= {hi:g}"
+
+
 #: The parameters that change the law or its frames (gains, modes, the
 #: vehicle, frames, limits). Only a change of these may touch the
 #: integrator or the sign of eta~, and only as the law needs
@@ -171,18 +209,24 @@ def choice(values, name, allowed) -> str:
 
 
 def number(values, name, lo=None, hi=None, lo_open=False) -> float:
+    """A finite number within [lo, hi] (``lo_open``: lo excluded); with no
+    bounds given, those of :data:`BOUNDS` where the name has some."""
+    if lo is None and hi is None and name in BOUNDS:
+        lo, hi, lo_open = BOUNDS[name]
     v = values[name]
     if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
         raise ConfigError(name, f"must be a finite number, got {v!r}")
     v = float(v)
     if lo is not None and (v < lo or (lo_open and v == lo)):
-        raise ConfigError(name, f"must be {'>' if lo_open else '>='} {lo}, got {v}")
+        raise ConfigError(name, f"must be {'>' if lo_open else '>='} {lo:g}, got {v:g}")
     if hi is not None and v > hi:
-        raise ConfigError(name, f"must be <= {hi}, got {v}")
+        raise ConfigError(name, f"must be <= {hi:g}, got {v:g}")
     return v
 
 
 def vector(values, name, n: int, allow_scalar=True, nonneg=True):
+    """n finite numbers (or one, for all), each within :data:`BOUNDS` where
+    the name has some; ``nonneg``: none negative."""
     v = values[name]
     if isinstance(v, (int, float)) and not isinstance(v, bool) and allow_scalar:
         arr = np.full(n, float(v))
@@ -197,6 +241,11 @@ def vector(values, name, n: int, allow_scalar=True, nonneg=True):
         raise ConfigError(name, "must be finite")
     if nonneg and np.any(arr < 0):
         raise ConfigError(name, "must be >= 0 (a negative gain destabilises the loop)")
+    if name in BOUNDS:
+        lo, hi, lo_open = BOUNDS[name]
+        bad = arr[(arr > hi) | (arr < lo) | ((arr == lo) & lo_open)]
+        if bad.size:
+            raise ConfigError(name, f"each value must be within {bound_text(name)}, got {bad[0]:g}")
     return arr
 
 
@@ -229,7 +278,7 @@ def build_config(values: Mapping[str, Any], vehicle_cache: dict | None = None) -
     overrides = {}
     for key in ("weight", "buoyancy"):
         if values[key] is not None:
-            overrides[key] = number(values, key, 0.0, lo_open=True)
+            overrides[key] = number(values, key)
     for key in ("center_of_gravity", "center_of_buoyancy"):
         if values[key] is not None:
             overrides[key] = vector(values, key, 3, allow_scalar=False, nonneg=False).tolist()
@@ -244,24 +293,22 @@ def build_config(values: Mapping[str, Any], vehicle_cache: dict | None = None) -
         Kd=vector(values, "gains.damping", 6),
     )
     mode = Mode(control_z=boolean(values, "linear_control_z"), control_xy=boolean(values, "linear_control_xy"))
-    force = number(values, "limits.force", 0.0)
-    torque = number(values, "limits.torque", 0.0)
+    force = number(values, "limits.force")
+    torque = number(values, "limits.torque")
     per_axis = values["limits.per_axis"]
     per_axis_arr = None
     if per_axis is not None and (not hasattr(per_axis, "__len__") or isinstance(per_axis, str) or len(per_axis) > 0):
         per_axis_arr = vector(values, "limits.per_axis", 6, allow_scalar=False)
-        if np.any(per_axis_arr <= 0):
-            raise ConfigError("limits.per_axis", "must be positive")
     limits = Limits(force or None, torque or None, per_axis_arr)
     settings = OperatorSettings(
         enabled=boolean(values, "enable_controller"),
         mode=mode,
         setpoint_from_topic=boolean(values, "setpoint_from_topic"),
-        scale_linear=number(values, "teleop.scale_linear", 0.0),
-        scale_angular=number(values, "teleop.scale_angular", 0.0),
+        scale_linear=number(values, "teleop.scale_linear"),
+        scale_angular=number(values, "teleop.scale_angular"),
         limits=limits,
         release=choice(values, "teleop.release", RELEASE_MODES),
-        gain=number(values, "teleop.gain", GAIN_MIN, 1.0),
+        gain=number(values, "teleop.gain"),
     )
     if not isinstance(values["teleop.mapping"], str):
         raise ConfigError("teleop.mapping", "must be a pad name or a YAML path")
@@ -283,16 +330,12 @@ def build_config(values: Mapping[str, Any], vehicle_cache: dict | None = None) -
             raise ConfigError("arming.buttons", f"button(s) {', '.join(clash)} already serve the "
                                                 f"'{pad.name}' layout; choose others")
         pad = dataclasses.replace(pad, buttons={**pad.buttons, "arm": tuple(int(b) for b in combo)})
-    deadzone = number(values, "teleop.deadzone", 0.0)
-    if deadzone >= 1.0:
-        raise ConfigError("teleop.deadzone", f"must be below 1, got {deadzone}")
-    expo = number(values, "teleop.expo", 0.0, 1.0)
+    deadzone = number(values, "teleop.deadzone")
+    expo = number(values, "teleop.expo")
     integrator = None
     if boolean(values, "enable_integrator"):
         integrator = (vector(values, "integrator.gain", 6), vector(values, "integrator.limit", 6))
-    hysteresis = number(values, "sign_hysteresis", 0.0)
-    if hysteresis >= 1.0:
-        raise ConfigError("sign_hysteresis", f"must be below 1, got {hysteresis}")
+    hysteresis = number(values, "sign_hysteresis")
     convention = choice(values, "frame_convention", ("ned", "enu"))
     boolean(values, "logging.enabled")
     boolean(values, "arming.required")
@@ -310,11 +353,11 @@ def build_config(values: Mapping[str, Any], vehicle_cache: dict | None = None) -
         integrator=integrator,
         sign_hysteresis=hysteresis,
         frame_convention=convention,
-        odometry_timeout=number(values, "odometry_timeout", 0.0, lo_open=True),
-        odometry_stamp_tolerance=number(values, "odometry_stamp_tolerance", 0.0),
+        odometry_timeout=number(values, "odometry_timeout"),
+        odometry_stamp_tolerance=number(values, "odometry_stamp_tolerance"),
         odometry_frame_switch=boolean(values, "odometry_frame_switch"),
-        joy_timeout=number(values, "joy_timeout", 0.0, lo_open=True),
-        rate=number(values, "rate", 0.0, hi=10_000.0, lo_open=True),
+        joy_timeout=number(values, "joy_timeout"),
+        rate=number(values, "rate"),
         drive=_drive(values, vehicle),
     )
 
@@ -322,7 +365,7 @@ def build_config(values: Mapping[str, Any], vehicle_cache: dict | None = None) -
 def _drive(values, vehicle: Vehicle) -> Drive | None:
     """The thruster chain of the allocation parameters, validated."""
     mode = choice(values, "allocation.mode", MODES)
-    voltage = number(values, "thrusters.voltage", 0.0, lo_open=True)
+    voltage = number(values, "thrusters.voltage")
     failed = motors(values, "thrusters.failed")
     if not vehicle.thrusters:
         if failed:

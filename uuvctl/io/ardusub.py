@@ -766,6 +766,12 @@ def install_guard(settings: BridgeSettings, on_event: Callable, timeout: float =
         if not scr:
             on_event("error", guard.scripting_off_hint(scr))
             return False
+        bridge._stop_wait(lambda: False, LISTEN)  # a guard that runs now reports whom it follows
+        if bridge.report.fresh(bridge.clock()) and bridge.report.follows() is not None:
+            owner, token = bridge.report.follows()
+            on_event("error", f"a bridge drives through the guard now ({guard.ident(owner)}, session {token}); "
+                              "stop it first: restarting scripting would cut its outputs")
+            return False
 
         def wait_report(limit: float):
             t0 = bridge.clock()

@@ -47,6 +47,7 @@ class ArduSubNode(Node):
         for name, (default, doc) in ardusub.PARAMETERS.items():
             self.declare_parameter(name, default, ParameterDescriptor(description=doc, dynamic_typing=True,
                                                                       read_only=True))
+        runtime.refuse_unknown(self, ardusub.PARAMETERS)
         values = {name: self.get_parameter(name).value for name in ardusub.PARAMETERS}
         self.settings = ardusub.build_settings(values)  # raises ConfigError (a ValueError)
         self.convention = values["frame_convention"]
@@ -167,7 +168,13 @@ def _offline(ros_args: list[str], action) -> int:
         for name, (default, _) in ardusub.PARAMETERS.items():
             node.declare_parameter(name, default, ParameterDescriptor(dynamic_typing=True))
         values = {name: node.get_parameter(name).value for name in ardusub.PARAMETERS}
-        node.destroy_node()
+        try:
+            runtime.refuse_unknown(node, ardusub.PARAMETERS)
+        finally:
+            node.destroy_node()
+    except ValueError as exc:
+        print(f"uuvctl ardusub: invalid parameter {exc}", file=sys.stderr)
+        return 2
     finally:
         rclpy.shutdown()
     try:

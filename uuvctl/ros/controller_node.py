@@ -49,7 +49,7 @@ from ..core.teleop import DOF_NAMES
 from ..core.validate import InputError
 from ..io.recorder import Recorder
 from . import convert
-from .runtime import Throttle, arm_command, arm_hint, run
+from .runtime import Throttle, arm_command, arm_hint, refuse_unknown, run
 
 GRAPH_PERIOD = 1.0  # s between checks for other publishers on desired_wrench
 CLOCK_STOPPED = 1.0  # s (steady) without /clock advancing: reported as stopped
@@ -61,6 +61,7 @@ class ControllerNode(Node):
         for name, (default, doc) in PARAMETERS.items():
             # Dynamic typing: a YAML "20" is as good as "20.0"; build_config checks types.
             self.declare_parameter(name, default, ParameterDescriptor(description=doc, dynamic_typing=True))
+        refuse_unknown(self, PARAMETERS)
         self._vehicles: dict = {}
         values = {name: self.get_parameter(name).value for name in PARAMETERS}
         config = build_config(values, self._vehicles)  # raises ConfigError

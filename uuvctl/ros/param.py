@@ -47,11 +47,17 @@ def _call(node, srv_type, name: str, request, timeout: float):
 
 def parse_value(text: str):
     """A YAML scalar or list, as ``ros2 param set`` takes it; a list of
-    numbers is all floats when any is a float (ROS arrays have one type)."""
+    numbers is all floats when any is a float (ROS arrays have one type).
+    A number YAML 1.1 reads as text (``1e3``, ``1e308``: no dot) is a number."""
     try:
         value = yaml.safe_load(text)
     except yaml.YAMLError as exc:
         raise ValueError(f"not a YAML value: {text!r} ({exc.problem})") from None
+    if isinstance(value, str):
+        try:
+            value = float(value.strip())
+        except ValueError:
+            pass
     if isinstance(value, list) and value and all(isinstance(v, (int, float)) and not isinstance(v, bool)
                                                  for v in value):
         if any(isinstance(v, float) for v in value):
@@ -62,7 +68,7 @@ def parse_value(text: str):
 
 
 def main(argv: list[str] | None = None) -> int:
-    from rcl_interfaces.srv import GetParameters, SetParameters
+    from rcl_interfaces.srv import GetParameters, ListParameters, SetParameters
     from rclpy.parameter import Parameter, parameter_value_to_python
 
     from . import runtime
@@ -95,6 +101,12 @@ def main(argv: list[str] | None = None) -> int:
     with runtime.tool_node(["uuvctl param", *ros_args], "uuvctl_param") as node:
         target = node.resolve_service_name(args.node)  # the node's full name, in our namespace
         try:
+            names = _call(node, ListParameters, f"{target}/list_parameters", ListParameters.Request(),
+                          args.timeout).result.names
+            if args.name not in names:
+                print(f"uuvctl param: {target} has no parameter {args.name!r}{runtime.closest(args.name, names)}",
+                      file=sys.stderr)
+                return 1
             if args.action == "get":
                 res = _call(node, GetParameters, f"{target}/get_parameters",
                             GetParameters.Request(names=[args.name]), args.timeout)

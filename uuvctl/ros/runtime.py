@@ -49,6 +49,29 @@ class Throttle:
                 self.logger.warning(message)
 
 
+#: Parameters ROS itself gives any node (``qos_overrides.`` are prefixes).
+ROS_PARAMETERS = ("use_sim_time", "start_type_description_service")
+
+
+def closest(name: str, known) -> str:
+    """' (did you mean NAME?)' for the closest known name, or ''."""
+    import difflib
+
+    match = difflib.get_close_matches(name, list(known), n=1, cutoff=0.6)
+    return f" (did you mean {match[0]}?)" if match else ""
+
+
+def refuse_unknown(node, known) -> None:
+    """Raise ValueError for a parameter given at start (``-p``, a params
+    file) that the node does not have: a typo such as enable_controler
+    would otherwise be ignored in silence."""
+    unknown = sorted(n for n in node._parameter_overrides  # rclpy keeps the start values there
+                     if n not in known and n not in ROS_PARAMETERS and not n.startswith("qos_overrides."))
+    if unknown:
+        raise ValueError(f"{unknown[0]}: unknown parameter{closest(unknown[0], known)}; "
+                         f"`uuvctl {node.get_name()} --help` lists them")
+
+
 def split_ros_args(argv: list[str]) -> tuple[list[str], list[str]]:
     """(the command's own arguments, ``--ros-args ...``)."""
     i = argv.index("--ros-args") if "--ros-args" in argv else len(argv)

@@ -58,7 +58,7 @@ from ..sim.dynamics import pack
 from ..sim.simulator import Noise, substeps
 from ..sim.thrusters import ThrusterPlant
 from . import convert
-from .runtime import Throttle, run
+from .runtime import Throttle, refuse_unknown, run
 
 PARAMETERS = {
     "vehicle": ("bluerov2_heavy", "vehicle profile name or YAML path"),
@@ -103,6 +103,7 @@ PARAMETERS = {
                      "empty: one vehicle on this node's own topics"),
 }
 PWM_VALID = (1000.0, 2000.0)  # us: ESC pulses outside are garbage (the T200 curve spans 1100-1900)
+MAX_WRENCH = 1e5  # N, N m: beyond any vehicle's thrusters; larger is garbage (and overflows RK4)
 WAIT_REPORT_PERIOD = 5.0  # s between "still waiting for a controller" lines
 MAX_LAG_STEPS = 2  # odometry periods the simulator may fall behind before it slows time
 
@@ -112,21 +113,26 @@ class SimulatorNode(Node):
         super().__init__("simulator", **kwargs)
         for name, (default, doc) in PARAMETERS.items():
             self.declare_parameter(name, default, ParameterDescriptor(description=doc, dynamic_typing=True))
+        refuse_unknown(self, PARAMETERS)
         v = {name: self.get_parameter(name).value for name in PARAMETERS}
         try:
             self.vehicle = load_vehicle(v["vehicle"])
         except ProfileError as exc:
             raise ValueError(f"vehicle: {exc}") from None
         self.convention = choice(v, "frame_convention", ("ned", "enu"))
-        self.rate = number(v, "rate", 0.0, lo_open=True)
-        self.dt = number(v, "dt", 0.0, lo_open=True)
+        self.rate = number(v, "rate", 0.1, 10_000.0)
+        self.dt = number(v, "dt", 0.0, 0.1, lo_open=True)
         self.substeps = substeps(self.dt, self.rate)
-        self.rtf = number(v, "real_time_factor", 0.0, lo_open=True)
-        self.noise = Noise(*(number(v, f"noise.{k}", 0.0) for k in
-                             ("position", "attitude", "linear_velocity", "angular_velocity")))
-        force, torque = number(v, "thrust_limits.force", 0.0), number(v, "thrust_limits.torque", 0.0)
+        self.rtf = number(v, "real_time_factor", 0.0, 1000.0, lo_open=True)
+        self.noise = Noise(*(number(v, f"noise.{k}", 0.0, hi) for k, hi in
+                             (("position", 10.0), ("attitude", 1.0), ("linear_velocity", 10.0),
+                              ("angular_velocity", 10.0))))
+        force, torque = number(v, "thrust_limits.force", 0.0, MAX_WRENCH), number(v, "thrust_limits.torque", 0.0,
+                                                                                  MAX_WRENCH)
         self.limits = Limits(force or None, torque or None)
         current = vector(v, "current", 3, allow_scalar=False, nonneg=False)
+        if np.max(np.abs(current)) > 10.0:
+            raise ValueError(f"current: each component must be within -10..10 m/s, got {current.tolist()}")
         self.current = frames.world_enu_to_ned(current) if self.convention == "enu" else current
         self.names = _fleet(v["vehicles"])  # topic prefixes; [""] for this node's own
         n = len(self.names)
@@ -143,7 +149,7 @@ class SimulatorNode(Node):
             self.plant.reset((n,))
         self.applied = np.zeros((n, 6))  # the wrench of the last period (and the thrust, on thrusters)
         self.thrust = None if self.plant is None else np.zeros((n, self.plant.n))
-        self.rng = np.random.default_rng(int(number(v, "seed", 0.0)))
+        self.rng = np.random.default_rng(int(number(v, "seed", 0.0, 2.0**63)))
         self.world_frame = str(v["world_frame"])
         self.body_frame = str(v["body_frame"])
         self.publish_clock = boolean(v, "publish_clock")
@@ -163,15 +169,16 @@ class SimulatorNode(Node):
         self.pub_thrust = None if self.plant is None else [
             self.create_publisher(Float64MultiArray, f"{ns}simulator/thrust", qos) for ns in self.names]
         self._warn = Throttle(self.get_logger())
+        self._error = Throttle(self.get_logger(), "error")
         self.rejected = 0
         self.responses: list[list[float]] = [[] for _ in self.names]  # wall s from an odometry to the wrench
         self.unanswered = [0] * n
         self.sent_measured = 0
         self._pending = [collections.deque() for _ in self.names]
-        self.stats_delay = number(v, "stats_delay", 0.0)
+        self.stats_delay = number(v, "stats_delay", 0.0, 3600.0)
         self.stats_file = str(v["stats_file"])
         self.lockstep = boolean(v, "lockstep")
-        self.lockstep_timeout = number(v, "lockstep_timeout", 0.0, lo_open=True)
+        self.lockstep_timeout = number(v, "lockstep_timeout", 0.0, 60.0, lo_open=True)
         self._answered = np.ones(n, dtype=bool)
         self._sent_at = 0.0
         self.lockstep_misses = 0
@@ -199,6 +206,9 @@ class SimulatorNode(Node):
         tau = convert.wrench_to_tau(msg, self.convention)
         if not np.all(np.isfinite(tau)):
             return self._refuse(i, "wrench", "a wrench with NaN or infinite values")
+        if np.max(np.abs(tau)) > MAX_WRENCH:
+            return self._refuse(i, "wrench-size", f"a wrench of {np.max(np.abs(tau)):.3g} (beyond {MAX_WRENCH:g} "
+                                                  "N or N m)")
         self.tau[i] = saturate(tau, self.limits)[0] if self.limits.active else tau
         self._answered_by(i)
 
@@ -281,6 +291,20 @@ class SimulatorNode(Node):
             self._answered[:], self._sent_at = False, now
 
     def _advance(self) -> None:
+        """One odometry period; a vehicle whose state went non-finite (it
+        should not: the inputs are bounded) keeps its last good state, and
+        says so, so no NaN is ever published."""
+        before = self.s.copy()
+        self._integrate()
+        bad = ~np.all(np.isfinite(self.s), axis=1)
+        if bad.any():
+            self.s[bad] = before[bad]
+            self.s[bad, 7:13] = 0.0  # at rest: a velocity that led there is no good
+            for i in np.flatnonzero(bad):
+                self._error(f"state-{i}", f"the simulated state of vehicle {self.names[i] or 'this'} went "
+                                          "non-finite; holding its last good pose, at rest")
+
+    def _integrate(self) -> None:
         """One odometry period under the held wrench, or the held PWM."""
         if self.plant is None:
             self.s = kernel.rk4_hold(self.s, self.tau, self.P, self.dt, self.substeps, self.current, self.surface)
@@ -379,11 +403,11 @@ def _plant(v, vehicle, limits: Limits) -> ThrusterPlant | None:
         raise ValueError("thrust_limits: the thrusters set the limits with actuation: thrusters; leave them at 0")
     if not vehicle.thrusters:
         raise ValueError(f"actuation: vehicle {vehicle.name!r} has no thrusters in its profile")
-    voltage = number(v, "thrusters.voltage", 0.0, lo_open=True)
+    voltage = number(v, "thrusters.voltage", 10.0, 20.0)  # V: the T200 data
     failed = motors(v, "thrusters.failed")
-    slew = number(v, "thrusters.slew_rate", 0.0)
+    slew = number(v, "thrusters.slew_rate", 0.0, 1e5)
     try:
-        return ThrusterPlant(vehicle, voltage, failed, number(v, "thrusters.time_constant", 0.0),
+        return ThrusterPlant(vehicle, voltage, failed, number(v, "thrusters.time_constant", 0.0, 10.0),
                              slew if slew > 0 else np.inf)
     except ValueError as exc:
         raise ValueError(f"thrusters: {exc}") from None
@@ -401,7 +425,7 @@ def _start_poses(v: dict, n: int) -> tuple[np.ndarray, np.ndarray]:
                             nonneg=False).reshape(-1, 3))
     x0, rpy = poses
     if len(x0) == 1:
-        spacing = number(v, "fleet_spacing", 0.0)
+        spacing = number(v, "fleet_spacing", 0.0, 1000.0)
         x0 = x0 + np.outer(np.arange(n), [0.0, spacing, 0.0])
     q0 = quat.from_euler(*np.radians(np.broadcast_to(rpy, (n, 3))).T)
     return x0, q0
