@@ -156,6 +156,30 @@ def test_counts_that_differ_keep_the_journal_and_say_so(tmp_path):
     assert j2.exists()
 
 
+@pytest.mark.parametrize("end", ["#end,abc", "#end,", "#end,4x", "#end,\u0663"])
+def test_a_corrupt_end_line_is_reported_with_its_number_and_the_rows_still_reach_a_workbook(tmp_path, end):
+    """A corrupt end line gave a ValueError traceback, no workbook, and the
+    same at every later start. Now: every good row in the workbook, the bad
+    lines named by number, and the kept journal not built or warned about
+    again at the next start (unless it changes)."""
+    journal = orphan_journal(tmp_path / "s" / f"session{JOURNAL_SUFFIX}", 4)
+    with open(journal, "a") as fh:
+        fh.write("not,a,row\n")  # line 6 (the header is line 1)
+        fh.write(end + "\n")  # line 7
+    res = builder.build(journal)
+    assert res.status == "kept" and res.rows == 4, res
+    assert "line 6: wrong number of fields" in res.message and "line 7: an end line without a row count" in \
+        res.message, res.message
+    assert wall_times(res.workbooks[0]) == [1e9 + i for i in range(4)]
+    assert journal.exists() and builder.is_kept(journal)
+    messages = []
+    Recorder(tmp_path, {}, report=messages.append).close()
+    assert not any("recovering" in m for m in messages), messages
+    with open(journal, "a") as fh:  # it changed: built again
+        fh.write(journal_line(9))
+    assert not builder.is_kept(journal)
+
+
 def test_a_disk_that_fills_during_the_build_keeps_the_journal_for_the_next_start(tmp_path):
     messages = []
     rec = Recorder(tmp_path, {}, report=messages.append, session="s")

@@ -13,6 +13,11 @@ recorder's. Only then is the journal deleted; otherwise it is kept, and the
 result says why. A write error (a full disk) removes the unfinished workbook
 and keeps the journal for the next start's recovery.
 
+A journal kept for a reason (malformed lines, counts that differ) gets
+``<stem>.kept.json`` beside it, with the reason and the journal's size and
+time: its good rows are in the workbooks already, and :func:`is_kept` tells
+the next start not to build it, and warn about it, again.
+
 The builder holds ``<stem>.build.lock``; a second builder of the same journal
 (a recovery racing a restart) sees it and leaves. Killed, it loses nothing: the
 journal is still there and a new builder starts over from its first line.
@@ -71,6 +76,31 @@ def workbook_path(journal: Path, n: int) -> Path:
 
 def lock_path(journal: Path) -> Path:
     return journal.with_name(f"{stem_of(journal)}.build.lock")
+
+
+def kept_path(journal: Path) -> Path:
+    return journal.with_name(f"{stem_of(journal)}.kept.json")
+
+
+def _identity(journal: Path) -> dict:
+    st = os.stat(journal)
+    return {"size": st.st_size, "mtime_ns": st.st_mtime_ns}
+
+
+def is_kept(journal: Path) -> bool:
+    """The journal was built and kept for a reason, and has not changed since."""
+    try:
+        doc = json.loads(kept_path(journal).read_text())
+        return {k: doc.get(k) for k in ("size", "mtime_ns")} == _identity(journal)
+    except (OSError, ValueError, AttributeError):
+        return False
+
+
+def _mark_kept(journal: Path, message: str) -> None:
+    try:
+        kept_path(journal).write_text(json.dumps({**_identity(journal), "message": message}) + "\n")
+    except OSError:
+        pass  # no room for the marker: the next start builds it again, and says so again
 
 
 _PLAIN = re.compile(r"[-+0-9.enaif,;]*")  # the characters of repr(float) texts and their separators
@@ -188,7 +218,9 @@ def build(journal: str | Path, max_rows: int | None = None, poll: float = POLL) 
 
 def _build_locked(journal: Path, max_rows: int | None, poll: float) -> BuildResult:
     books = _Workbooks(journal, max_rows)
-    lines = skipped = 0
+    lines = 0
+    n = 0  # line number in the journal (the header is line 1)
+    bad: list[tuple[int, str]] = []  # malformed lines: (number, why)
     expected = None
     header_seen = False
     pending: list = []
@@ -209,8 +241,10 @@ def _build_locked(journal: Path, max_rows: int | None, poll: float) -> BuildResu
                 if chunk:
                     *complete, rest = (rest + chunk).split(b"\n")
                     if len(rest) > MAX_LINE:
-                        skipped, rest = skipped + 1, b""
+                        bad.append((n + len(complete) + 1, f"a line longer than {MAX_LINE} bytes"))
+                        rest = b""
                     for raw in complete:
+                        n += 1
                         line = raw.decode("utf-8", "replace")
                         if not header_seen:
                             if line != HEADER:
@@ -218,14 +252,18 @@ def _build_locked(journal: Path, max_rows: int | None, poll: float) -> BuildResu
                             header_seen = True
                             continue
                         if line.startswith(END_MARK):
-                            expected = int(line.split(",")[1])
+                            count = line[len(END_MARK):]
+                            if count.isascii() and count.isdigit():
+                                expected = int(count)
+                            else:
+                                bad.append((n, f"an end line without a row count ({line[:40]!r})"))
                             final = True
                             continue
                         lines += 1
                         try:
                             pending.append(parse_line(line))
-                        except ValueError:
-                            skipped += 1
+                        except ValueError as exc:
+                            bad.append((n, str(exc)))
                     if pending and (books.current is not None or len(pending) >= LOOKAHEAD or final):
                         books.write(pending)
                         pending = []
@@ -243,8 +281,9 @@ def _build_locked(journal: Path, max_rows: int | None, poll: float) -> BuildResu
 
     torn = " (a torn last line was dropped)" if rest else ""
     problems = []
-    if skipped:
-        problems.append(f"{skipped} malformed line(s) were not written")
+    if bad:
+        listed = "; ".join(f"line {k}: {why}" for k, why in bad[:5]) + ("; ..." if len(bad) > 5 else "")
+        problems.append(f"{len(bad)} malformed line(s) were not written ({listed})")
     if expected is not None and expected != books.rows:
         problems.append(f"the recorder counted {expected} rows, the workbooks hold {books.rows}")
     for p in books.done:
@@ -254,7 +293,9 @@ def _build_locked(journal: Path, max_rows: int | None, poll: float) -> BuildResu
         except (OSError, KeyError, ValueError) as exc:
             problems.append(f"{p} does not read back ({exc})")
     if problems:
-        return result("kept", f"{journal} kept: " + "; ".join(problems))
+        message = f"{journal} kept: " + "; ".join(problems) + " (its good rows are in the workbooks)"
+        _mark_kept(journal, message)
+        return result("kept", message)
     journal.unlink()
     return result("ok", f"{books.rows} rows in {len(books.done)} workbook(s){torn}")
 

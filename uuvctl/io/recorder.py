@@ -206,13 +206,15 @@ class Build:
 
 def orphans(directory: Path) -> list[Path]:
     """Journals under ``directory`` that nobody writes or builds: left by a
-    crash, a killed builder or a full disk."""
+    crash, a killed builder or a full disk (not those already built and
+    kept for a reason, unchanged since)."""
     if not directory.is_dir():
         return []
-    from .builder import lock_path
+    from .builder import is_kept, lock_path
 
     return [j for j in sorted(directory.glob(f"*/*{JOURNAL_SUFFIX}"))
-            if j.is_file() and not _locked(j) and not _locked(lock_path(j))]  # regular files only
+            if j.is_file() and not _locked(j) and not _locked(lock_path(j))  # regular files only
+            and not is_kept(j)]  # built and kept for a reason: said once, not at every start
 
 
 def recover(directory: Path, timeout: float | None = None) -> list[Path]:
