@@ -41,6 +41,7 @@
     allocation.mode: direction       # out of reach: direction (same direction, scaled) or priority (K, M first)
     thrusters.voltage: 16.0          # V, battery: the T200 curve's limits and PWM
     # thrusters.failed: [3, 7]       # failed thrusters, motor numbers [unset = none]
+    allow_rank_loss: false           # arm even when the failed thrusters cost rank (directions out of reach)
     arming.required: true            # start disarmed (zero wrench) until `uuvctl arm` or Start+Back
     # arming.buttons: [7, 6]         # the arm combination, pressed together [the pad's: Start + Back]
     # limits.per_axis: [40.0, 40.0, 40.0, 10.0, 10.0, 10.0]   # per-DOF clipping [N, N m], unset = none

@@ -95,6 +95,41 @@ def test_one_failed_thruster_both_properties_on_the_rest(k, frac, d, stretch):
     assert alloc.allocate(tau).f[k] == 0.0
 
 
+@settings(max_examples=150, deadline=None)
+@given(direction, st.sampled_from([1e6, 1e12, 1e16, 1e30, 1e100, 1e300, 1.7e308]))
+def test_a_huge_wrench_keeps_its_direction_to_a_microradian_on_the_boundary(d, magnitude):
+    """At |tau| >= 1e16 the direction error once reached 94 degrees. The
+    direction is kept to 1e-6 rad, single and batch, and the wrench is the
+    largest attainable multiple (linprog, on the unit direction)."""
+    d = d / np.linalg.norm(d)
+    tau = d * magnitude
+    lam = lp_max_multiple(T, LO, HI, d)
+    for achieved in (DIRECTION.allocate(tau).achieved, DIRECTION.allocate_many(tau[None])[1][0]):
+        assert np.all(np.isfinite(achieved))
+        angle = np.arccos(np.clip(achieved @ d / np.linalg.norm(achieved), -1.0, 1.0))
+        assert angle <= 1e-6, angle
+        assert np.linalg.norm(achieved) == pytest.approx(lam, rel=1e-6)
+    assert DIRECTION.allocate(tau).saturated
+
+
+def test_without_rank_a_wrench_is_given_as_its_least_squares_projection():
+    """Verticals failed: rank 3. An attainable projection is given exactly,
+    a larger one keeps its direction; the lost directions are orthogonal to
+    what is left (numpy's lstsq is the reference)."""
+    a = Allocator(T, LO, HI, failed=[4, 5, 6, 7])
+    Ta = T[:, :4]
+    assert a.rank == 3 and a.lost_directions.shape == (3, 6)
+    np.testing.assert_allclose(a.lost_directions @ Ta, 0.0, atol=1e-9)
+    rng = np.random.default_rng(5)
+    for _ in range(50):
+        tau = rng.normal(0, 5, 6)
+        proj = Ta @ np.linalg.lstsq(Ta, tau, rcond=None)[0]
+        got = a.allocate(tau)
+        lam = min(1.0, lp_max_multiple(Ta, LO[:4], HI[:4], proj))
+        np.testing.assert_allclose(got.achieved, lam * proj, atol=1e-7 * max(1.0, np.linalg.norm(proj)))
+        np.testing.assert_allclose(a.residual(tau, got.achieved), tau - got.achieved)
+
+
 def test_minimum_norm_where_attainable():
     """Inside, the thrusts are the least-norm solution: compared with the QP
     solved independently (SLSQP on |f|^2 with T f = tau and the bounds)."""

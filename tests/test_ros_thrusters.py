@@ -132,6 +132,35 @@ def test_failed_thrusters_at_run_time_and_the_authority_lost(controller, ros_nod
     assert f[2] != 0.0 and f[6] != 0.0
 
 
+def test_a_failure_that_costs_rank_is_an_error_arming_is_refused_and_the_status_is_honest(controller, ros_node):
+    """thrusters.failed = [5, 6, 7, 8] (all verticals) used to be taken
+    while armed without a word: now an error with the lost directions, the
+    status has rank 3 and the residual tau - achieved, and a disarmed
+    controller arms again only with allow_rank_loss."""
+    proc, h = controller(LEVEL_HOLD)
+    thr = Thrusters(ros_node, h.ns)
+    _hold_level(h)
+    assert all(r.successful for r in h.set_params("controller", {"thrusters.failed": [5, 6, 7, 8]}))
+    assert h.wait_for(lambda: "rank 3 of 6" in proc.log(), 5), proc.log()
+    assert "out of reach" in proc.log() and "[ERROR]" in proc.log()
+    msg = h.odometry_msg(q=_yaw(20), nu=[0, 0, 0.1, 0.1, 0.1, 0.1])
+    tau, f, _ = _answer(h, thr, msg)
+    assert h.wait_for(lambda: h.last_status().get("rank") == 3, 5), h.last_status()
+    status = h.last_status()
+    lost = np.array(status["lost_directions_frd"])
+    np.testing.assert_allclose(lost @ T[:, :4], 0.0, atol=1e-3)  # nothing the horizontals give
+    given = np.array(status["achieved_wrench"]) + np.array(status["residual_wrench"])  # = the tick's tau
+    assert any(np.allclose(given, wrench_array(w), atol=2e-3) for w in h.wrenches[-50:]), given
+    assert np.linalg.norm(status["residual_wrench"]) > 0.01  # tau's Z and the coupled K, M are not given
+    assert h.arm(False)[0]
+    h.wrench_after(msg)
+    ok, message = h.arm(True)
+    assert not ok and "rank 3 of 6" in message and "allow_rank_loss" in message
+    assert all(r.successful for r in h.set_params("controller", {"allow_rank_loss": True}))
+    h.wrench_after(msg)
+    assert h.arm(True)[0]
+
+
 BAD = [
     ({"thrusters.failed": [9]}, "thrusters.failed"),
     ({"thrusters.failed": [2, 2]}, "thrusters.failed"),

@@ -53,13 +53,16 @@ def test_allocate_writes_thrusts_pwm_achieved_and_flag(tmp_path, capsys):
     with open(dst) as fh:
         table = list(csv.DictReader(fh))
     assert list(table[0]) == (["X", "Y", "Z", "K", "M", "N"] + [f"t{k}" for k in range(1, 9)]
-                              + [f"pwm{k}" for k in range(1, 9)] + ["aX", "aY", "aZ", "aK", "aM", "aN", "saturated"])
+                              + [f"pwm{k}" for k in range(1, 9)] + ["aX", "aY", "aZ", "aK", "aM", "aN"]
+                              + ["rX", "rY", "rZ", "rK", "rM", "rN", "saturated"])
     model = T200()
     for row, tau in zip(table, rows):
         f = np.array([float(row[f"t{k}"]) for k in range(1, 9)])
         assert f[2] == 0 and f[6] == 0  # motors 3 and 7 failed
         a = np.array([float(row[f"a{x}"]) for x in "XYZKMN"])
         np.testing.assert_allclose(HEAVY.T @ f, a, atol=1e-4)  # achieved = T f (6 decimals written)
+        r = np.array([float(row[f"r{x}"]) for x in "XYZKMN"])
+        np.testing.assert_allclose(r, np.array(tau, float) - a, atol=1e-5)  # the residual: what is not given
         pwm = np.array([float(row[f"pwm{k}"]) for k in range(1, 9)])
         np.testing.assert_allclose(model.pwm_to_thrust(pwm, 16), f, atol=0.05)  # PWM written to 0.1 us
         assert pwm[2] == 1500 and pwm[6] == 1500
@@ -109,3 +112,46 @@ def test_allocate_missing_file_and_profile_without_thrusters(tmp_path, capsys):
     with pytest.raises(SystemExit) as info:
         main(["thrusters", str(bare)])
     assert info.value.code == 2 and "no thrusters" in capsys.readouterr().err
+
+
+def test_with_the_verticals_failed_rank_3_the_lost_directions_and_the_projection(tmp_path, capsys):
+    """--failed 5,6,7,8: the four horizontals are left, each column with
+    K = -h Y and M = h X (h their lever arm in z) and Z = 0, so rank 3. The
+    report says so, with a basis of the lost directions checked against the
+    matrix itself; allocate gives the least-squares projection of tau onto
+    the range of what is left (computed here with numpy's lstsq), scaled
+    into the limits, and the residual."""
+    import json
+
+    assert main(["thrusters", "bluerov2_heavy", "--failed", "5,6,7,8", "--json"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    Ta = HEAVY.T[:, :4]
+    assert doc["rank"] == 3 == np.linalg.matrix_rank(Ta) and doc["rank_intact"] == 6
+    lost = np.array(doc["lost_directions"])
+    assert lost.shape == (3, 6)
+    np.testing.assert_allclose(lost @ lost.T, np.eye(3), atol=1e-9)  # orthonormal
+    np.testing.assert_allclose(lost @ Ta, 0.0, atol=1e-9)  # orthogonal to every remaining column
+    h = Ta[3, 0] / -Ta[1, 0]  # K = -h Y
+    np.testing.assert_allclose(Ta[3], -h * Ta[1], atol=1e-9)
+    np.testing.assert_allclose(Ta[4], h * Ta[0], atol=1e-9)
+    assert main(["thrusters", "bluerov2_heavy", "--failed", "5,6,7,8"]) == 0
+    assert "rank 3 of 6" in capsys.readouterr().out
+
+    src, dst = tmp_path / "in.csv", tmp_path / "out.csv"
+    rows = [[10, 0, 0, 0, 0, 0], [1000, 1000, 1000, 100, 100, 100]]
+    write_wrenches(src, rows)
+    assert main(["allocate", "--vehicle", "bluerov2_heavy", "--wrenches", str(src), "--out", str(dst),
+                 "--failed", "5,6,7,8"]) == 0
+    assert "rank 3 of 6" in capsys.readouterr().out
+    with open(dst) as fh:
+        table = list(csv.DictReader(fh))
+    for row, tau in zip(table, rows):
+        tau = np.array(tau, float)
+        proj = Ta @ np.linalg.lstsq(Ta, tau, rcond=None)[0]  # the least-squares projection onto range(Ta)
+        a = np.array([float(row[f"a{x}"]) for x in "XYZKMN"])
+        cos = a @ proj / np.linalg.norm(a) / np.linalg.norm(proj)
+        assert cos > 1 - 1e-9 and np.linalg.norm(a) <= np.linalg.norm(proj) + 1e-6, (a, proj)
+        r = np.array([float(row[f"r{x}"]) for x in "XYZKMN"])
+        np.testing.assert_allclose(r, tau - a, atol=1e-5)
+    a0 = np.array([float(table[0][f"a{x}"]) for x in "XYZKMN"])
+    assert a0[4] > 0.5  # a pure surge gives pitch too: M = h X, physically right

@@ -654,6 +654,9 @@ def cmd_allocate(args, parser) -> int:
         parser.error(str(exc))
     print(f"allocated {done['rows']} wrenches ({done['saturated']} saturated, {done['mode']} mode, "
           f"{done['voltage']:g} V); wrote {args.out}")
+    if done["rank"] < 6:
+        print(f"rank {done['rank']} of 6 with these thrusters failed: each wrench is given as its least-squares "
+              "projection onto what is left; the rX..rN columns hold what is not given")
     return 0
 
 

@@ -19,6 +19,22 @@ and ``0 <= lambda <= 1`` are the basis at the start (f = 0 is strictly
 feasible because f_min < 0 < f_max). Both solvers are compiled (numba) and
 sized by the geometry, so one call costs microseconds (bench_allocation.py).
 
+A wrench the thrusters cannot reach at all (failures that cost rank: with
+the BlueROV2 Heavy's verticals failed, each remaining column has
+K = -h Y and M = h X, h their common lever arm in z) is first projected:
+T^+ tau is the least-squares solution, so step 2 keeps the direction of
+tau's projection onto the range of T, P tau, and ``tau - T f`` is the
+part that cannot be given (:meth:`Allocator.residual`). The lost
+directions (``lost_directions``, an orthonormal basis of what T cannot
+give) are the left singular vectors beyond its rank.
+
+A huge tau (a component beyond ``reach``, a thousand times what the
+thrusters could ever give) is scaled down before it is solved, per
+priority group, by its largest component (no overflow): that
+group is out of reach either way, so only its direction matters, and the
+simplex then works on numbers of the thrusters' size (at 1e16 N its
+direction error was 94 degrees).
+
 Priority mode splits tau into groups, attitude (K, M), then Z, then (X, Y, N),
 and solves the LP once per group in that order: each group's multiple is
 maximised with the earlier groups' multiples held, so attitude is kept first
@@ -80,6 +96,8 @@ class Allocator:
         U, s, Vt = np.linalg.svd(Ta)
         rank = int(np.sum(s > s[0] * 1e-10)) if s.size else 0
         self.rank = rank
+        #: Unit wrenches the remaining thrusters cannot give at all (rows; none at full rank).
+        self.lost_directions = U[:, rank:].T.copy()
         # T^+ and an orthonormal null-space basis, from one SVD.
         self._P = np.ascontiguousarray((Vt[:rank].T / s[:rank]) @ U[:, :rank].T)
         self._N = np.ascontiguousarray(Vt[rank:].T)
@@ -89,7 +107,10 @@ class Allocator:
         self._masks = np.zeros((len(groups), 6))
         for g, axes in enumerate(groups):
             self._masks[g, list(axes)] = 1.0
-        self._kernel_args = (self._Ta, self._P, self._N, self._lo, self._hi, self._masks, alive)
+        # |T f| <= sum_i |column i| max|f_i|: far beyond it, only the direction matters.
+        bound = float(np.sum(np.linalg.norm(Ta, axis=0) * np.maximum(-self._lo, self._hi)))
+        self.reach = 1e3 * bound
+        self._kernel_args = (self._Ta, self._P, self._N, self._lo, self._hi, self._masks, alive, self.reach)
         self._max_wrench = None
 
     @classmethod
@@ -162,6 +183,11 @@ class Allocator:
             self._max_wrench = out
         return self._max_wrench.copy()
 
+    @staticmethod
+    def residual(tau, achieved) -> np.ndarray:
+        """The part of tau that is not given: tau - T f (per axis)."""
+        return np.asarray(tau, dtype=float) - np.asarray(achieved, dtype=float)
+
     def lost_authority(self) -> dict:
         """Per-axis attainable [min, max] of the intact vehicle and with the
         failed thrusters, by axis name: {"X": {"before": [..], "after": [..]}}."""
@@ -196,15 +222,29 @@ def _failed(failed, n: int) -> np.ndarray:
 
 
 @njit(cache=True)
-def _allocate(tau, T, P, N, lo, hi, masks, alive, f, achieved):  # pragma: no cover - compiled
+def _allocate(tau, T, P, N, lo, hi, masks, alive, reach, f, achieved):  # pragma: no cover - compiled
     """Allocate tau into f (all n thrusters, 0 for failed ones) and achieved = T f.
 
     Returns -1 for a non-finite tau, 1 when T f misses tau (saturated), else 0.
     """
-    norm = 0.0
+    amax = 0.0
     for a in range(6):
         if not np.isfinite(tau[a]):
             return -1
+        amax = max(amax, abs(tau[a]))
+    if amax > reach:  # out of reach: each group beyond it down to it (by its largest part: no overflow)
+        tau = tau.copy()
+        for g in range(masks.shape[0]):
+            mg = 0.0
+            for a in range(6):
+                if masks[g, a] != 0.0:
+                    mg = max(mg, abs(tau[a]))
+            if mg > reach:
+                for a in range(6):
+                    if masks[g, a] != 0.0:
+                        tau[a] *= reach / mg
+    norm = 0.0
+    for a in range(6):
         norm += tau[a] * tau[a]
     fa = np.empty(alive.shape[0])
     _solve(tau, T, P, N, lo, hi, masks, fa)
@@ -222,9 +262,9 @@ def _allocate(tau, T, P, N, lo, hi, masks, alive, f, achieved):  # pragma: no co
 
 
 @njit(cache=True)
-def _allocate_many(taus, T, P, N, lo, hi, masks, alive, f, achieved, status):  # pragma: no cover
+def _allocate_many(taus, T, P, N, lo, hi, masks, alive, reach, f, achieved, status):  # pragma: no cover
     for i in range(taus.shape[0]):
-        status[i] = _allocate(taus[i], T, P, N, lo, hi, masks, alive, f[i], achieved[i])
+        status[i] = _allocate(taus[i], T, P, N, lo, hi, masks, alive, reach, f[i], achieved[i])
 
 
 @njit(cache=True)

@@ -68,6 +68,8 @@ PARAMETERS: dict[str, tuple[Any, str]] = {
     "thrusters.voltage": (16.0, "battery voltage [V] for the T200 curve: thrust limits and PWM"),
     "thrusters.failed": (None, "failed thrusters, motor numbers from 1 ([3, 7]); the allocation re-solves on the "
                                "rest; unset = none"),
+    "allow_rank_loss": (False, "arm a vehicle whose failed thrusters cost rank (some wrench directions out of "
+                               "reach; each wrench is then given as its least-squares projection); false: refuse"),
     "arming.required": (True, "start disarmed: zero wrench until armed through the `arm` service or the "
                               "pad's arm combination (Start + Back); false: start armed"),
     "arming.buttons": (None, "button indices pressed together to arm or disarm; unset = the pad's "
@@ -132,7 +134,7 @@ LAW_PARAMETERS = frozenset({
 OPERATOR_PARAMETERS = frozenset({
     "teleop.scale_linear", "teleop.scale_angular", "teleop.deadzone", "teleop.expo", "teleop.gain",
     "teleop.mapping", "teleop.release", "odometry_timeout", "odometry_stamp_tolerance",
-    "odometry_frame_switch", "joy_timeout", "rate", "arming.required", "arming.buttons",
+    "odometry_frame_switch", "joy_timeout", "rate", "arming.required", "arming.buttons", "allow_rank_loss",
     "logging.enabled", "logging.directory",
 })
 
@@ -339,6 +341,7 @@ def build_config(values: Mapping[str, Any], vehicle_cache: dict | None = None) -
     convention = choice(values, "frame_convention", ("ned", "enu"))
     boolean(values, "logging.enabled")
     boolean(values, "arming.required")
+    boolean(values, "allow_rank_loss")
     if not isinstance(values["logging.directory"], str) or not values["logging.directory"]:
         raise ConfigError("logging.directory", "must be a path")
     return ControllerConfig(

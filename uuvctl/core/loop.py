@@ -155,14 +155,27 @@ class ControlLoop:
     # -- arming and parameters -------------------------------------------------------
     def arm(self, want: bool, mono: float) -> tuple[bool, str]:
         """Disarming is immediate and always allowed. Arming is refused while
-        the controller is enabled and the state estimate is stale."""
+        the controller is enabled and the state estimate is stale, and for
+        thrusters whose failures cost rank unless ``allow_rank_loss``."""
         if not want:
             self.armed = False
             return True, "disarmed"
-        if self.config.operator.enabled and not self.state_fresh(mono):
-            return False, "refused: the controller is enabled and the odometry is stale"
+        why = self.arm_refusal(mono)
+        if why is not None:
+            return False, why
         self.armed = True
         return True, "armed"
+
+    def arm_refusal(self, mono: float) -> str | None:
+        """Why arming would be refused now, or None."""
+        if self.config.operator.enabled and not self.state_fresh(mono):
+            return "refused: the controller is enabled and the odometry is stale"
+        drive = self.config.drive
+        if drive is not None and drive.allocator.rank < 6 and not self.config.values["allow_rank_loss"]:
+            return (f"refused: with thrusters {', '.join(map(str, drive.failed))} failed the allocation has rank "
+                    f"{drive.allocator.rank} of 6 (some wrench directions are out of reach); set "
+                    "allow_rank_loss to fly it anyway")
+        return None
 
     def reconfigure(self, config: ControllerConfig) -> None:
         """Swap in a validated configuration without a kick. Raises

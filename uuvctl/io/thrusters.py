@@ -51,7 +51,8 @@ def report(vehicle: Vehicle, voltage: float | None = None, failed=()) -> dict:
     """The layout, its matrix and its per-axis attainable wrench (JSON-ready)."""
     alloc = Allocator.from_vehicle(vehicle, voltage, failed=failed)
     volts = vehicle.thruster_voltage if voltage is None else float(voltage)
-    s = np.linalg.svd(vehicle.T, compute_uv=False)
+    alive = [k for k in range(len(vehicle.thrusters)) if k not in failed]
+    s = np.linalg.svd(vehicle.T[:, alive], compute_uv=False)  # of what is left
     doc = {
         "vehicle": vehicle.name,
         "thrusters": [t.name for t in vehicle.thrusters],
@@ -59,13 +60,15 @@ def report(vehicle: Vehicle, voltage: float | None = None, failed=()) -> dict:
         "reversed": [t.reversed for t in vehicle.thrusters],
         "voltage": volts,
         "matrix": vehicle.T.tolist(),
-        "rank": int(np.linalg.matrix_rank(vehicle.T)),
-        "condition_number": float(s[0] / s[-1]),
+        "rank": alloc.rank,  # of the matrix of the thrusters left
+        "condition_number": float(s[0] / s[-1]) if alloc.rank == 6 else None,  # None: rank lost
+        "lost_directions": alloc.lost_directions.tolist(),  # unit wrenches out of reach (rows)
         "limits": np.column_stack(vehicle.thruster_limits(voltage)).tolist(),
         "max_wrench": {a: alloc.max_wrench()[i].tolist() for i, a in enumerate(AXES)},
     }
     if failed:
         doc["failed"] = [i + 1 for i in failed]
+        doc["rank_intact"] = int(np.linalg.matrix_rank(vehicle.T))
         doc["lost_authority"] = alloc.lost_authority()
     return doc
 
@@ -76,7 +79,13 @@ def format_report(doc: dict) -> str:
     lines.append("      " + "".join(f"{n:>9s}" for n in names))
     for axis, row in zip(AXES, doc["matrix"]):
         lines.append(f"  {axis}   " + "".join(f"{v:9.4f}" for v in row))
-    lines += ["", f"rank {doc['rank']}, condition number {doc['condition_number']:.3g}", ""]
+    if doc["rank"] == 6:
+        lines += ["", f"rank 6, condition number {doc['condition_number']:.3g}", ""]
+    else:
+        lines += ["", f"rank {doc['rank']} of 6 (thrusters {', '.join(map(str, doc['failed']))} failed): "
+                      "these unit wrenches (X Y Z K M N) cannot be given at all, and a wrench is given "
+                      "as its least-squares projection onto what is left:"]
+        lines += ["  [" + " ".join(f"{v:7.3f}" for v in d) + " ]" for d in doc["lost_directions"]] + [""]
     lines.append(f"thrust limits at {doc['voltage']:g} V (N):")
     for name, ch, rev, (lo, hi) in zip(names, doc["channels"], doc["reversed"], doc["limits"]):
         lines.append(f"  {name:>4s} channel {ch:2d}  [{lo:7.2f}, {hi:7.2f}]" + ("  reversed" if rev else ""))
@@ -196,14 +205,16 @@ def read_wrenches(path: Path) -> np.ndarray:
 def allocate_file(vehicle: Vehicle, src: Path, dst: Path, failed=(), mode: str = "direction",
                   voltage: float | None = None) -> dict:
     """Allocate every wrench of src and write dst: the inputs, then t1..tn
-    (N), pwm1..pwmn (us), aX..aN (achieved) and saturated (0/1)."""
+    (N), pwm1..pwmn (us), aX..aN (achieved), rX..rN (the residual tau -
+    achieved: what is not given) and saturated (0/1)."""
     taus = read_wrenches(src)
     drive = Drive(vehicle, voltage, mode, [k + 1 for k in failed])  # the controller's chain
     volts = drive.voltage
     f, pwm, achieved, saturated = drive.command_many(taus)
     n = f.shape[1]
     header = list(AXES) + [f"t{k}" for k in range(1, n + 1)] + [f"pwm{k}" for k in range(1, n + 1)]
-    header += [f"a{a}" for a in AXES] + ["saturated"]
+    header += [f"a{a}" for a in AXES] + [f"r{a}" for a in AXES] + ["saturated"]
+    residual = Allocator.residual(taus, achieved)
     dst = Path(dst)
     dst.parent.mkdir(parents=True, exist_ok=True)
     with open(dst, "w", newline="") as fh:
@@ -212,6 +223,7 @@ def allocate_file(vehicle: Vehicle, src: Path, dst: Path, failed=(), mode: str =
         for k in range(len(taus)):
             w.writerow(
                 [repr(float(v)) for v in taus[k]] + [f"{v:.6f}" for v in f[k]] + [f"{v:.1f}" for v in pwm[k]]
-                + [f"{v:.6f}" for v in achieved[k]] + [int(saturated[k])]
+                + [f"{v:.6f}" for v in achieved[k]] + [f"{v:.6f}" for v in residual[k]] + [int(saturated[k])]
             )
-    return {"rows": len(taus), "saturated": int(saturated.sum()), "voltage": volts, "mode": mode}
+    return {"rows": len(taus), "saturated": int(saturated.sum()), "voltage": volts, "mode": mode,
+            "rank": drive.allocator.rank}

@@ -124,6 +124,7 @@ class ControllerNode(Node):
             self.get_logger().warning(f"disarmed: zero wrench until armed: {arm_hint(self.get_namespace())} "
                                       "or the pad's arm combination")
         self._check_graph(time.monotonic())
+        self._report_rank(None)
 
     @property
     def config(self) -> ControllerConfig:
@@ -191,6 +192,7 @@ class ControllerNode(Node):
         except Exception as exc:  # noqa: BLE001 - any bad value is refused, never raised in a callback
             return SetParametersResult(successful=False, reason=str(exc))
         self._sync_recorder(old)
+        self._report_rank(old)
         if config.drive is not None and (old.drive is None or config.drive.n != old.drive.n):
             self._thrust_msgs = _thruster_messages(config.drive)
         if config.rate != old.rate:
@@ -198,6 +200,20 @@ class ControllerNode(Node):
             self.destroy_timer(self.timer)
             self.timer = self.create_timer(1.0 / config.rate, self._on_timer, clock=self._steady)
         return SetParametersResult(successful=True)
+
+    def _report_rank(self, old: ControllerConfig | None) -> None:
+        """A thruster failure that costs rank is an error, with the lost directions."""
+        drive = self.config.drive
+        if drive is None or drive.allocator.rank == 6:
+            return
+        if old is not None and old.drive is not None and old.drive.failed == drive.failed:
+            return
+        lost = "; ".join("[" + " ".join(f"{v:.3f}" for v in d) + "]" for d in drive.allocator.lost_directions)
+        self.get_logger().error(
+            f"thrusters {', '.join(map(str, drive.failed))} failed: the allocation has rank {drive.allocator.rank} "
+            f"of 6; these unit wrenches (X Y Z K M N, body FRD) are out of reach: {lost}. Each wrench is given as "
+            "its least-squares projection onto what is left"
+            + ("" if self.config.values["allow_rank_loss"] else "; arming is refused (allow_rank_loss: false)"))
 
     def _sync_recorder(self, old: ControllerConfig | None) -> None:
         """Start, stop or move the recorder to follow logging.enabled/directory."""
@@ -259,6 +275,9 @@ class ControllerNode(Node):
 
     def _refusal(self) -> str:
         """Why arming was refused, and what to do."""
+        why = self.loop.arm_refusal(time.monotonic())
+        if why is not None and "stale" not in why:
+            return why
         return (f"refused: the controller is enabled and the odometry is stale (none accepted on "
                 f"{self.resolve_topic_name('odometry')} within {self.config.odometry_timeout:g} s); "
                 "start the estimator or remap it (-r odometry:=/your/odom), or retry until it "
@@ -449,7 +468,8 @@ class ControllerNode(Node):
             status["setpoint"] = {"position": [round(float(v), 4) for v in res.x_d],
                                   "orientation_wxyz": [round(float(v), 5) for v in res.q_d]}
         if cfg.drive is not None and self._allocation is not None:
-            status.update(_allocation_status(cfg.drive, self._allocation, self._saturated_time, cfg.frame_convention))
+            status.update(_allocation_status(cfg.drive, self._allocation, self._saturated_time, cfg.frame_convention,
+                                             out.tau))
         self.pub_status.publish(String(data=json.dumps(status)))
 
 
@@ -461,13 +481,20 @@ def _thruster_messages(drive) -> tuple[Float64MultiArray, Float64MultiArray] | N
     return convert.motor_array("thrust_N", drive.n), convert.motor_array("pwm_us", drive.n)
 
 
-def _allocation_status(drive, alloc, saturated_time: float, convention: str) -> dict:
-    """The status' allocation part: the achieved wrench (message convention,
-    like desired_wrench), the saturation flag and the authority left."""
-    achieved = frames.wrench_frd_to_flu(alloc.achieved) if convention == "enu" else alloc.achieved
+def _allocation_status(drive, alloc, saturated_time: float, convention: str, tau) -> dict:
+    """The status' allocation part: the achieved wrench and the residual
+    (what is not given: tau - achieved), in the message convention like
+    desired_wrench, the saturation flag, the rank and the authority left."""
+    residual = drive.allocator.residual(tau, alloc.achieved)
+    achieved = alloc.achieved
+    if convention == "enu":
+        achieved, residual = frames.wrench_frd_to_flu(achieved), frames.wrench_frd_to_flu(residual)
     return {
         "saturated": bool(alloc.saturated),
         "achieved_wrench": [round(float(v), 4) for v in achieved],
+        "residual_wrench": [round(float(v), 4) for v in residual],
+        "rank": drive.allocator.rank,
+        "lost_directions_frd": [[round(float(v), 4) for v in d] for d in drive.allocator.lost_directions],
         "saturated_time_s": round(saturated_time, 3),
         "thrusters": {"allocation": drive.mode, "voltage": drive.voltage, "failed": list(drive.failed),
                       "max_wrench_frd": _rounded(drive.max_wrench),
