@@ -114,3 +114,26 @@ def test_a_misspelt_start_parameter_is_refused_with_its_name(tmp_path):
         assert f"{typo}: unknown parameter (did you mean {right}?)" in res.stderr, (verb, res.stderr)
     with NodeProcess("controller", tmp_path, unique_ns(), {"enable_controler": True}) as ctl:
         assert ctl.proc.wait(60) == 2 and "enable_controler: unknown parameter" in ctl.log()
+
+
+def test_a_second_node_of_a_kind_in_a_namespace_is_refused_naming_the_first(tmp_path):
+    """Two controllers in /rov1 were both accepted: `uuvctl arm` armed one
+    and `param get` answered from the other. The second controller,
+    simulator or bridge now exits 1 with one line naming the first, and the
+    first runs on."""
+    for verb, ready in (("controller", "controller ready"), ("simulator", "simulating"),
+                        ("ardusub", "ardusub bridge on")):
+        ns = unique_ns("twin")
+        params = {"connection": "udpin:127.0.0.1:0"} if verb == "ardusub" else None
+        (tmp_path / "second").mkdir(exist_ok=True)  # its own log file
+        with NodeProcess(verb, tmp_path, ns, params) as first:
+            assert wait_for_text(first, ready, 30), first.log()
+            second = NodeProcess(verb, tmp_path / "second", ns, params)
+            try:
+                assert second.proc.wait(60) == 1, second.log()
+                lines = [ln for ln in second.log().splitlines() if "another" in ln]
+                assert len(lines) == 1 and f"{ns}/{verb}" in lines[0] and "one per namespace" in lines[0], \
+                    second.log()
+            finally:
+                second.stop()
+            assert first.proc.poll() is None, first.log()

@@ -22,6 +22,7 @@ import os
 import signal
 import sys
 import threading
+import time
 
 from geometry_msgs.msg import Wrench
 from nav_msgs.msg import Odometry
@@ -43,6 +44,7 @@ STATUS_PERIOD = 0.5  # s
 
 class ArduSubNode(Node):
     def __init__(self, **kwargs):
+        created = time.monotonic()
         super().__init__("ardusub", **kwargs)
         for name, (default, doc) in ardusub.PARAMETERS.items():
             self.declare_parameter(name, default, ParameterDescriptor(description=doc, dynamic_typing=True,
@@ -54,6 +56,7 @@ class ArduSubNode(Node):
         self.world_frame, self.body_frame = values["world_frame"], values["body_frame"]
         output, max_wrench = ardusub.vehicle_output(values["vehicle"], self.settings.output,
                                                     values["allocation.mode"], values["thrusters.failed"])
+        runtime.refuse_twin(self, created, "ArduSub bridge")  # before the link opens
         self.bridge = ardusub.Bridge(self.settings, output, max_wrench, on_state=self._on_state,
                                      on_event=self._on_event)
         self._warn = runtime.Throttle(self.get_logger())

@@ -49,7 +49,7 @@ from ..core.teleop import DOF_NAMES
 from ..core.validate import InputError
 from ..io.recorder import Recorder
 from . import convert
-from .runtime import Throttle, arm_command, arm_hint, refuse_unknown, run
+from .runtime import Throttle, arm_command, arm_hint, refuse_twin, refuse_unknown, run
 
 GRAPH_PERIOD = 1.0  # s between checks for other publishers on desired_wrench
 CLOCK_STOPPED = 1.0  # s (steady) without /clock advancing: reported as stopped
@@ -57,6 +57,7 @@ CLOCK_STOPPED = 1.0  # s (steady) without /clock advancing: reported as stopped
 
 class ControllerNode(Node):
     def __init__(self, **kwargs):
+        created = time.monotonic()
         super().__init__("controller", **kwargs)
         for name, (default, doc) in PARAMETERS.items():
             # Dynamic typing: a YAML "20" is as good as "20.0"; build_config checks types.
@@ -78,6 +79,10 @@ class ControllerNode(Node):
         self._logging_interval = False
         self._wrench_publishers = 1
         self._last_graph = -1e9
+        # Raw: the odometry is decoded here, by convert.odometry_from_cdr (see
+        # there why). Its decoder is built now, not on the first message (0.1 s).
+        convert.odometry_from_cdr(serialize_message(Odometry()))
+        refuse_twin(self, created)  # before any endpoint: a second controller never touches the first's topics
 
         qos = QoSProfile(depth=10)
         # No QoS-event handlers: each one is a waitable that rclpy's executor
@@ -96,9 +101,6 @@ class ControllerNode(Node):
         self._thrust_msgs = _thruster_messages(self.config.drive)
         self._allocation = None  # the last allocation (core.allocation.Allocation)
         self._saturated_time = 0.0  # s (steady clock) the allocation spent saturated
-        # Raw: the odometry is decoded here, by convert.odometry_from_cdr (see
-        # there why). Its decoder is built now, not on the first message (0.1 s).
-        convert.odometry_from_cdr(serialize_message(Odometry()))
         self.create_subscription(Odometry, "odometry", self._on_odometry, qos, event_callbacks=sub_ev, raw=True)
         self.create_subscription(Joy, "joy", self._on_joy, qos_profile_sensor_data, event_callbacks=sub_ev)
         self.create_subscription(Pose, "setpoint", self._on_setpoint, qos, event_callbacks=sub_ev)

@@ -49,6 +49,48 @@ class Throttle:
                 self.logger.warning(message)
 
 
+#: s after a node is made: what DDS discovers of the others by then (on
+#: localhost, tens of ms; a loaded machine, more) decides whether a twin runs.
+DISCOVERY = 0.3
+
+
+class Refused(RuntimeError):
+    """A node that must not run here (another of its kind in its namespace)."""
+
+
+def refuse_twin(node, created: float, kind: str | None = None) -> None:
+    """One node of a kind per namespace: raise Refused, naming the other,
+    if a node of this name already runs in this namespace. ``created`` is
+    the node's birth on the monotonic clock; the graph is read once
+    DISCOVERY has passed since (the node's own setup counts)."""
+    time.sleep(max(0.0, created + DISCOVERY - time.monotonic()))
+    name, ns = node.get_name(), node.get_namespace()
+    twins = [n for n in node.get_node_names_and_namespaces() if n == (name, ns)]
+    if len(twins) > 1:  # ourselves, and another
+        where = ns if ns != "/" else "the root namespace"
+        raise Refused(f"another {kind or name} already runs in {where} ({ns.rstrip('/')}/{name}): one per "
+                      f"namespace; stop it, or start this one in another namespace (--ros-args -r __ns:=/rov2)")
+
+
+def free_domain(avoid: int | None = None) -> int:
+    """A ROS domain id that no DDS participant on this machine uses: the
+    first participant of domain d binds UDP 7400 + 250 d + 10 (the RTPS
+    port mapping), so that port is free where the domain is unused."""
+    import random
+    import socket
+
+    for d in random.sample(range(1, 102), 101):
+        if d == avoid:
+            continue
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
+            try:
+                sock.bind(("0.0.0.0", 7400 + 250 * d + 10))
+            except OSError:
+                continue
+        return d
+    raise RuntimeError("no free ROS domain id in 1..101")
+
+
 #: Parameters ROS itself gives any node (``qos_overrides.`` are prefixes).
 ROS_PARAMETERS = ("use_sim_time", "start_type_description_service")
 
@@ -182,6 +224,9 @@ def run(make_node: Callable[[], object], args: list[str] | None, name: str) -> i
         except (ValueError, TypeError) as exc:
             print(f"{name}: invalid parameter {exc}", file=sys.stderr)
             return 2
+        except Refused as exc:
+            print(f"{name}: {exc}", file=sys.stderr)
+            return 1
         spin(node)
         node.destroy_node()
     finally:

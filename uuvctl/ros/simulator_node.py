@@ -58,7 +58,7 @@ from ..sim.dynamics import pack
 from ..sim.simulator import Noise, substeps
 from ..sim.thrusters import ThrusterPlant
 from . import convert
-from .runtime import Throttle, refuse_unknown, run
+from .runtime import Throttle, refuse_twin, refuse_unknown, run
 
 PARAMETERS = {
     "vehicle": ("bluerov2_heavy", "vehicle profile name or YAML path"),
@@ -110,6 +110,7 @@ MAX_LAG_STEPS = 2  # odometry periods the simulator may fall behind before it sl
 
 class SimulatorNode(Node):
     def __init__(self, **kwargs):
+        created = time.monotonic()
         super().__init__("simulator", **kwargs)
         for name, (default, doc) in PARAMETERS.items():
             self.declare_parameter(name, default, ParameterDescriptor(description=doc, dynamic_typing=True))
@@ -154,6 +155,7 @@ class SimulatorNode(Node):
         self.body_frame = str(v["body_frame"])
         self.publish_clock = boolean(v, "publish_clock")
         kernel.rk4_hold(self.s, self.tau, self.P, self.dt, 1, None, self.surface)  # compile before time starts
+        refuse_twin(self, created)  # before any endpoint: two simulators would fight over /clock and odometry
 
         qos = QoSProfile(depth=10)
         self.pub_odom = [self.create_publisher(Odometry, f"{ns}odometry", qos) for ns in self.names]
