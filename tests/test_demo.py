@@ -48,6 +48,40 @@ def demo_run(tmp_path_factory):
     return out, res.stdout, time.monotonic() - t0
 
 
+def test_the_demo_runs_in_a_ros_domain_no_one_else_uses(demo_run):
+    """Two demos at once both 'succeeded' with wrong numbers: they shared
+    /rov1 and /clock. Each now takes a domain nobody on this machine uses
+    (not this test run's, which this run's nodes hold)."""
+    import re
+
+    _, stdout, _ = demo_run
+    m = re.search(r"\[demo\] in ROS domain (\d+) of its own \(ROS_DOMAIN_ID=\1 to watch it\)", stdout)
+    assert m, stdout[:500]
+    assert int(m.group(1)) != int(os.environ["ROS_DOMAIN_ID"])
+
+
+def test_free_domain_skips_a_domain_in_use():
+    """A participant of domain d holds UDP 7400 + 250 d + 10 (the RTPS port
+    mapping); free_domain never answers a domain whose port is held."""
+    import socket
+
+    from uuvctl.ros.runtime import free_domain
+
+    held = []
+    try:
+        for d in range(1, 101):  # all but domain 101 in use
+            sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+            try:
+                sock.bind(("0.0.0.0", 7400 + 250 * d + 10))
+                held.append(sock)
+            except OSError:
+                sock.close()  # in use already (this run's own domain, another run's)
+        assert free_domain() == 101
+    finally:
+        for sock in held:
+            sock.close()
+
+
 def test_demo_shows_progress_and_writes_everything(demo_run):
     out, stdout, wall = demo_run
     assert stdout.count("[demo]") >= 8  # a line per segment

@@ -645,13 +645,27 @@ def run_demo(out: Path, rtf: float = 4.0, n_vehicles: int = 1, actuation: str = 
     return 0
 
 
+def _own_domain(domain: int | None) -> None:
+    """Run this demo, and every process it starts, in a ROS domain of its
+    own: two demos at once share namespaces and /clock otherwise."""
+    from .runtime import free_domain
+
+    current = os.environ.get("ROS_DOMAIN_ID", "0")
+    if domain is None:
+        domain = free_domain(avoid=int(current) if current.isdigit() else None)
+    os.environ["ROS_DOMAIN_ID"] = str(domain)
+    print(f"[demo] in ROS domain {domain} of its own (ROS_DOMAIN_ID={domain} to watch it)", flush=True)
+
+
 def main(argv: list[str] | None = None) -> int:
     import argparse
 
     ap = argparse.ArgumentParser(
         prog="uuvctl demo", description=__doc__.split("\n\n")[0],
-        epilog="The vehicles fly in the namespaces /rov1 ... /rovN; watch one while the demo runs with "
-               "uuvctl status --follow --ros-args -r __ns:=/rov1")
+        epilog="The demo runs in a ROS domain of its own (printed at the start; --domain chooses one), so "
+               "that two demos never see each other. The vehicles fly in the namespaces /rov1 ... /rovN; "
+               "watch one while the demo runs with ROS_DOMAIN_ID=N uuvctl status --follow --ros-args -r "
+               "__ns:=/rov1")
     ap.add_argument("--out", type=Path, help="output directory [runs/<timestamp>]")
     ap.add_argument("--rtf", type=float, default=4.0, help="real-time factor of the simulation [%(default)s]")
     ap.add_argument("--vehicles", type=int, default=1,
@@ -666,7 +680,12 @@ def main(argv: list[str] | None = None) -> int:
                     help="ArduSub SITL binary (or its directory) [$UUVCTL_ARDUSUB_SITL, ../shared/ardusub-sitl]")
     ap.add_argument("--speedup", type=float, default=3.0,
                     help="ArduSub SITL's speed-up over real time, 1-5 [%(default)s]")
+    ap.add_argument("--domain", type=int, metavar="N",
+                    help="ROS domain id to run in [one no other ROS program on this machine uses]")
     args = ap.parse_args(argv)
+    if args.domain is not None and not 0 <= args.domain <= 232:
+        ap.error("--domain: a ROS domain id is 0..232")
+    _own_domain(args.domain)
     if args.backend == "ardusub-sitl":
         if not 1 <= args.speedup <= 5:  # the bridge streams on the wall clock; faster outruns RC_OVERRIDE_TIME
             ap.error("--speedup: must be in [1, 5]")

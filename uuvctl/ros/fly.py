@@ -1,5 +1,8 @@
-"""``uuvctl fly`` (and ``./run fly``): the whole simulated pilot station in
-one command. It starts, as separate processes in the namespace ``--ns``:
+"""``uuvctl fly`` (and ``./run fly``): the whole simulated pilot station in one command.
+
+It starts, as separate processes in the namespace ``--ns`` (by default the
+first of /rov1, /rov2, ... that no other station or controller uses, so
+that two stations never see each other):
 
 - ``uuvctl simulator``: the simulated BlueROV2 Heavy on the wall clock,
   level and at rest where it floats (``Vehicle.floating_depth``: its hull
@@ -62,13 +65,15 @@ def start_depth(vehicle) -> float:
 
 
 def parse_args(argv):
-    ap = argparse.ArgumentParser(prog="uuvctl fly", description=__doc__.split("\n\n")[0])
+    ap = argparse.ArgumentParser(prog="uuvctl fly", description=__doc__.split("\n\n")[0],
+                                 epilog=__doc__.split("\n\n", 1)[1].split("\n\n    uuvctl fly")[0],
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--keyboard", action="store_true", help="fly with the keyboard in this terminal instead of a pad")
     ap.add_argument("--device", help="pad: device index or name [0]")
     ap.add_argument("--virtual-pad", action="store_true",
                     help="pad: an SDL virtual pad driven by commands on standard input (see uuvctl joy -h)")
     ap.add_argument("--port", type=int, default=8765, help="live view WebSocket port [%(default)s]; 0 picks one")
-    ap.add_argument("--ns", default="/rov1", help="vehicle namespace [%(default)s]")
+    ap.add_argument("--ns", help="vehicle namespace [the first of /rov1, /rov2, ... that is free]")
     ap.add_argument("--vehicle", default="bluerov2_heavy", help="vehicle profile [%(default)s]")
     ap.add_argument("--depth", type=float, metavar="Z",
                     help="start depth [m] (NED z of the body origin, >= 0) [where the vehicle floats at rest; "
@@ -88,10 +93,24 @@ def parse_args(argv):
     if args.depth is not None and not (math.isfinite(args.depth) and args.depth >= 0):
         ap.error(f"--depth must be a finite depth >= 0 m (NED z, the surface at 0), got {args.depth}")
     args.start_z = start_depth(vehicle) if args.depth is None else args.depth
-    args.ns = "/" + args.ns.strip("/")
-    if args.ns == "/" or not all(p.isidentifier() for p in args.ns.strip("/").split("/")):
-        ap.error(f"--ns: not a ROS namespace: {args.ns!r}")
+    if args.ns is not None:
+        args.ns = "/" + args.ns.strip("/")
+        if args.ns == "/" or not all(p.isidentifier() for p in args.ns.strip("/").split("/")):
+            ap.error(f"--ns: not a ROS namespace: {args.ns!r}")
     return args
+
+
+def free_namespace() -> str:
+    """The first of /rov1, /rov2, ... with no simulator or controller in it."""
+    from . import runtime
+
+    with runtime.tool_node(["uuvctl fly"], "uuvctl_fly") as node:
+        time.sleep(runtime.DISCOVERY)  # what discovery finds by then
+        taken = {ns for name, ns in node.get_node_names_and_namespaces() if name in ("simulator", "controller")}
+    k = 1
+    while f"/rov{k}" in taken:
+        k += 1
+    return f"/rov{k}"
 
 
 class Station:
@@ -164,6 +183,8 @@ def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     out = args.out or Path("runs") / time.strftime("fly-%Y%m%d-%H%M%S")
+    if args.ns is None:
+        args.ns = free_namespace()
     station = Station(out, args.ns)
     stop = threading.Event()
     previous = {s: signal.signal(s, lambda *_: stop.set()) for s in (signal.SIGINT, signal.SIGTERM)}
@@ -193,7 +214,10 @@ def main(argv: list[str] | None = None) -> int:
             if ended is not None:
                 name, rc = ended
                 if rc != 0 or name != "keyboard":
-                    print(f"uuvctl fly: {name} exited with code {rc}; see {out / 'logs'}", file=sys.stderr)
+                    log = out / "logs" / f"{name}.log"
+                    lines = log.read_text().strip().splitlines() if log.exists() else []
+                    why = f": {lines[-1]}" if rc != 0 and lines else ""
+                    print(f"uuvctl fly: {name} exited with code {rc}{why}; see {out / 'logs'}", file=sys.stderr)
                     code = 1
                 break
     finally:
