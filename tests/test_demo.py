@@ -393,3 +393,32 @@ def test_demo_flies_on_thrusters_and_reports_them(demo_run):
     assert thr["wrench"]["N"]["rms_delivered"] == pytest.approx(thr["wrench"]["N"]["rms_desired"], rel=0.05)
     md = (out / "summary.md").read_text()
     assert "## Thrusters" in md and "time saturated" in md and "RMS delivered" in md
+
+
+def test_ctrl_c_in_a_demo_exits_130_keeps_what_was_flown_and_leaves_no_traceback(tmp_path):
+    """Ctrl-C as a terminal sends it (SIGINT to the whole process group)
+    during the second step: exit 130 and one line of what was kept, no
+    traceback anywhere, no process left, and a summary of the step flown."""
+    out = tmp_path / "interrupted"
+    proc = subprocess.Popen([sys.executable, "-m", "uuvctl.cli", "demo", "--rtf", "8", "--out", str(out)],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
+    try:
+        for line in proc.stdout:
+            if "step yaw 180" in line:
+                break
+        time.sleep(1.0)
+        os.killpg(proc.pid, signal.SIGINT)
+        _, err = proc.communicate(timeout=90)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 130, err
+    assert "Traceback" not in err and [ln for ln in err.splitlines() if ln.strip()] == \
+        [ln for ln in err.splitlines() if "interrupted" in ln], err
+    assert "interrupted; kept" in err and "1 of 4 steps" in err, err
+    for log in (out / "logs").glob("*.log"):
+        assert "Traceback" not in log.read_text(), log
+    assert not _pids_matching("controller", str(out)) and not _pids_matching("simulator", str(out))
+    summary = (out / "summary.md").read_text()
+    assert "interrupted" in summary and "| /rov1 | yaw 90 |" in summary, summary
+    assert list((out / "controller_logs" / "rov1").rglob("session.xlsx")), "the session workbook was not kept"

@@ -324,6 +324,9 @@ def cmd_tune(args, parser) -> int:
                               limits, args.max_overshoot, thrusters=thr)
     except ValueError as exc:
         parser.error(str(exc))
+    except KeyboardInterrupt:  # the grid flies as one batch: there is nothing partial to keep
+        print("uuvctl tune: interrupted (Ctrl-C) before the sweep ended; nothing was written", file=sys.stderr)
+        return 130
     out = args.out or Path("runs") / time.strftime("tune-%Y%m%d-%H%M%S")
     rows = [cand.as_dict(result.angular) for cand in result.candidates]
     pick = None if result.best is None else result.candidates[result.best]
@@ -445,8 +448,8 @@ def cmd_step(args, parser) -> int:
     noise = Noise(attitude=math.radians(args.attitude_noise))
     extra = {"duration_s": args.duration, "dt_s": args.dt, "control_rate_hz": args.rate,
              "attitude_noise_deg": args.attitude_noise}
+    results = []
     try:
-        results = []
         for step in steps:
             mode = _mode(args.mode, step.is_attitude)
             gains_doc = ({"kx": args.kx, "c": args.c, "kd": args.kd} if step.gains is None
@@ -463,6 +466,13 @@ def cmd_step(args, parser) -> int:
                 print(_summary_line(label, doc, args.duration), flush=True)
         if len(results) > 1:
             _write_summary(out, args.scenario, results, vehicle.name, [a for a, _ in flights])
+    except KeyboardInterrupt:
+        if len(results) > 1:
+            _write_summary(out, args.scenario, results, vehicle.name, [a for a, _ in flights])
+        flown = f"{len(results)} of {len(steps) * len(flights)} flights"
+        print(f"uuvctl step: interrupted (Ctrl-C); kept {out if results else 'nothing'} ({flown} written)",
+              file=sys.stderr)
+        return 130
     except ValueError as exc:  # e.g. a control period that is not a whole number of dt
         parser.error(str(exc))
     except OSError as exc:
@@ -697,7 +707,17 @@ PILOT_TOOLS = {
 
 
 def main(argv: list[str] | None = None) -> int:
+    """``uuvctl VERB ...``. Ctrl-C anywhere ends with exit code 130 and one
+    line (the verbs that keep something say what), never a traceback."""
     argv = list(sys.argv[1:] if argv is None else argv)
+    try:
+        return _dispatch(argv)
+    except KeyboardInterrupt:
+        print(f"uuvctl {argv[0] if argv else ''}: interrupted (Ctrl-C)", file=sys.stderr)
+        return 130
+
+
+def _dispatch(argv: list[str]) -> int:
     ros_tools = ("demo", "record", "arm", "status", "param", *PILOT_TOOLS)
     if argv and (argv[0] in ros_tools or argv[0] in ROS_VERBS):
         try:

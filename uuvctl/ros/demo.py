@@ -118,9 +118,11 @@ class Demo:
         pfile = self.out / "logs" / f"{verb}{ns.replace('/', '_')}.params.yaml"
         pfile.write_text(yaml.safe_dump({"/**": {"ros__parameters": params}}))
         log = open(self.out / "logs" / f"{verb}{ns.replace('/', '_')}.log", "w")
+        # Their own session: a Ctrl-C in the terminal reaches the demo only,
+        # which stops them in order (stop_nodes), not mid-start with a traceback.
         proc = subprocess.Popen(
             [sys.executable, "-m", "uuvctl.cli", verb, "--ros-args", "-r", f"__ns:={ns}", "--params-file", str(pfile)],
-            stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
+            stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, start_new_session=True,
         )
         self.procs.append((f"{verb} {ns}", proc))
 
@@ -153,7 +155,7 @@ class Demo:
             self.procs.append(("recorder", subprocess.Popen(
                 [sys.executable, "-m", "uuvctl.cli", "record", *topics, "--out", str(self.out / "bag"), "--ros-args",
                  "-p", f"use_sim_time:={'true' if sim_time else 'false'}"],
-                stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL)))
+                stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, start_new_session=True)))
 
     def check_processes(self) -> None:
         for name, proc in self.procs:
@@ -346,7 +348,7 @@ class Demo:
 
     def scenario(self) -> None:
         level = np.array([1.0, 0, 0, 0])
-        steps = {}
+        steps = self.results["steps"] = {}  # filled as each step ends: an interrupted run keeps them
         for name, rpy in STEPS:
             self.progress(f"[demo] step {name} (c = 20, Kd = 5, Kx = 0) ...")
             q_d = quat.from_euler(*np.radians(rpy))
@@ -354,7 +356,6 @@ class Demo:
             steps[name] = (self.hold(lambda v: v.state()[1], q_d, STEP_TIME), q_d)
             self.press_b()
             self.hold(lambda v: v.state()[1], level, LEVEL_TIME)
-        self.results["steps"] = steps
 
         self.progress(f"[demo] path: dive to {PATH_DEPTH} m, then surge {PATH_LENGTH} m "
                       f"(Kx = {PATH_GAINS['gains.position']}, Kd = {PATH_GAINS['gains.damping']}) ...")
@@ -485,6 +486,41 @@ class Demo:
                 w.writerow(header)
                 w.writerows(rows)
 
+    def write_partial(self) -> str:
+        """After Ctrl-C: the topic logs, and a summary of the steps flown so
+        far (the controllers wrote their session workbooks as they stopped).
+        Returns what was kept, in a line."""
+        flown: dict = {}
+        for v in self.vehicles:
+            try:
+                self.write_logs(v)
+            except Exception:  # noqa: BLE001 - keep what can be kept, never a traceback on the way out
+                pass
+            t = np.array([o[0] for o in v.odom])
+            q = np.array([o[2] for o in v.odom])
+            flown[v.ns] = {}
+            for name, ((t0, t1), q_d) in self.results.get("steps", {}).items():
+                sel = (t >= t0) & (t <= t1)
+                if sel.any():
+                    m = met.attitude_metrics(t[sel], q[sel], q_d).as_dict(True)
+                    m["final_error_deg"] = float(np.degrees(quat.error_angle(q_d, q[sel][-1])))
+                    flown[v.ns][name] = m
+        names = list(self.results.get("steps", {}))
+        (self.out / "summary.json").write_text(json.dumps({"interrupted": True, "steps_flown": flown,
+                                                           "real_time_factor": self.rtf_used}, indent=2) + "\n")
+        lines = ["# uuvctl demo (interrupted)", "",
+                 f"Interrupted with Ctrl-C after {len(names)} of {len(STEPS)} steps.", ""]
+        if names:
+            lines += ["| vehicle | step | rise 10-90 % [s] | overshoot [%] | 2 % settling [s] | final error [deg] |",
+                      "|---|---|---|---|---|---|"]
+            for ns, steps in flown.items():
+                for name, m in steps.items():
+                    lines.append(f"| {ns} | {name} | {_f(m.get('rise_time_s'))} | {_f(m.get('overshoot_pct'), '.1f')} | "
+                                 f"{_f(m.get('settling_time_s'))} | {m['final_error_deg']:.2f} |")
+        (self.out / "summary.md").write_text("\n".join(lines) + "\n")
+        return (f"kept {self.out}: the topic logs, the controllers' session workbooks and a summary of "
+                f"{len(names)} of {len(STEPS)} steps")
+
     def write_outputs(self) -> list[dict]:
         from ..io import plots
 
@@ -593,26 +629,35 @@ def thrusters_markdown(analyses: list[dict]) -> list[str]:
     return lines
 
 
-def run_on_ros(body, cleanup) -> tuple[int, object]:
+def run_on_ros(body, cleanup, kept=lambda: "") -> tuple[int, object]:
     """A demo's ROS part, for every backend: rclpy up, ``body()``, then
     ``cleanup()`` and rclpy down whatever happens. Returns (0, what body
     returned), or the exit code with its message printed: 1 for a
-    DemoError, 130 for Ctrl-C."""
+    DemoError, 130 for Ctrl-C (one line: ``kept()``, what was kept).
+    rclpy does not take SIGINT here: a Ctrl-C is a KeyboardInterrupt in
+    the demo's own code, not an invalid context in the middle of a call."""
     import rclpy
+    from rclpy.signals import SignalHandlerOptions
 
-    rclpy.init()
+    rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
+    interrupted = False
     try:
         return 0, body()
     except DemoError as exc:
         print(f"uuvctl demo: {exc}", file=sys.stderr)
         return 1, None
     except KeyboardInterrupt:
-        print("uuvctl demo: interrupted", file=sys.stderr)
+        interrupted = True
         return 130, None
     finally:
-        cleanup()
+        try:
+            cleanup()
+        except KeyboardInterrupt:  # a second Ctrl-C: stop the nodes all the same
+            cleanup()
         if rclpy.ok():
             rclpy.shutdown()
+        if interrupted:
+            print(f"uuvctl demo: interrupted; {kept() or 'nothing was flown yet'}", file=sys.stderr)
 
 
 def run_demo(out: Path, rtf: float = 4.0, n_vehicles: int = 1, actuation: str = "thrusters") -> int:
@@ -631,7 +676,7 @@ def run_demo(out: Path, rtf: float = 4.0, n_vehicles: int = 1, actuation: str = 
         demo.stop_nodes()
         return demo.write_outputs()
 
-    code, analyses = run_on_ros(fly, demo.stop_nodes)
+    code, analyses = run_on_ros(fly, demo.stop_nodes, demo.write_partial)
     if code:
         return code
     a = analyses[0]

@@ -187,7 +187,13 @@ def main(argv: list[str] | None = None) -> int:
         args.ns = free_namespace()
     station = Station(out, args.ns)
     stop = threading.Event()
-    previous = {s: signal.signal(s, lambda *_: stop.set()) for s in (signal.SIGINT, signal.SIGTERM)}
+    interrupted = []
+
+    def on_signal(signum, _frame):
+        interrupted.append(signum)
+        stop.set()
+
+    previous = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
     code = 0
     try:
         station.start("simulator", ["simulator"], {**SIMULATOR, "vehicle": args.vehicle,
@@ -228,6 +234,10 @@ def main(argv: list[str] | None = None) -> int:
     session = out / "session"
     logs = sorted(session.rglob("*.xlsx")) if session.exists() else []
     print(f"uuvctl fly: session log {logs[0] if logs else 'not written (see ' + str(out / 'logs') + ')'}")
+    if signal.SIGINT in interrupted and code == 0:
+        print(f"uuvctl fly: interrupted (Ctrl-C); kept {out}: the session log and the processes' logs",
+              file=sys.stderr)
+        return 130
     return code
 
 
