@@ -239,3 +239,51 @@ def test_plot_draws_a_log_that_starts_without_state(tmp_path):
             assert {p.name for p in written} == {"quaternion.png", "position.png", "tau.png"} and not said
         else:
             assert [p.name for p in written] == ["tau.png"] and "no state" in said[0]
+
+
+def test_a_response_on_the_other_hemisphere_is_drawn_on_the_setpoints():
+    """q and -q are one rotation. A roll step that converges to -q_d (roll
+    90 deg reached as [-0.707, -0.707, 0, 0]) is drawn converging to the
+    dashed setpoint, not to its negative; a sample already on the setpoint's
+    side is drawn as it is."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from uuvctl.io.plots import quaternion_axes
+
+    c = np.sqrt(0.5)
+    q_d = np.array([c, c, 0.0, 0.0])
+    t = np.linspace(0.0, 1.0, 5)
+    q = np.array([[1.0, 0, 0, 0], [0.95, 0.31, 0, 0], [-0.8, -0.6, 0, 0], [-c, -c, 0, 0], [-c, -c, 0, 0]])
+    fig, ax = plt.subplots()
+    quaternion_axes(ax, t, q, q_d)
+    drawn = np.array([ax.lines[2 * i].get_ydata() for i in range(4)]).T  # the solid lines, per component
+    plt.close(fig)
+    np.testing.assert_allclose(drawn[0], q[0])  # q . q_d > 0 already: unchanged
+    np.testing.assert_allclose(drawn[-1], q_d)  # -q_d drawn as q_d: the same rotation
+    assert np.all(np.einsum("ij,j->i", drawn, q_d) >= 0)
+
+
+def test_a_session_flown_by_stick_alone_has_no_step_to_measure(tmp_path):
+    """A fly session: the setpoint only follows the vehicle (a stick turns
+    it, the setpoint captures it). plot reported a '0.0 deg' step titled
+    'rise n/a s ... settling n/a s'; now it says there is no step, draws the
+    response without metrics, and compare refuses with the reason."""
+    from uuvctl.io.logs import Log
+    from uuvctl.io.report import compare_log, describe, step_figures
+    from uuvctl.model.vehicle import load_vehicle
+
+    K = 200
+    t = np.arange(K) * 0.02
+    yaw = np.radians(np.cumsum(np.where((np.arange(K) > 20) & (np.arange(K) < 120), 0.3, 0.0)))
+    q = np.array([quat.from_euler(0, 0, y) for y in yaw])
+    q_d = q.copy()  # the setpoint follows the vehicle tick by tick, then holds where it stopped
+    log = Log(t=t, x=np.zeros((K, 3)), q=q, nu=np.zeros((K, 6)), x_d=np.zeros((K, 3)), q_d=q_d,
+              tau=np.zeros((K, 6)), source="fly/session.xlsx")
+    assert not log.has_step()
+    assert step_figures(log) == {}
+    assert "no attitude step in the log" in describe(log)[-1]
+    with pytest.raises(ValueError, match="no attitude step to replay"):
+        compare_log(log, load_vehicle("bluerov2_heavy"), tmp_path)

@@ -39,7 +39,18 @@ class Log:
         A step is a setpoint change that raises the attitude error by more
         than STEP_MIN_DEG; a setpoint that follows the vehicle (a moved stick,
         a capture where it stopped) lowers it or leaves it. Without a step:
-        the last change. The response ends where the setpoint next changes."""
+        the last change (:meth:`has_step` tells). The response ends where the
+        setpoint next changes."""
+        start, end, _ = self._step_bounds()
+        return dataclasses.replace(self, **{f.name: getattr(self, f.name)[start:end]
+                                            for f in dataclasses.fields(self) if f.name not in ("source", "meta")})
+
+    def has_step(self) -> bool:
+        """The attitude setpoint stepped at least once (by STEP_MIN_DEG): a
+        session flown by stick alone has no step to measure."""
+        return self._step_bounds()[2]
+
+    def _step_bounds(self) -> tuple[int, int, bool]:
         with np.errstate(invalid="ignore"):
             # sin(angle / 2) = |eps~|: exact for the tiny rotations of a slow follow.
             jump = np.linalg.norm(quat.error(self.q_d[1:], self.q_d[:-1])[:, 1:], axis=1)
@@ -50,8 +61,7 @@ class Log:
         start = int(steps[-1]) if steps.size else int(changes[-1]) if changes.size else 0
         later = changes[changes > start]
         end = int(later[0]) if later.size else len(self.t)
-        return dataclasses.replace(self, **{f.name: getattr(self, f.name)[start:end]
-                                            for f in dataclasses.fields(self) if f.name not in ("source", "meta")})
+        return start, end, bool(steps.size)
 
 
 _NAMES = [c for c, _ in COLUMNS]

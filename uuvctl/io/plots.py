@@ -32,9 +32,22 @@ def metrics_title(name: str, metrics: dict) -> str:
     )
 
 
+def on_setpoint_hemisphere(q, q_d) -> np.ndarray:
+    """q with each sample's sign chosen so that q . q_d >= 0: q and -q are
+    one rotation, and a response that converges to -q_d (roll and pitch to
+    -0.707 under a +0.707 setpoint) would look like a failure."""
+    q = np.array(q, dtype=float)
+    q_d = np.broadcast_to(np.asarray(q_d, dtype=float), q.shape)
+    flip = np.einsum("ij,ij->i", q, q_d) < 0
+    q[flip] *= -1.0
+    return q
+
+
 def quaternion_axes(ax, t, q, q_d, title: str = "") -> None:
-    """Draw q(t) solid and q_d dashed on ``ax``. ``q_d`` is (4,) or (K, 4)."""
+    """Draw q(t) solid and q_d dashed on ``ax``. ``q_d`` is (4,) or (K, 4);
+    q is drawn on the setpoint's hemisphere (the same rotation)."""
     q_d = np.broadcast_to(np.asarray(q_d, dtype=float), np.shape(q))
+    q = on_setpoint_hemisphere(q, q_d)
     for i in range(4):
         ax.plot(t, q[:, i], color=COLOURS[i], label=COMPONENTS[i])
         # Above the response (zorder), so a reached setpoint is not hidden under it; each

@@ -15,11 +15,14 @@ from ..sim import metrics as met
 from ..sim.dynamics import pack
 from ..sim.simulator import Simulator, pd_controller
 from . import plots
-from .logs import Log
+from .logs import STEP_MIN_DEG, Log
 
 
 def step_figures(log: Log) -> dict:
-    """Attitude step metrics of the log's last step (JSON-ready, degrees)."""
+    """Attitude step metrics of the log's last step (JSON-ready, degrees);
+    empty for a log without a step (flown by stick alone)."""
+    if not log.has_step():
+        return {}
     step = log.last_step()
     ok = np.all(np.isfinite(step.q), axis=1) & np.all(np.isfinite(step.q_d), axis=1)
     if ok.sum() < 3:
@@ -42,6 +45,9 @@ def describe(log: Log) -> list[str]:
     ok = np.isfinite(step.q).all(axis=1) & np.isfinite(step.q_d).all(axis=1)
     if ok.sum() < 3:
         return lines + ["no attitude setpoint in the log: no step to measure"]
+    if not log.has_step():
+        return lines + [f"no attitude step in the log (the setpoint never jumped by {STEP_MIN_DEG:g} deg or more; "
+                        "it only followed the vehicle, as a stick and its captures make it): no step to measure"]
     size = float(np.degrees(quat.error_angle(step.q_d[ok][-1], step.q[ok][0])))
     start, window = float(step.t[0] - log.t[0]), float(step.t[-1] - step.t[0])
     return lines + [f"last attitude step: at t = {start:.2f} s, {size:.1f} deg, measured over {window:.2f} s "
@@ -104,6 +110,9 @@ def compare_log(log: Log, vehicle: Vehicle, out: Path, gains: dict | None = None
     same initial state, setpoint and gains; overlay and difference the metrics."""
     import matplotlib.pyplot as plt
 
+    if not log.has_step():
+        raise ValueError(f"the log has no attitude step to replay (none of {STEP_MIN_DEG:g} deg or more: "
+                         "the setpoint only followed the vehicle)")
     step = log.last_step()
     ok = np.all(np.isfinite(step.q), axis=1) & np.all(np.isfinite(step.nu), axis=1)
     if ok.sum() < 10:
