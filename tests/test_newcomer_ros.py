@@ -37,6 +37,7 @@ def test_record_without_publishers_warns_and_exits_3(tmp_path):
               "--ros-args", "-r", f"__ns:={ns}")
     assert res.returncode == 3, res.stderr
     assert f"{ns}/odometry has no publisher" in res.stderr and "recorded nothing" in res.stderr
+    assert not (tmp_path / "bag").exists(), "an empty bag was left behind"
 
 
 def test_arm_names_the_namespace_it_looked_in():

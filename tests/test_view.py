@@ -277,3 +277,33 @@ def test_bad_messages_are_bridged_but_never_drawn():
         bridge.log("odometry", bad, 2)
         assert bridge.vehicle == ((1.0, 2.0, 3.0), (1.0, 0.0, 0.0, 0.0))
     bridge.log("controller/status", b"\x00\x01\x00\x00\x05\x00\x00\x00[1,2", 3)  # not a JSON object: no row
+
+
+def test_a_flood_of_sdk_warnings_is_throttled_to_a_line_per_kind_and_a_count():
+    """One 14 MB subscribe message of unknown channels wrote 400,000 log
+    lines (one per channel). The SDK's records pass a throttle: one line per
+    kind per period (numbers do not make a new kind), then the count."""
+    import io
+    import logging
+
+    from uuvctl.ros.view import SdkLogThrottle
+
+    out = io.StringIO()
+    handler = logging.StreamHandler(out)
+    throttle = SdkLogThrottle(period=60.0)
+    handler.addFilter(throttle)
+    log = logging.getLogger("foxglove.test_flood")
+    log.addHandler(handler)
+    log.propagate = False
+    try:
+        for i in range(100_000):
+            log.warning("Client 127.0.0.1:5 attempted to subscribe to unknown channel: %d", 10_000_000 + i)
+        log.warning("Dropping client 127.0.0.1:5: handshake failed")
+        throttle.period = 0.0  # the period is over: the next line says how many were left out
+        log.warning("Client 127.0.0.1:5 attempted to subscribe to unknown channel: %d", 1)
+    finally:
+        log.removeHandler(handler)
+    lines = out.getvalue().splitlines()
+    assert len(lines) == 3, lines[:5]
+    assert lines[0].endswith("unknown channel: 10000000") and "handshake failed" in lines[1]
+    assert lines[2].endswith("(and 99999 like it in the last 0 s)"), lines[2]

@@ -740,8 +740,10 @@ def _dispatch(argv: list[str]) -> int:
             return 2
         return module.main([f"uuvctl {argv[0]}"] + argv[1:])
     parser = build_parser()
-    args = parser.parse_args(argv)
+    args, unknown = parser.parse_known_args(argv)
     sub = parser._subparsers._group_actions[0].choices[args.command]  # the subcommand's parser, for its errors
+    if unknown:  # the verb's usage, not the top level's (`step --yaww 90`)
+        sub.error(f"unrecognized arguments: {' '.join(unknown)}")
     return args.func(args, sub)
 
 

@@ -792,7 +792,18 @@ def install_guard(settings: BridgeSettings, on_event: Callable, timeout: float =
         bridge.conn.close()
 
 
+#: s to wait for the autopilot when nothing is saved (only a check for pass-through values left)
+CHECK_TIMEOUT = 10.0
+
+
 def _restore_with(bridge: Bridge, on_event: Callable, timeout: float) -> bool:
+    if not bridge.saved.path.exists():
+        timeout = min(timeout, CHECK_TIMEOUT)
+        on_event("info", f"no saved parameters in {bridge.saved.path}; looking on the autopilot for pass-through "
+                         f"values left by a bridge (up to {timeout:g} s)")
+    else:
+        on_event("info", f"putting back {bridge.saved.path}: waiting for the autopilot on "
+                         f"{bridge.settings.connection} (up to {timeout:g} s)")
     bridge._open()
     try:
         if bridge.conn is None:

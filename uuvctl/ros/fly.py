@@ -166,6 +166,15 @@ class Station:
                 proc.wait()
 
 
+def _waiting_for_pad(log: Path) -> str | None:
+    """uuvctl joy's 'waiting for joystick ...' line, if it logged one."""
+    text = log.read_text(errors="replace") if log.exists() else ""
+    for line in text.splitlines():
+        if "waiting for joystick" in line:
+            return line[line.index("waiting for joystick"):]
+    return None
+
+
 def wait_for_view(log: Path, proc: subprocess.Popen, timeout: float = 30.0) -> str | None:
     import re
 
@@ -215,7 +224,14 @@ def main(argv: list[str] | None = None) -> int:
             station.start("joy", pad, stdin=None if args.virtual_pad else subprocess.DEVNULL)
             print(PAD_HELP)
             print("Ctrl-C stops everything.", flush=True)
+        pad_said = args.keyboard
         while not stop.wait(0.2):
+            if not pad_said:  # the pad's state belongs on the pilot's terminal, not only in joy.log
+                line = _waiting_for_pad(out / "logs" / "joy.log")
+                if line:
+                    print(f"uuvctl fly: no pad yet ({line}); plug one in (it is picked up when it comes), "
+                          "or fly with --keyboard or --virtual-pad", file=sys.stderr, flush=True)
+                    pad_said = True
             ended = station.exited()
             if ended is not None:
                 name, rc = ended

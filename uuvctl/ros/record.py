@@ -7,8 +7,8 @@ Messages are stored as the serialized CDR that arrived (no decode and
 re-encode), stamped with the node's receive time (simulated time with
 ``use_sim_time``). Topic names are relative, so ``--ros-args -r
 __ns:=/rov1`` records ``/rov1/...``. SIGINT or SIGTERM closes the bag.
-A topic without a publisher is warned about; a bag that recorded nothing
-exits with code 3.
+A topic without a publisher is warned about; a recording of nothing
+removes its empty bag and exits with code 3.
 """
 
 from __future__ import annotations
@@ -158,7 +158,10 @@ def main(argv: list[str] | None = None) -> int:
             rec.close()
             print("recorded " + ", ".join(f"{t}: {n}" for t, n in rec.counts.items()), flush=True)
     if rec is not None and not any(rec.counts.values()):
-        print(f"uuvctl record: recorded nothing: no message arrived on {', '.join(rec.counts)}",
-              file=sys.stderr)
+        import shutil
+
+        shutil.rmtree(out, ignore_errors=True)  # an empty bag is no recording: leave nothing behind
+        print(f"uuvctl record: recorded nothing: no message arrived on {', '.join(rec.counts)}; "
+              f"no bag was left at {out}", file=sys.stderr)
         return 3
     return 0

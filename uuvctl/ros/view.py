@@ -51,9 +51,46 @@ def parse_args(argv):
     return ap, args
 
 
+class SdkLogThrottle:
+    """A logging filter for the Foxglove SDK's messages: one line per kind
+    (the message with its numbers blanked) per ``period`` seconds, then a
+    count of those left out. One 14 MB subscribe message of unknown
+    channels wrote a line per channel: 400,000 lines."""
+
+    def __init__(self, period: float = 2.0):
+        import re
+
+        self.period, self._digits = period, re.compile(r"\d+")
+        self._last: dict[str, float] = {}
+        self._dropped: dict[str, int] = {}
+
+    def filter(self, record) -> bool:
+        kind = self._digits.sub("#", str(record.msg))[:120]
+        now = time.monotonic()
+        if now - self._last.get(kind, -1e9) < self.period:
+            self._dropped[kind] = self._dropped.get(kind, 0) + 1
+            return False
+        self._last[kind] = now
+        dropped = self._dropped.pop(kind, 0)
+        if dropped:
+            record.msg = f"{record.msg} (and {dropped} like it in the last {self.period:g} s)"
+        return True
+
+
+def _quiet_sdk_logging() -> None:
+    """The SDK logs through Python's logging; give it a handler that
+    throttles, before it would make its own."""
+    import logging
+
+    handler = logging.StreamHandler(sys.stderr)
+    handler.addFilter(SdkLogThrottle())
+    logging.basicConfig(level=logging.WARNING, format="%(message)s", handlers=[handler])
+
+
 def _start_server(args, **kw):
     import foxglove
 
+    _quiet_sdk_logging()
     try:
         server = foxglove.start_server(name="uuvctl", host=args.host, port=args.port, **kw)
     except Exception as exc:  # noqa: BLE001 - the SDK raises its own error type for a busy port
