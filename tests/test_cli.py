@@ -97,3 +97,47 @@ def test_a_fleet_of_invalid_namespaces_is_refused_with_exit_2(tmp_path):
     res = subprocess.run([sys.executable, "-m", "uuvctl.cli", "simulator", "--ros-args", "-p",
                           'vehicles:="/rov1 /1rov"'], capture_output=True, text=True, timeout=60, cwd=tmp_path)
     assert res.returncode == 2 and "vehicles: '/1rov' is not a valid namespace" in res.stderr, res.stderr
+
+
+def test_a_misspelt_option_gets_the_verbs_usage(capsys):
+    """`step --yaww 90` printed the top-level usage, not step's."""
+    with pytest.raises(SystemExit) as info:
+        main(["step", "--yaww", "90"])
+    assert info.value.code == 2
+    err = capsys.readouterr().err
+    assert err.startswith("usage: uuvctl step") and "unrecognized arguments: --yaww 90" in err
+
+
+def test_fly_help_says_what_it_starts(capsys):
+    """`fly --help` stopped mid-sentence, at 'It starts, as separate
+    processes in the namespace --ns:'."""
+    import subprocess
+    import sys
+
+    out = subprocess.run([sys.executable, "-m", "uuvctl.cli", "fly", "--help"], capture_output=True, text=True,
+                         timeout=60).stdout
+    assert "uuvctl simulator" in out and "uuvctl controller" in out and "uuvctl view" in out
+    assert not out.rstrip().endswith(":")
+
+
+def test_ctrl_c_in_a_scenario_keeps_the_steps_flown_and_exits_130(tmp_path):
+    """Ctrl-C in `uuvctl step --scenario`: exit 130, one line of what was
+    kept, the steps flown written with their summary, no traceback."""
+    import os
+    import signal
+    import subprocess
+    import sys
+
+    out = tmp_path / "t42"
+    proc = subprocess.Popen([sys.executable, "-m", "uuvctl.cli", "step", "--scenario", "table3.2", "--duration",
+                             "30", "--out", str(out)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        assert proc.stdout.readline().strip().startswith("roll 45")  # the first step is written
+        os.kill(proc.pid, signal.SIGINT)
+        _, err = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 130, err
+    assert "Traceback" not in err and "interrupted (Ctrl-C); kept" in err, err
+    assert (out / "roll_45" / "metrics.json").exists()
