@@ -34,6 +34,30 @@ def stop_process(proc: subprocess.Popen, timeout: float = 5.0) -> int:
     return proc.returncode
 
 
+def ctrl_c_after(args: list[str], marker: str, delay: float = 0.0, timeout: float = 90.0,
+                 merge: bool = False, env=None) -> tuple[int, str, str]:
+    """``uuvctl ARGS`` in a session of its own; once a line of its output
+    holds ``marker`` (and ``delay`` later), Ctrl-C as a terminal sends it:
+    SIGINT to the whole process group. Returns (exit code, all of stdout,
+    stderr; empty with ``merge``, which puts stderr in stdout)."""
+    proc = subprocess.Popen([sys.executable, "-m", "uuvctl.cli", *args], stdout=subprocess.PIPE,
+                            stderr=subprocess.STDOUT if merge else subprocess.PIPE, text=True, env=env,
+                            start_new_session=True)
+    seen = []
+    try:
+        for line in proc.stdout:
+            seen.append(line)
+            if marker in line:
+                break
+        time.sleep(delay)
+        os.killpg(proc.pid, signal.SIGINT)
+        out, err = proc.communicate(timeout=timeout)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    return proc.returncode, "".join(seen) + out, err or ""
+
+
 class NodeProcess:
     """``uuvctl VERB --ros-args -r __ns:=NS --params-file FILE [extra]`` as a subprocess."""
 

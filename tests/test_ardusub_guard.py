@@ -196,6 +196,37 @@ def test_a_second_bridge_refuses_and_leaves_the_first_alone(vehicle, bridge, tmp
     assert first.close() == 0
 
 
+def _run_script(sim, obs, gcs, text: str, version: int) -> None:
+    """Put ``text`` in SITL's scripts folder as the guard, restart scripting
+    (MAV_CMD_SCRIPTING, as --install-guard does) and wait until it runs."""
+    (sim.workdir / "scripts" / "uuvctl_guard.lua").write_text(text)
+    t0 = time.monotonic()
+    gcs.command(42701, 3)
+    assert obs.wait(lambda: any(t > t0 and f"uuvctl guard: version {version} running" in m
+                                for t, m in obs.texts), 15), obs.texts[-5:]
+
+
+def test_a_guard_of_another_version_is_refused_with_the_way_out(vehicle, bridge, station):
+    """The autopilot runs a guard of another version than this package's:
+    the bridge says so, names --install-guard, drives nothing, exits 1."""
+    import re
+
+    from uuvctl.io import guard
+
+    sim, obs = vehicle
+    other = re.sub(r"^local VERSION = \d+", "local VERSION = 999", guard.SCRIPT.read_text(), flags=re.M)
+    gcs = station(255)
+    _run_script(sim, obs, gcs, other, 999)
+    try:
+        b = bridge()
+        assert b.proc.proc.wait(30) == 1, b.proc.log()
+        log = b.proc.log()
+        assert "version 999" in log and f"ships version {guard.VERSION}" in log and "--install-guard" in log, log
+        assert "direct thruster output refused" in log
+    finally:
+        _run_script(sim, obs, gcs, guard.SCRIPT.read_text(), guard.VERSION)
+
+
 def test_an_autopilot_restart_latches_and_the_guard_is_checked_again(vehicle, bridge):
     """The autopilot reboots under an armed, streaming bridge: the bridge
     latches (no arm command while the wrench keeps coming), checks the

@@ -198,3 +198,13 @@ def test_a_bridges_heartbeat_is_told_from_a_ground_stations():
     assert guard.bridge_token(Hb(6, guard.heartbeat_mode(99))) == 99
     assert guard.bridge_token(Hb(6, 0)) is None  # QGroundControl
     assert guard.bridge_token(Hb(12, guard.heartbeat_mode(99))) is None  # a vehicle
+
+
+def test_a_disarm_that_only_drops_the_wish_sends_nothing_to_a_pilots_vehicle():
+    """The controller disarming (or the bridge stopping) when the bridge had
+    not armed the vehicle: a pilot flies it; no disarm command goes out."""
+    a = Authority()
+    a.heartbeat(True, "MANUAL", 0.0)  # armed by a pilot
+    a.request(False, 1.0, command=False)
+    assert [a.action(t) for t in (1.0, 2.5, 4.0, 6.0)] == [None] * 4
+    assert a.latch is None

@@ -123,21 +123,11 @@ def test_fly_help_says_what_it_starts(capsys):
 def test_ctrl_c_in_a_scenario_keeps_the_steps_flown_and_exits_130(tmp_path):
     """Ctrl-C in `uuvctl step --scenario`: exit 130, one line of what was
     kept, the steps flown written with their summary, no traceback."""
-    import os
-    import signal
-    import subprocess
-    import sys
+    from ros_harness import ctrl_c_after
 
     out = tmp_path / "t42"
-    proc = subprocess.Popen([sys.executable, "-m", "uuvctl.cli", "step", "--scenario", "table3.2", "--duration",
-                             "30", "--out", str(out)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    try:
-        assert proc.stdout.readline().strip().startswith("roll 45")  # the first step is written
-        os.kill(proc.pid, signal.SIGINT)
-        _, err = proc.communicate(timeout=60)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-    assert proc.returncode == 130, err
+    code, _, err = ctrl_c_after(["step", "--scenario", "table3.2", "--duration", "30", "--out", str(out)],
+                                   "roll 45")  # the first step is written
+    assert code == 130, err
     assert "Traceback" not in err and "interrupted (Ctrl-C); kept" in err, err
     assert (out / "roll_45" / "metrics.json").exists()

@@ -399,20 +399,11 @@ def test_ctrl_c_in_a_demo_exits_130_keeps_what_was_flown_and_leaves_no_traceback
     """Ctrl-C as a terminal sends it (SIGINT to the whole process group)
     during the second step: exit 130 and one line of what was kept, no
     traceback anywhere, no process left, and a summary of the step flown."""
+    from ros_harness import ctrl_c_after
+
     out = tmp_path / "interrupted"
-    proc = subprocess.Popen([sys.executable, "-m", "uuvctl.cli", "demo", "--rtf", "8", "--out", str(out)],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
-    try:
-        for line in proc.stdout:
-            if "step yaw 180" in line:
-                break
-        time.sleep(1.0)
-        os.killpg(proc.pid, signal.SIGINT)
-        _, err = proc.communicate(timeout=90)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-    assert proc.returncode == 130, err
+    code, _, err = ctrl_c_after(["demo", "--rtf", "8", "--out", str(out)], "step yaw 180", delay=1.0)
+    assert code == 130, err
     assert "Traceback" not in err and [ln for ln in err.splitlines() if ln.strip()] == \
         [ln for ln in err.splitlines() if "interrupted" in ln], err
     assert "interrupted; kept" in err and "1 of 4 steps" in err, err

@@ -127,9 +127,9 @@ def test_fly_with_the_virtual_pad(ros_node, tmp_path):
     finally:
         for s in subs:
             ros_node.destroy_subscription(s)
-        rc = stop_process(proc, timeout=30)  # Ctrl-C
+        rc = stop_process(proc, timeout=30)  # Ctrl-C: 130, what was kept said
         stdout.close()
-    assert rc == 0, log()
+    assert rc == 130, log()
     text = (tmp_path / "fly.out").read_text()
     assert "session log" in text and list((out / "session").rglob("*.xlsx")), text
     assert "killed" not in text, text
@@ -140,28 +140,14 @@ def test_fly_without_a_pad_says_so_on_the_terminal_and_ctrl_c_exits_130(tmp_path
     pilot's terminal now says it, with what to do. Ctrl-C stops the station
     with exit code 130, the session log kept, no process left."""
     import os
-    import signal
 
-    from ros_harness import unique_ns
+    from ros_harness import ctrl_c_after, unique_ns
 
     out = tmp_path / "nopad"
     env = {**os.environ, "SDL_VIDEODRIVER": "dummy", "SDL_JOYSTICK_DEVICE": "/dev/null"}
-    proc = subprocess.Popen([sys.executable, "-m", "uuvctl.cli", "fly", "--port", "0", "--ns", unique_ns("nopad"),
-                             "--out", str(out)], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
-                            env=env, start_new_session=True)
-    seen = []
-    try:
-        for line in proc.stdout:
-            seen.append(line)
-            if "no pad yet" in line:
-                break
-        assert any("no pad yet" in ln and "--keyboard" in ln for ln in seen), "".join(seen)
-        time.sleep(2.0)  # a session under way
-        os.killpg(proc.pid, signal.SIGINT)
-        rest, _ = proc.communicate(timeout=60)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-    assert proc.returncode == 130, rest
-    assert "interrupted (Ctrl-C); kept" in rest and "Traceback" not in rest, rest
+    code, out_text, _ = ctrl_c_after(["fly", "--port", "0", "--ns", unique_ns("nopad"), "--out", str(out)],
+                                     "no pad yet", delay=2.0, timeout=60, merge=True, env=env)  # a session under way
+    assert any("no pad yet" in ln and "--keyboard" in ln for ln in out_text.splitlines()), out_text
+    assert code == 130, out_text
+    assert "interrupted (Ctrl-C); kept" in out_text and "Traceback" not in out_text, out_text
     assert list((out / "session").rglob("session.xlsx"))

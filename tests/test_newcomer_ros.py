@@ -140,7 +140,7 @@ def test_a_second_node_of_a_kind_in_a_namespace_is_refused_naming_the_first(tmp_
             assert first.proc.poll() is None, first.log()
 
 
-def test_restore_with_nothing_saved_says_what_it_looks_for_and_gives_up_in_10_s(tmp_path):
+def test_restore_with_nothing_saved_says_what_it_looks_for_and_gives_up_in_5_s(tmp_path):
     """`ardusub --restore` with nothing saved and no autopilot waited 31 s
     without a word."""
     from uuvctl.io.ardusub_sitl import free_udp_port
@@ -150,6 +150,6 @@ def test_restore_with_nothing_saved_says_what_it_looks_for_and_gives_up_in_10_s(
               "-p", f"saved_params:={tmp_path / 'none.json'}")
     elapsed = time.monotonic() - t0
     assert res.returncode == 1, res.stdout + res.stderr
-    assert "no saved parameters in" in res.stdout and "up to 10 s" in res.stdout, res.stdout
+    assert "no saved parameters in" in res.stdout and "up to 5 s" in res.stdout, res.stdout
     assert "no answer from the autopilot" in res.stdout
-    assert elapsed < 20.0, elapsed
+    assert elapsed < 15.0, elapsed

@@ -26,7 +26,7 @@ def node(ros_node):
     n = ControllerNode(parameter_overrides=[
         Parameter("enable_controller", value=True), Parameter("linear_control_z", value=True),
         Parameter("linear_control_xy", value=True), Parameter("gains.position", value=10.0),
-        Parameter("odometry_timeout", value=1e6), Parameter("joy_timeout", value=1e6),
+        Parameter("odometry_timeout", value=5.0), Parameter("joy_timeout", value=5.0),  # their bounds
         Parameter("arming.required", value=False),
     ])
     n.published = []
@@ -166,8 +166,8 @@ def test_a_failing_tick_commands_zero_thrust_and_the_node_lives_on(ros_node):
 
     from uuvctl.ros.controller_node import ControllerNode
 
-    n = ControllerNode(parameter_overrides=[
-        Parameter("enable_controller", value=True), Parameter("odometry_timeout", value=1e6),
+    n = ControllerNode(namespace="/failing_tick", parameter_overrides=[  # not the module controller's twin
+        Parameter("enable_controller", value=True), Parameter("odometry_timeout", value=5.0),
         Parameter("arming.required", value=False)])
     got = {"wrench": [], "pwm": []}
     subs = [ros_node.create_subscription(Wrench, n.pub_wrench.topic_name,

@@ -220,9 +220,9 @@ def number(values, name, lo=None, hi=None, lo_open=False) -> float:
         raise ConfigError(name, f"must be a finite number, got {v!r}")
     v = float(v)
     if lo is not None and (v < lo or (lo_open and v == lo)):
-        raise ConfigError(name, f"must be {'>' if lo_open else '>='} {lo:g}, got {v:g}")
+        raise ConfigError(name, f"must be {'>' if lo_open else '>='} {lo}, got {v}")
     if hi is not None and v > hi:
-        raise ConfigError(name, f"must be <= {hi:g}, got {v:g}")
+        raise ConfigError(name, f"must be <= {hi}, got {v}")
     return v
 
 

@@ -188,16 +188,19 @@ class Bridge:
     def want_armed(self) -> bool:
         return self.authority.want_armed
 
-    def arm(self, want: bool, timeout: float = 3.0) -> tuple[bool, str]:
+    def arm(self, want: bool, timeout: float = 3.0, only_ours: bool = False) -> tuple[bool, str]:
         """An explicit request. Disarm: neutral at once, then ArduSub
-        force-disarmed. Arm: ask ArduSub and wait for its answer; this also
-        clears a latched disarm (the request comes after it)."""
+        force-disarmed (``only_ours``: only if this bridge had armed it, as
+        when the controller disarms; a vehicle a pilot armed stays armed).
+        Arm: ask ArduSub and wait for its answer; this also clears a latched
+        disarm (the request comes after it)."""
         now = self.clock()
         if not want:
+            command = self.want_armed or not only_ours
             with self._arm_lock:
-                self.authority.request(False, now)
+                self.authority.request(False, now, command)
             self._send_output(now)
-            if self.system is not None:
+            if self.system is not None and command:
                 self._send_arm(False)
             return True, "disarmed"
         if not self.link_ok:
@@ -679,7 +682,7 @@ class Bridge:
         try:
             ours = self.want_armed
             with self._arm_lock:
-                self.authority.request(False, self.clock())
+                self.authority.request(False, self.clock(), command=ours)
             if self.active and self.conn is not None:
                 for _ in range(3):  # neutral, a few times: UDP may drop one
                     self._send_output(self.clock())
@@ -793,7 +796,7 @@ def install_guard(settings: BridgeSettings, on_event: Callable, timeout: float =
 
 
 #: s to wait for the autopilot when nothing is saved (only a check for pass-through values left)
-CHECK_TIMEOUT = 10.0
+CHECK_TIMEOUT = 5.0
 
 
 def _restore_with(bridge: Bridge, on_event: Callable, timeout: float) -> bool:

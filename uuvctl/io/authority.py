@@ -46,16 +46,18 @@ class Authority:
         self._boot: float | None = None
 
     # -- the operator -------------------------------------------------------------
-    def request(self, arm: bool, now: float) -> None:
+    def request(self, arm: bool, now: float, command: bool = True) -> None:
         """An explicit request (a service call, the controller arming). An arm
-        request clears the latch: it was made after the disarm."""
+        request clears the latch: it was made after the disarm. A disarm with
+        ``command`` false only drops the wish (the bridge had not armed the
+        vehicle): no disarm goes out."""
         if arm:
             self.want_armed, self.latch = True, None
             self._tried, self._last_try = 0, -math.inf
             self._disarm_asked = None
         else:
             self.want_armed = False
-            self._disarm_asked = now
+            self._disarm_asked = now if command else None
             self._tried, self._last_try = 0, -math.inf
 
     def refused(self, reason: str) -> None:

@@ -46,6 +46,13 @@ class ArduSubNode(Node):
     def __init__(self, **kwargs):
         created = time.monotonic()
         super().__init__("ardusub", **kwargs)
+        try:
+            self._setup(created)
+        except BaseException:
+            Node.destroy_node(self)  # a refused node leaves no trace in the graph (nor its overrides run)
+            raise
+
+    def _setup(self, created: float) -> None:
         for name, (default, doc) in ardusub.PARAMETERS.items():
             self.declare_parameter(name, default, ParameterDescriptor(description=doc, dynamic_typing=True,
                                                                       read_only=True))
@@ -73,9 +80,10 @@ class ArduSubNode(Node):
         self.create_service(SetBool, "ardusub/arm", self._on_arm)
         steady = Clock(clock_type=ClockType.STEADY_TIME)  # failsafes and status never follow a clock jump
         self.create_timer(STATUS_PERIOD, self._publish_status, clock=steady)
-        self.bridge.start()
         self._stopping = False
         self.exit_code = 0
+        self._instance = runtime.Instance(self, kind="ArduSub bridge")  # a twin a slow discovery hid
+        self.bridge.start()
         self.get_logger().info(f"ardusub bridge on {self.settings.connection}: output {self.settings.output}, "
                                f"vehicle {values['vehicle']}; starts disarmed (neutral)")
 
@@ -122,8 +130,8 @@ class ArduSubNode(Node):
             self._warn("wrench-bad", f"rejected desired_wrench: {exc}; the last good one stays")
 
     # -- arming ----------------------------------------------------------------------------
-    def _arm(self, want: bool) -> tuple[bool, str]:
-        ok, message = self.bridge.arm(want)
+    def _arm(self, want: bool, only_ours: bool = False) -> tuple[bool, str]:
+        ok, message = self.bridge.arm(want, only_ours=only_ours)
         self._on_event("info" if ok else "warn", f"ArduSub {message}")
         return ok, message
 
@@ -138,11 +146,13 @@ class ArduSubNode(Node):
             return
         if not isinstance(armed, bool) or armed == self._controller_armed:
             return
-        self._controller_armed = armed
+        first, self._controller_armed = self._controller_armed is None, armed
+        if first and not armed:
+            return  # a controller that starts disarmed asks nothing: a vehicle a pilot armed stays armed
         if armed:  # arming waits for the autopilot's answer: not on the executor's thread
             threading.Thread(target=self._arm, args=(True,), daemon=True).start()
         else:
-            self._arm(False)
+            self._arm(False, only_ours=True)  # what the bridge armed; never a vehicle a pilot armed
 
     def _publish_status(self) -> None:
         self.pub_status.publish(String(data=json.dumps(self.bridge.status())))

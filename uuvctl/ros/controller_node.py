@@ -49,7 +49,7 @@ from ..core.teleop import DOF_NAMES
 from ..core.validate import InputError
 from ..io.recorder import Recorder
 from . import convert
-from .runtime import Throttle, arm_command, arm_hint, refuse_twin, refuse_unknown, run
+from .runtime import Instance, Throttle, arm_command, arm_hint, refuse_twin, refuse_unknown, run
 
 GRAPH_PERIOD = 1.0  # s between checks for other publishers on desired_wrench
 CLOCK_STOPPED = 1.0  # s (steady) without /clock advancing: reported as stopped
@@ -59,6 +59,13 @@ class ControllerNode(Node):
     def __init__(self, **kwargs):
         created = time.monotonic()
         super().__init__("controller", **kwargs)
+        try:
+            self._setup(created)
+        except BaseException:
+            Node.destroy_node(self)  # a refused node leaves no trace in the graph (nor its overrides run)
+            raise
+
+    def _setup(self, created: float) -> None:
         for name, (default, doc) in PARAMETERS.items():
             # Dynamic typing: a YAML "20" is as good as "20.0"; build_config checks types.
             self.declare_parameter(name, default, ParameterDescriptor(description=doc, dynamic_typing=True))
@@ -127,6 +134,7 @@ class ControllerNode(Node):
                                       "or the pad's arm combination")
         self._check_graph(time.monotonic())
         self._report_rank(None)
+        self._instance = Instance(self)  # a twin a slow discovery hid from refuse_twin
 
     @property
     def config(self) -> ControllerConfig:

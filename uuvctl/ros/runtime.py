@@ -51,7 +51,7 @@ class Throttle:
 
 #: s after a node is made: what DDS discovers of the others by then (on
 #: localhost, tens of ms; a loaded machine, more) decides whether a twin runs.
-DISCOVERY = 0.3
+DISCOVERY = 1.0
 
 
 class Refused(RuntimeError):
@@ -70,6 +70,63 @@ def refuse_twin(node, created: float, kind: str | None = None) -> None:
         where = ns if ns != "/" else "the root namespace"
         raise Refused(f"another {kind or name} already runs in {where} ({ns.rstrip('/')}/{name}): one per "
                       f"namespace; stop it, or start this one in another namespace (--ros-args -r __ns:=/rov2)")
+
+
+class Instance:
+    """One node of a kind per namespace, after the start too: a discovery
+    slower than DISCOVERY (a loaded machine) can hide a twin from
+    :func:`refuse_twin`. Each node says on ``_uuvctl/<name>/instance``
+    (transient local: a late joiner gets it) when it started; the one that
+    hears of an older twin calls ``refuse(line)``, the older one warns."""
+
+    def __init__(self, node, refuse: Callable[[str], None] | None = None, kind: str | None = None):
+        import json
+        import os
+        import secrets
+        import socket
+
+        from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+        from std_msgs.msg import String
+
+        self.node, self.kind = node, kind or node.get_name()
+        self.refuse = refuse or (lambda line: exit_with(node, line))
+        self.me = {"started_ns": time.time_ns(), "pid": os.getpid(), "host": socket.gethostname(),
+                   "nonce": secrets.token_hex(8)}
+        self._json = json
+        qos = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL, reliability=ReliabilityPolicy.RELIABLE)
+        topic = f"_uuvctl/{node.get_name()}/instance"
+        self.pub = node.create_publisher(String, topic, qos)
+        self.pub.publish(String(data=json.dumps(self.me)))
+        self.sub = node.create_subscription(String, topic, self._on_instance, qos)
+        self.refused = False
+
+    def _on_instance(self, msg) -> None:
+        try:
+            other = self._json.loads(msg.data)
+            key = (int(other["started_ns"]), str(other["nonce"]))
+        except (ValueError, TypeError, KeyError):
+            return
+        if key[1] == self.me["nonce"] or self.refused:
+            return
+        ns = self.node.get_namespace()
+        who = f"pid {other.get('pid')} on {other.get('host')}"
+        if key < (self.me["started_ns"], self.me["nonce"]):
+            self.refused = True
+            self.refuse(f"another {self.kind} already runs in {ns} ({ns.rstrip('/')}/{self.node.get_name()}, {who}): "
+                        "one per namespace; stop it, or start this one in another namespace "
+                        "(--ros-args -r __ns:=/rov2)")
+        else:
+            self.node.get_logger().warning(f"a second {self.kind} ({who}) started in {ns}; it is refused")
+
+
+def exit_with(node, line: str, code: int = 1) -> None:
+    """End a running node from a callback: the reason logged, ``code`` for
+    :func:`run` to return, and the spin stopped as by SIGTERM."""
+    import os
+
+    node.get_logger().error(line)
+    node.exit_code = code
+    os.kill(os.getpid(), signal.SIGTERM)
 
 
 def free_domain(avoid: int | None = None) -> int:

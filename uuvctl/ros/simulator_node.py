@@ -58,7 +58,7 @@ from ..sim.dynamics import pack
 from ..sim.simulator import Noise, substeps
 from ..sim.thrusters import ThrusterPlant
 from . import convert
-from .runtime import Throttle, refuse_twin, refuse_unknown, run
+from .runtime import Instance, Throttle, refuse_twin, refuse_unknown, run
 
 PARAMETERS = {
     "vehicle": ("bluerov2_heavy", "vehicle profile name or YAML path"),
@@ -112,6 +112,13 @@ class SimulatorNode(Node):
     def __init__(self, **kwargs):
         created = time.monotonic()
         super().__init__("simulator", **kwargs)
+        try:
+            self._setup(created)
+        except BaseException:
+            Node.destroy_node(self)  # a refused node leaves no trace in the graph (nor its overrides run)
+            raise
+
+    def _setup(self, created: float) -> None:
         for name, (default, doc) in PARAMETERS.items():
             self.declare_parameter(name, default, ParameterDescriptor(description=doc, dynamic_typing=True))
         refuse_unknown(self, PARAMETERS)
@@ -197,6 +204,7 @@ class SimulatorNode(Node):
             f"simulating {self.vehicle.name}" + (f" x{n} ({', '.join(self.names)})" if self.names != [""] else "")
             + f" at {self.rate:g} Hz odometry, x{self.rtf:g} real time, frames {self.convention}"
             + ("" if self.plant is None else f", on {self.plant.n} thrusters at {self.plant.voltage:g} V"))
+        self._instance = Instance(self)  # a twin a slow discovery hid from refuse_twin
 
     def _refuse(self, i: int, kind: str, what: str) -> None:
         """A bad input: counted, warned about (throttled per kind), the previous one kept."""
