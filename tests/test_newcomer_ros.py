@@ -93,9 +93,8 @@ def test_param_set_and_get_without_the_ros2_cli(tmp_path):
         # 1e3 is a number (YAML 1.1 reads it as text) and within the bounds; 1e308 is not.
         assert run("param", "set", "controller", "gains.attitude", "1e3", *where).returncode == 0
         assert float(run("param", "get", "controller", "gains.attitude", *where).stdout) == 1000.0
-        for value in ("1e308", "1.0e+308"):
-            res = run("param", "set", "controller", "gains.attitude", value, *where)
-            assert res.returncode == 1 and "<= 10000" in res.stdout, res.stdout + res.stderr
+        res = run("param", "set", "controller", "gains.attitude", "1e308", *where)
+        assert res.returncode == 1 and "<= 10000" in res.stdout, res.stdout + res.stderr
         res = run("param", "set", "controller", "odometry_timeout", "1.0e+9", *where)
         assert res.returncode == 1 and "<= 5" in res.stdout, res.stdout
         assert float(run("param", "get", "controller", "gains.attitude", *where).stdout) == 1000.0

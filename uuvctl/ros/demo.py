@@ -32,6 +32,7 @@ import os
 import signal
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -640,6 +641,13 @@ def run_on_ros(body, cleanup, kept=lambda: "") -> tuple[int, object]:
     from rclpy.signals import SignalHandlerOptions
 
     rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
+    ctrl_c = threading.Event()
+
+    def on_sigint(signum, frame):
+        ctrl_c.set()
+        raise KeyboardInterrupt
+
+    previous = signal.signal(signal.SIGINT, on_sigint)
     interrupted = False
     try:
         return 0, body()
@@ -649,7 +657,15 @@ def run_on_ros(body, cleanup, kept=lambda: "") -> tuple[int, object]:
     except KeyboardInterrupt:
         interrupted = True
         return 130, None
+    except Exception:  # noqa: BLE001
+        # Raised inside rclpy's C++ (a message being taken), pybind11 turns
+        # the KeyboardInterrupt into a RuntimeError: still a Ctrl-C.
+        if not ctrl_c.is_set():
+            raise
+        interrupted = True
+        return 130, None
     finally:
+        signal.signal(signal.SIGINT, previous)
         try:
             cleanup()
         except KeyboardInterrupt:  # a second Ctrl-C: stop the nodes all the same

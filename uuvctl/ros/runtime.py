@@ -50,8 +50,9 @@ class Throttle:
 
 
 #: s after a node is made: what DDS discovers of the others by then (on
-#: localhost, tens of ms; a loaded machine, more) decides whether a twin runs.
-DISCOVERY = 1.0
+#: localhost, tens of ms) decides, before any endpoint, whether a twin runs.
+#: A loaded machine may need more: :class:`Instance` catches that one later.
+DISCOVERY = 0.3
 
 
 class Refused(RuntimeError):
