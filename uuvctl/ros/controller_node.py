@@ -119,7 +119,7 @@ class ControllerNode(Node):
         # request, made after it, arms both again.
         self.disarmed_by: str | None = None
         self._bridge_latches: int | None = None
-        self.create_subscription(String, "ardusub/status", self._on_bridge_status, qos)
+        self.create_subscription(String, "ardusub/status", self._on_bridge_status, qos, event_callbacks=sub_ev)
         self.add_on_set_parameters_callback(self._on_set_parameters)
         # The steady clock: ROS time may jump, stop or never start.
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)

@@ -86,6 +86,7 @@ class Instance:
         import secrets
         import socket
 
+        from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
         from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
         from std_msgs.msg import String
 
@@ -96,9 +97,12 @@ class Instance:
         self._json = json
         qos = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL, reliability=ReliabilityPolicy.RELIABLE)
         topic = f"_uuvctl/{node.get_name()}/instance"
-        self.pub = node.create_publisher(String, topic, qos)
+        # No QoS-event handlers: each would be one more waitable on every wake-up of a 1 kHz node.
+        self.pub = node.create_publisher(String, topic, qos,
+                                         event_callbacks=PublisherEventCallbacks(use_default_callbacks=False))
         self.pub.publish(String(data=json.dumps(self.me)))
-        self.sub = node.create_subscription(String, topic, self._on_instance, qos)
+        self.sub = node.create_subscription(String, topic, self._on_instance, qos,
+                                            event_callbacks=SubscriptionEventCallbacks(use_default_callbacks=False))
         self.refused = False
 
     def _on_instance(self, msg) -> None:
