@@ -186,9 +186,12 @@ def test_a_second_bridge_refuses_and_leaves_the_first_alone(vehicle, bridge, tmp
     second = bridge({"connection": f"tcp:127.0.0.1:{sim.second_port}"})
     while time.monotonic() - t0 < 10.0:
         first.stream([0, 0, 0, 0, 0, 3], 0.5)
-    window = [s for t, s in obs.servo_log if t > t0]
+    window = [(t, s) for t, s in obs.servo_log if t > t0]
     assert len(window) > 200
-    assert all(s == steady for s in window), "the second bridge changed the first one's outputs"
+    # A few us: the first bridge's own PWM follows the battery voltage SITL reports (its T200 model is
+    # rebuilt as the voltage moves); another bridge's command (neutral) would be tens of us away.
+    changed = [(round(t - t0, 3), s) for t, s in window if max(abs(a - b) for a, b in zip(s, steady)) > 5]
+    assert not changed, f"the second bridge changed the first one's outputs {steady}: {changed[:5]}"
     assert second.proc.proc.wait(10) == 1, second.proc.log()
     assert "another uuvctl bridge" in second.proc.log() or "another bridge drives" in second.proc.log()
     assert first.proc.proc.poll() is None

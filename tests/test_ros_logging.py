@@ -156,12 +156,18 @@ def test_kill_9_mid_interval_loses_at_most_the_last_tick(controller, tmp_path, b
     logdir = tmp_path / "logs"
     proc, h, sim = start_pair(controller, tmp_path, logdir)
     try:
-        h.send_joy()  # seen released
-        h.spin(0.05)
-        h.send_joy(buttons={B: 1})
-        h.spin(0.05)
-        h.send_joy()
-        assert h.wait_for(lambda: h.last_status().get("logging_interval") is True, 10)
+        # The pad's subscription matched (a press sent before is lost on a loaded machine), then a
+        # press seen released first, again until the interval starts.
+        assert h.wait_for(lambda: h.joy.get_subscription_count() > 0, 20)
+        for _ in range(5):
+            h.send_joy()  # seen released
+            h.spin(0.05)
+            h.send_joy(buttons={B: 1})
+            h.spin(0.05)
+            h.send_joy()
+            if h.wait_for(lambda: h.last_status().get("logging_interval") is True, 2):
+                break
+        assert h.last_status().get("logging_interval") is True, proc.log()
         h.wrenches.clear()
         h.spin(1.0)
         d = next(logdir.iterdir())

@@ -778,6 +778,7 @@ def install_guard(settings: BridgeSettings, on_event: Callable, timeout: float =
 
         def wait_report(limit: float):
             t0 = bridge.clock()
+            bridge.heartbeat.feed(t0)  # MAVFTP read the link meanwhile: the heartbeats went to it
             started = lambda: any(t >= t0 and text.startswith("uuvctl guard: version")  # noqa: E731
                                   for t, text in bridge.texts)
             bridge._stop_wait(started, limit)

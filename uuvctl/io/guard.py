@@ -145,7 +145,13 @@ def install(conn, system: int, component: int, on_event, wait_report, timeout: f
     returns the guard's fresh Report or None. True on success."""
     from pymavlink import mavftp
 
-    ftp = mavftp.MAVFTP(conn, system, component)
+    # MAVFTP ends an operation without a positive reply after this long
+    # without traffic; its 3.7 s made an install take 16 s on a quiet link.
+    settings = mavftp.MAVFTPSettings([
+        ("debug", int, 0), ("pkt_loss_tx", int, 0), ("pkt_loss_rx", int, 0), ("max_backlog", int, 5),
+        ("burst_read_size", int, 80), ("write_size", int, 80), ("write_qsize", int, 5),
+        ("idle_detection_time", float, 1.2), ("read_retry_time", float, 1.0), ("retry_time", float, 0.5)])
+    ftp = mavftp.MAVFTP(conn, system, component, settings=settings)
     target = None
     for folder in SCRIPT_DIRS:
         ftp.cmd_list([folder])
