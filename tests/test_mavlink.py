@@ -250,3 +250,27 @@ def test_a_stray_datagram_never_swallows_the_vehicles_next_one(tmp_path, bridge_
         bridge.conn.close()
     assert sorted(heard) == sorted([*range(40), *range(100, 140, 4)])
     assert bridge.bad_data > 0  # the stray heads were dropped, and counted
+
+
+def test_passthrough_values_are_never_originals():
+    """A bridge that died left SERVOn_FUNCTION = RCINn and its short
+    RC_OVERRIDE_TIME: the originals to restore are ArduSub's defaults for
+    the frame (Motor n on output n, 3 s), never those values."""
+    left = {f"SERVO{i}_FUNCTION": 50.0 + i for i in range(1, 9)} | {"RC_OVERRIDE_TIME": 0.5}
+    assert mav.is_passthrough(left)
+    assert mav.originals(left, range(1, 9)) == {f"SERVO{i}_FUNCTION": 32.0 + i for i in range(1, 9)} | \
+        {"RC_OVERRIDE_TIME": 3.0}
+    own = {f"SERVO{i}_FUNCTION": 32.0 + i for i in range(1, 9)} | {"RC_OVERRIDE_TIME": 1.5}
+    assert not mav.is_passthrough(own) and mav.originals(own, range(1, 9)) == own  # a user's own values stay
+
+
+def test_the_saved_parameters_lock_refuses_a_second_holder(tmp_path):
+    first, second = mav.SavedParams(tmp_path / "s.json"), mav.SavedParams(tmp_path / "s.json")
+    first.lock()
+    try:
+        with pytest.raises(mav.LockedError, match=f"pid {os.getpid()}"):
+            second.lock()
+    finally:
+        first.unlock()
+    second.lock()  # free again once the first lets go (or dies: the kernel drops it)
+    second.unlock()

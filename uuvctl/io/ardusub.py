@@ -414,7 +414,7 @@ class Bridge:
             self._acks[msg.command] = (msg.result, now)
             if msg.command == mav.MAV_CMD_COMPONENT_ARM_DISARM and self.want_armed and msg.result not in (0, 5):
                 with self._arm_lock:
-                    self.authority.refused(f"MAV_RESULT {msg.result}")  # not "accepted" or "in progress"
+                    self.authority.refused()  # not "accepted" or "in progress"
                 self.on_event("warn", f"the autopilot refused to arm (MAV_RESULT {msg.result})")
                 self._arm_result.set()
 

@@ -60,8 +60,8 @@ class Authority:
             self._disarm_asked = now if command else None
             self._tried, self._last_try = 0, -math.inf
 
-    def refused(self, reason: str) -> None:
-        """The autopilot refused or never confirmed arming: drop the wish."""
+    def refused(self) -> None:
+        """The autopilot refused to arm: drop the wish."""
         self.want_armed = False
 
     # -- the autopilot -------------------------------------------------------------

@@ -290,8 +290,8 @@ class SavedParams:
         except BlockingIOError:
             holder = os.read(fd, 64).decode(errors="replace").strip() or "?"
             os.close(fd)
-            raise LockedError(f"another bridge (pid {holder}) is using {self.path}: one bridge per vehicle; "
-                              "this one does not drive") from None
+            raise LockedError(f"another bridge (pid {holder}, or the watchdog it left putting the parameters "
+                              f"back) is using {self.path}: one bridge per vehicle; this one does not drive") from None
         os.ftruncate(fd, 0)
         os.write(fd, f"{os.getpid()}\n".encode())
         self.lock_fd = fd
