@@ -28,7 +28,6 @@ from geometry_msgs.msg import Wrench
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.clock import Clock, ClockType
-from rclpy.node import Node
 from rclpy.qos import QoSProfile
 from std_msgs.msg import String
 from std_srvs.srv import SetBool
@@ -42,15 +41,9 @@ PARAMETERS = ardusub.PARAMETERS  # for `uuvctl ardusub --help`
 STATUS_PERIOD = 0.5  # s
 
 
-class ArduSubNode(Node):
+class ArduSubNode(runtime.CheckedNode):
     def __init__(self, **kwargs):
-        created = time.monotonic()
         super().__init__("ardusub", **kwargs)
-        try:
-            self._setup(created)
-        except BaseException:
-            Node.destroy_node(self)  # a refused node leaves no trace in the graph (nor its overrides run)
-            raise
 
     def _setup(self, created: float) -> None:
         for name, (default, doc) in ardusub.PARAMETERS.items():

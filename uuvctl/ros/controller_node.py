@@ -35,7 +35,6 @@ from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.clock import Clock, ClockType
 from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
-from rclpy.node import Node
 from rclpy.qos import QoSProfile, qos_profile_sensor_data
 from rclpy.serialization import serialize_message
 from sensor_msgs.msg import Joy
@@ -49,21 +48,15 @@ from ..core.teleop import DOF_NAMES
 from ..core.validate import InputError
 from ..io.recorder import Recorder
 from . import convert
-from .runtime import Instance, Throttle, arm_command, arm_hint, refuse_twin, refuse_unknown, run
+from .runtime import CheckedNode, Instance, Throttle, arm_command, arm_hint, refuse_twin, refuse_unknown, run
 
 GRAPH_PERIOD = 1.0  # s between checks for other publishers on desired_wrench
 CLOCK_STOPPED = 1.0  # s (steady) without /clock advancing: reported as stopped
 
 
-class ControllerNode(Node):
+class ControllerNode(CheckedNode):
     def __init__(self, **kwargs):
-        created = time.monotonic()
         super().__init__("controller", **kwargs)
-        try:
-            self._setup(created)
-        except BaseException:
-            Node.destroy_node(self)  # a refused node leaves no trace in the graph (nor its overrides run)
-            raise
 
     def _setup(self, created: float) -> None:
         for name, (default, doc) in PARAMETERS.items():

@@ -13,6 +13,7 @@ from typing import Callable
 
 import rclpy
 import rclpy.executors
+import rclpy.node
 from rclpy.clock import Clock, ClockType
 from rclpy.signals import SignalHandlerOptions
 
@@ -53,6 +54,25 @@ class Throttle:
 #: localhost, tens of ms) decides, before any endpoint, whether a twin runs.
 #: A loaded machine may need more: :class:`Instance` catches that one later.
 DISCOVERY = 0.3
+
+
+class CheckedNode(rclpy.node.Node):
+    """A node whose ``_setup(created)`` runs once it is made and may refuse
+    (a bad parameter, a twin): then the node is destroyed before the error
+    goes on, so that it leaves no trace in the graph. ``created`` is its
+    birth on the monotonic clock, for :func:`refuse_twin`."""
+
+    def __init__(self, name: str, **kwargs):
+        created = time.monotonic()
+        super().__init__(name, **kwargs)
+        try:
+            self._setup(created)
+        except BaseException:
+            rclpy.node.Node.destroy_node(self)  # not a subclass's: nothing of its own was started
+            raise
+
+    def _setup(self, created: float) -> None:
+        raise NotImplementedError
 
 
 class Refused(RuntimeError):

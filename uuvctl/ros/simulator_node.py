@@ -41,7 +41,6 @@ from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import NameValidationException
-from rclpy.node import Node
 from rclpy.qos import QoSProfile
 from rclpy.validate_full_topic_name import validate_full_topic_name
 from rosgraph_msgs.msg import Clock as ClockMsg
@@ -58,7 +57,7 @@ from ..sim.dynamics import pack
 from ..sim.simulator import Noise, substeps
 from ..sim.thrusters import ThrusterPlant
 from . import convert
-from .runtime import Instance, Throttle, refuse_twin, refuse_unknown, run
+from .runtime import CheckedNode, Instance, Throttle, refuse_twin, refuse_unknown, run
 
 PARAMETERS = {
     "vehicle": ("bluerov2_heavy", "vehicle profile name or YAML path"),
@@ -108,15 +107,9 @@ WAIT_REPORT_PERIOD = 5.0  # s between "still waiting for a controller" lines
 MAX_LAG_STEPS = 2  # odometry periods the simulator may fall behind before it slows time
 
 
-class SimulatorNode(Node):
+class SimulatorNode(CheckedNode):
     def __init__(self, **kwargs):
-        created = time.monotonic()
         super().__init__("simulator", **kwargs)
-        try:
-            self._setup(created)
-        except BaseException:
-            Node.destroy_node(self)  # a refused node leaves no trace in the graph (nor its overrides run)
-            raise
 
     def _setup(self, created: float) -> None:
         for name, (default, doc) in PARAMETERS.items():
