@@ -23,6 +23,7 @@ from .control import Gains, Integrator, Limits, Mode, PDController
 from .drive import Drive, check_failed, t200
 from .operator import GAIN_MIN, RELEASE_MODES, OperatorSettings
 from .teleop import JoyDecoder, PadError, PadMapping, load_pad
+from .validate import MAX_WRENCH
 
 # name: (default, description). None means "not set" (dynamic type).
 PARAMETERS: dict[str, tuple[Any, str]] = {
@@ -103,9 +104,9 @@ BOUNDS: dict[str, tuple[float, float, bool]] = {
     "odometry_timeout": (0.0, 5.0, True),  # s: longer is no failsafe
     "odometry_stamp_tolerance": (0.0, 10.0, False),  # s
     "joy_timeout": (0.0, 5.0, True),  # s
-    "limits.force": (0.0, 1e5, False),  # N, 0 = none
-    "limits.torque": (0.0, 1e5, False),  # N m, 0 = none
-    "limits.per_axis": (0.0, 1e5, True),
+    "limits.force": (0.0, MAX_WRENCH, False),  # N, 0 = none
+    "limits.torque": (0.0, MAX_WRENCH, False),  # N m, 0 = none
+    "limits.per_axis": (0.0, MAX_WRENCH, True),
     "rate": (1.0, 10_000.0, False),  # Hz
     "thrusters.voltage": (10.0, 20.0, False),  # V: the T200 data
 }

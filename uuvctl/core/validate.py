@@ -14,6 +14,7 @@ import numpy as np
 MAX_POSITION = 10_000.0  # m: 10 km from the origin
 MAX_SPEED = 20.0  # m/s
 MAX_ANGULAR_RATE = 20.0  # rad/s (about 3 turns a second)
+MAX_WRENCH = 1e5  # N, N m: beyond any vehicle's thrusters; larger is garbage (and overflows RK4)
 QUAT_NORM_RANGE = (0.5, 2.0)
 
 

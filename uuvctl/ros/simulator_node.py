@@ -51,6 +51,7 @@ from ..core import quaternion as quat
 from ..core.config import boolean, choice, motors, number, vector
 from ..core.control import Limits, saturate
 from ..core.thruster_model import PWM_NEUTRAL
+from ..core.validate import MAX_WRENCH
 from ..model.vehicle import ProfileError, load_vehicle
 from ..sim import kernel
 from ..sim.dynamics import pack
@@ -102,7 +103,6 @@ PARAMETERS = {
                      "empty: one vehicle on this node's own topics"),
 }
 PWM_VALID = (1000.0, 2000.0)  # us: ESC pulses outside are garbage (the T200 curve spans 1100-1900)
-MAX_WRENCH = 1e5  # N, N m: beyond any vehicle's thrusters; larger is garbage (and overflows RK4)
 WAIT_REPORT_PERIOD = 5.0  # s between "still waiting for a controller" lines
 MAX_LAG_STEPS = 2  # odometry periods the simulator may fall behind before it slows time
 
