@@ -18,8 +18,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
-import signal
 import sys
 import threading
 import time
@@ -74,7 +72,6 @@ class ArduSubNode(runtime.CheckedNode):
         steady = Clock(clock_type=ClockType.STEADY_TIME)  # failsafes and status never follow a clock jump
         self.create_timer(STATUS_PERIOD, self._publish_status, clock=steady)
         self._stopping = False
-        self.exit_code = 0
         self._instance = runtime.Instance(self, kind="ArduSub bridge")  # a twin a slow discovery hid
         self.bridge.start()
         self.get_logger().info(f"ardusub bridge on {self.settings.connection}: output {self.settings.output}, "
@@ -153,9 +150,8 @@ class ArduSubNode(runtime.CheckedNode):
             # The link gave up (its reason is logged; the outputs are neutral
             # and the parameters restored where it could): end the node too.
             self._stopping = True
-            self.exit_code = 1 if self.bridge.error else 0
-            self.get_logger().error(f"the MAVLink link stopped: {self.bridge.error}; exiting")
-            os.kill(os.getpid(), signal.SIGTERM)
+            runtime.exit_with(self, f"the MAVLink link stopped: {self.bridge.error}; exiting",
+                              1 if self.bridge.error else 0)
 
     def destroy_node(self):
         self._stopping = True

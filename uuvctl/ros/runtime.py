@@ -4,7 +4,11 @@ from __future__ import annotations
 
 import contextlib
 import gc
+import json
+import os
+import secrets
 import signal
+import socket
 import sys
 import threading
 import time
@@ -88,9 +92,15 @@ def refuse_twin(node, created: float, kind: str | None = None) -> None:
     name, ns = node.get_name(), node.get_namespace()
     twins = [n for n in node.get_node_names_and_namespaces() if n == (name, ns)]
     if len(twins) > 1:  # ourselves, and another
-        where = ns if ns != "/" else "the root namespace"
-        raise Refused(f"another {kind or name} already runs in {where} ({ns.rstrip('/')}/{name}): one per "
-                      f"namespace; stop it, or start this one in another namespace (--ros-args -r __ns:=/rov2)")
+        raise Refused(_twin_line(node, kind))
+
+
+def _twin_line(node, kind: str | None, who: str = "") -> str:
+    """The one line a refused twin says."""
+    name, ns = node.get_name(), node.get_namespace()
+    where = ns if ns != "/" else "the root namespace"
+    return (f"another {kind or name} already runs in {where} ({ns.rstrip('/')}/{name}{who}): one per namespace; "
+            "stop it, or start this one in another namespace (--ros-args -r __ns:=/rov2)")
 
 
 class Instance:
@@ -101,20 +111,14 @@ class Instance:
     hears of an older twin calls ``refuse(line)``, the older one warns."""
 
     def __init__(self, node, refuse: Callable[[str], None] | None = None, kind: str | None = None):
-        import json
-        import os
-        import secrets
-        import socket
-
         from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
         from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
         from std_msgs.msg import String
 
-        self.node, self.kind = node, kind or node.get_name()
+        self.node, self.kind = node, kind
         self.refuse = refuse or (lambda line: exit_with(node, line))
         self.me = {"started_ns": time.time_ns(), "pid": os.getpid(), "host": socket.gethostname(),
                    "nonce": secrets.token_hex(8)}
-        self._json = json
         qos = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL, reliability=ReliabilityPolicy.RELIABLE)
         topic = f"_uuvctl/{node.get_name()}/instance"
         # No QoS-event handlers: each would be one more waitable on every wake-up of a 1 kHz node.
@@ -127,28 +131,24 @@ class Instance:
 
     def _on_instance(self, msg) -> None:
         try:
-            other = self._json.loads(msg.data)
+            other = json.loads(msg.data)
             key = (int(other["started_ns"]), str(other["nonce"]))
         except (ValueError, TypeError, KeyError):
             return
         if key[1] == self.me["nonce"] or self.refused:
             return
-        ns = self.node.get_namespace()
         who = f"pid {other.get('pid')} on {other.get('host')}"
         if key < (self.me["started_ns"], self.me["nonce"]):
             self.refused = True
-            self.refuse(f"another {self.kind} already runs in {ns} ({ns.rstrip('/')}/{self.node.get_name()}, {who}): "
-                        "one per namespace; stop it, or start this one in another namespace "
-                        "(--ros-args -r __ns:=/rov2)")
+            self.refuse(_twin_line(self.node, self.kind, f", {who}"))
         else:
-            self.node.get_logger().warning(f"a second {self.kind} ({who}) started in {ns}; it is refused")
+            self.node.get_logger().warning(f"a second {self.kind or self.node.get_name()} ({who}) started in "
+                                           f"{self.node.get_namespace()}; it is refused")
 
 
 def exit_with(node, line: str, code: int = 1) -> None:
     """End a running node from a callback: the reason logged, ``code`` for
     :func:`run` to return, and the spin stopped as by SIGTERM."""
-    import os
-
     node.get_logger().error(line)
     node.exit_code = code
     os.kill(os.getpid(), signal.SIGTERM)
@@ -159,7 +159,6 @@ def free_domain(avoid: int | None = None) -> int:
     first participant of domain d binds UDP 7400 + 250 d + 10 (the RTPS
     port mapping), so that port is free where the domain is unused."""
     import random
-    import socket
 
     for d in random.sample(range(1, 102), 101):
         if d == avoid:
