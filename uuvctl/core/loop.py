@@ -28,6 +28,9 @@ from .control import Mode
 from .operator import Operator, TickResult
 from .validate import all_finite
 
+#: Arming refused for a stale state (the node adds where and what to do).
+STALE_REFUSAL = "refused: the controller is enabled and the odometry is stale"
+
 #: A forward step of the ROS clock longer than this between two ticks [s] is
 #: a jump, not elapsed time: the law's dt is 0 for that tick.
 MAX_DT = 1.0
@@ -169,7 +172,7 @@ class ControlLoop:
     def arm_refusal(self, mono: float) -> str | None:
         """Why arming would be refused now, or None."""
         if self.config.operator.enabled and not self.state_fresh(mono):
-            return "refused: the controller is enabled and the odometry is stale"
+            return STALE_REFUSAL
         drive = self.config.drive
         if drive is not None and drive.allocator.rank < 6 and not self.config.values["allow_rank_loss"]:
             return (f"refused: with thrusters {', '.join(map(str, drive.failed))} failed the allocation has rank "

@@ -741,8 +741,7 @@ def restore(settings: BridgeSettings, on_event: Callable, timeout: float = 30.0,
     or, with none saved, ArduSub's defaults where pass-through values are
     found. Refused while a live bridge holds the file (unless ``locked``:
     the caller holds it, as the watchdog does)."""
-    bridge = Bridge(dataclasses.replace(settings, output="manual_control"), max_wrench=[(0, 0)] * 6,
-                    on_event=on_event)
+    bridge = _offline_bridge(settings, on_event)
     if not locked:
         try:
             bridge.saved.lock()
@@ -758,13 +757,10 @@ def restore(settings: BridgeSettings, on_event: Callable, timeout: float = 30.0,
 def install_guard(settings: BridgeSettings, on_event: Callable, timeout: float = 30.0) -> bool:
     """``uuvctl ardusub --install-guard``: upload the guard, restart
     scripting, check that it answers with this package's version."""
-    bridge = Bridge(dataclasses.replace(settings, output="manual_control"), max_wrench=[(0, 0)] * 6,
-                    on_event=on_event)
-    bridge._open()
-    if bridge.conn is None:
-        return False
+    bridge = _offline_bridge(settings, on_event)
     try:
-        bridge._wait(lambda: bridge.system is not None, timeout, "the autopilot's heartbeat")
+        if not _reach(bridge, timeout):
+            return False
         scr = bridge._read_param_or_none("SCR_ENABLE")
         if not scr:
             on_event("error", guard.scripting_off_hint(scr))
@@ -793,7 +789,29 @@ def install_guard(settings: BridgeSettings, on_event: Callable, timeout: float =
         on_event("error", str(exc))
         return False
     finally:
-        bridge.conn.close()
+        if bridge.conn is not None:
+            bridge.conn.close()
+
+
+def _offline_bridge(settings: BridgeSettings, on_event: Callable) -> Bridge:
+    """A bridge for --restore and --install-guard: it talks to the autopilot
+    (parameters, files) and drives nothing."""
+    return Bridge(dataclasses.replace(settings, output="manual_control"), max_wrench=[(0, 0)] * 6,
+                  on_event=on_event)
+
+
+def _reach(bridge: Bridge, timeout: float) -> bool:
+    """Open the link and wait for the autopilot's heartbeat; False, said, if
+    there is none (the caller closes the link)."""
+    bridge._open()
+    if bridge.conn is None:
+        return False
+    try:
+        bridge._wait(lambda: bridge.system is not None, timeout, "the autopilot's heartbeat")
+    except BridgeError as exc:
+        bridge.on_event("error", str(exc))
+        return False
+    return True
 
 
 #: s to wait for the autopilot when nothing is saved (only a check for pass-through values left)
@@ -808,14 +826,12 @@ def _restore_with(bridge: Bridge, on_event: Callable, timeout: float) -> bool:
     else:
         on_event("info", f"putting back {bridge.saved.path}: waiting for the autopilot on "
                          f"{bridge.settings.connection} (up to {timeout:g} s)")
-    bridge._open()
     try:
-        if bridge.conn is None:
+        if not _reach(bridge, timeout):
             return False
         try:
-            bridge._wait(lambda: bridge.system is not None, timeout, "the autopilot's heartbeat")
             saved = bridge.saved.load(bridge.system)
-        except (BridgeError, ValueError) as exc:
+        except ValueError as exc:
             on_event("error", str(exc))
             return False
         if saved is None:

@@ -43,7 +43,7 @@ from std_srvs.srv import SetBool
 
 from ..core import frames
 from ..core.config import PARAMETERS, ControllerConfig, build_config
-from ..core.loop import ControlLoop
+from ..core.loop import STALE_REFUSAL, ControlLoop
 from ..core.teleop import DOF_NAMES
 from ..core.validate import InputError
 from ..io.recorder import Recorder
@@ -279,7 +279,7 @@ class ControllerNode(CheckedNode):
     def _refusal(self) -> str:
         """Why arming was refused, and what to do."""
         why = self.loop.arm_refusal(time.monotonic())
-        if why is not None and "stale" not in why:
+        if why is not None and why != STALE_REFUSAL:
             return why
         return (f"refused: the controller is enabled and the odometry is stale (none accepted on "
                 f"{self.resolve_topic_name('odometry')} within {self.config.odometry_timeout:g} s); "

@@ -394,12 +394,7 @@ class Demo:
         t = np.array([o[0] for o in v.odom])
         x = np.array([o[1] for o in v.odom])
         q = np.array([o[2] for o in v.odom])
-        out = {"steps": {}, "vehicle": v.ns}
-        for name, ((t0, t1), q_d) in self.results["steps"].items():
-            sel = (t >= t0) & (t <= t1)
-            m = met.attitude_metrics(t[sel], q[sel], q_d).as_dict(True)
-            m["final_error_deg"] = float(np.degrees(quat.error_angle(q_d, q[sel][-1])))
-            out["steps"][name] = m
+        out = {"steps": self.step_metrics(v), "vehicle": v.ns}
         (p0, p1), goals = self.results["path"]
         sel = (t >= p0) & (t <= p1)
         out["path"] = {"goal_m": goals[v.ns].tolist(), "final_m": x[sel][-1].tolist(),
@@ -487,6 +482,19 @@ class Demo:
                 w.writerow(header)
                 w.writerows(rows)
 
+    def step_metrics(self, v: Pair) -> dict:
+        """Each step flown so far: its metrics (JSON-ready) and final error."""
+        t = np.array([o[0] for o in v.odom])
+        q = np.array([o[2] for o in v.odom])
+        out = {}
+        for name, ((t0, t1), q_d) in self.results.get("steps", {}).items():
+            sel = (t >= t0) & (t <= t1)
+            if sel.any():
+                m = met.attitude_metrics(t[sel], q[sel], q_d).as_dict(True)
+                m["final_error_deg"] = float(np.degrees(quat.error_angle(q_d, q[sel][-1])))
+                out[name] = m
+        return out
+
     def write_partial(self) -> str:
         """After Ctrl-C: the topic logs, and a summary of the steps flown so
         far (the controllers wrote their session workbooks as they stopped).
@@ -497,15 +505,7 @@ class Demo:
                 self.write_logs(v)
             except Exception:  # noqa: BLE001 - keep what can be kept, never a traceback on the way out
                 pass
-            t = np.array([o[0] for o in v.odom])
-            q = np.array([o[2] for o in v.odom])
-            flown[v.ns] = {}
-            for name, ((t0, t1), q_d) in self.results.get("steps", {}).items():
-                sel = (t >= t0) & (t <= t1)
-                if sel.any():
-                    m = met.attitude_metrics(t[sel], q[sel], q_d).as_dict(True)
-                    m["final_error_deg"] = float(np.degrees(quat.error_angle(q_d, q[sel][-1])))
-                    flown[v.ns][name] = m
+            flown[v.ns] = self.step_metrics(v)
         names = list(self.results.get("steps", {}))
         (self.out / "summary.json").write_text(json.dumps({"interrupted": True, "steps_flown": flown,
                                                            "real_time_factor": self.rtf_used}, indent=2) + "\n")
