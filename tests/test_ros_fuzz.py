@@ -101,6 +101,7 @@ def test_published_wrench_is_always_finite(node, msgs):
 def test_undecodable_odometry_is_refused_and_answered_from_the_last_good_state(node):
     node.published.clear()
     good = (1.0, 2.0, 3.0, 1.0, 0.0, 0.0, 0.0, 0.1, 0.0, 0.0, 0.0, 0.0, 0.2)
+    node._on_odometry(odometry(good))  # fresh odometry first: the fuzz before may have left it stale
     assert node._arm(True)[0]
     node._on_odometry(odometry(good))
     ref = node.published[-1]
