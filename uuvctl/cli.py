@@ -60,7 +60,7 @@ def _gain(text: str):
 
 
 def _range(text: str) -> tuple[float, ...]:
-    from .sim.tuning import parse_range
+    from uuvctl.sim.tuning import parse_range
 
     try:
         return parse_range(text)
@@ -210,7 +210,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _mode(name: str, is_attitude: bool):
-    from .core.control import ATTITUDE, DEPTH, FULL
+    from uuvctl.core.control import ATTITUDE, DEPTH, FULL
 
     if name == "auto":
         return ATTITUDE if is_attitude else FULL
@@ -218,9 +218,9 @@ def _mode(name: str, is_attitude: bool):
 
 
 def _write_step(out: Path, result, gains_args: dict, vehicle_name: str, mode, extra: dict) -> dict:
-    from .core import quaternion as quat
-    from .io import plots
-    from .sim import metrics as met
+    from uuvctl.core import quaternion as quat
+    from uuvctl.io import plots
+    from uuvctl.sim import metrics as met
 
     traj = result.trajectory
     out.mkdir(parents=True, exist_ok=True)
@@ -271,7 +271,7 @@ def _write_step(out: Path, result, gains_args: dict, vehicle_name: str, mode, ex
 
 
 def _vehicle(args, parser):
-    from .model.vehicle import ProfileError, load_vehicle
+    from uuvctl.model.vehicle import ProfileError, load_vehicle
 
     try:
         return load_vehicle(args.vehicle)
@@ -283,7 +283,7 @@ def _target_step(args, parser):
     """The step of --roll/--pitch/--yaw/--x/--y/--z (yaw 90 if none is given).
     A rotation of zero (a whole turn) or below the attitude noise is refused:
     its metrics would measure nothing but the noise."""
-    from .sim.scenarios import Step
+    from uuvctl.sim.scenarios import Step
 
     yaw = args.yaw
     moves = bool(args.x or args.y or args.z)
@@ -305,9 +305,9 @@ def _target_step(args, parser):
 
 
 def cmd_tune(args, parser) -> int:
-    from .core.control import Limits
-    from .io import plots
-    from .sim import tuning
+    from uuvctl.core.control import Limits
+    from uuvctl.io import plots
+    from uuvctl.sim import tuning
 
     vehicle = _vehicle(args, parser)
     step = _target_step(args, parser)
@@ -398,8 +398,8 @@ def _thrusters(args, parser, vehicle, always: bool = False):
         if given:
             parser.error(f"--{given[0].replace('_', '-')} is for flying on thrusters: add --actuation thrusters")
         return None
-    from .io.thrusters import parse_failed
-    from .sim.thrusters import thrusters
+    from uuvctl.io.thrusters import parse_failed
+    from uuvctl.sim.thrusters import thrusters
 
     try:
         failed = [i + 1 for i in parse_failed(args.failed, len(vehicle.thrusters))]
@@ -418,9 +418,9 @@ def _peak_text(peak: float, limit: float | None, what: str, unit: str) -> str:
 
 
 def cmd_step(args, parser) -> int:
-    from .core.control import Gains
-    from .sim.scenarios import PATH_GAINS, SCENARIOS, STEP_GAINS, run_step
-    from .sim.simulator import Noise
+    from uuvctl.core.control import Gains
+    from uuvctl.sim.scenarios import PATH_GAINS, SCENARIOS, STEP_GAINS, run_step
+    from uuvctl.sim.simulator import Noise
 
     vehicle = _vehicle(args, parser)
     if args.attitude_noise < 0:
@@ -523,7 +523,7 @@ def _write_summary(out: Path, scenario: str, results, vehicle_name: str, flights
     """summary.csv, summary.png (the table) and responses.png of a scenario.
     Flown on more than one actuation, each figure gets a column per actuation
     (side by side) and the responses a row per actuation."""
-    from .io import plots
+    from uuvctl.io import plots
 
     by_step: dict[str, list] = {}
     for r, doc in results:
@@ -565,7 +565,7 @@ def _write_summary(out: Path, scenario: str, results, vehicle_name: str, flights
 
 
 def _load_log(args, parser):
-    from .io.logs import load_log
+    from uuvctl.io.logs import load_log
 
     try:
         return load_log(args.log, args.frames, args.ns)
@@ -581,7 +581,7 @@ def _out_for(args, suffix: str) -> Path:
 
 
 def cmd_plot(args, parser) -> int:
-    from .io.report import describe, plot_log
+    from uuvctl.io.report import describe, plot_log
 
     log = _load_log(args, parser)
     for line in describe(log):
@@ -592,7 +592,7 @@ def cmd_plot(args, parser) -> int:
 
 
 def cmd_compare(args, parser) -> int:
-    from .io.report import compare_log, describe
+    from uuvctl.io.report import compare_log, describe
 
     vehicle = _vehicle(args, parser)
     log = _load_log(args, parser)
@@ -614,7 +614,7 @@ def cmd_compare(args, parser) -> int:
 
 
 def cmd_vehicles(args, parser) -> int:
-    from .model.vehicle import load_vehicle, profile_names
+    from uuvctl.model.vehicle import load_vehicle, profile_names
 
     for name in profile_names():
         v = load_vehicle(name)
@@ -623,7 +623,7 @@ def cmd_vehicles(args, parser) -> int:
 
 
 def _thruster_setup(args, parser, vehicle):
-    from .io.thrusters import parse_failed
+    from uuvctl.io.thrusters import parse_failed
 
     if not vehicle.thrusters:
         parser.error(f"vehicle {vehicle.name!r} has no thrusters in its profile")
@@ -637,7 +637,7 @@ def _thruster_setup(args, parser, vehicle):
 
 
 def cmd_thrusters(args, parser) -> int:
-    from .io import thrusters as thr
+    from uuvctl.io import thrusters as thr
 
     args.vehicle = args.profile
     vehicle = _vehicle(args, parser)
@@ -654,7 +654,7 @@ def cmd_thrusters(args, parser) -> int:
 
 
 def cmd_allocate(args, parser) -> int:
-    from .io.thrusters import allocate_file
+    from uuvctl.io.thrusters import allocate_file
 
     vehicle = _vehicle(args, parser)
     failed = _thruster_setup(args, parser, vehicle)
@@ -686,7 +686,7 @@ NODE_OPTIONS = {"ardusub": ("--restore", "--install-guard")}
 def node_help(verb: str, module) -> str:
     """``uuvctl controller|simulator --help``: the node's own description
     (topics), its parameters with their defaults, and how to pass them."""
-    from .ros.runtime import NAMESPACE_EPILOG
+    from uuvctl.ros.runtime import NAMESPACE_EPILOG
 
     lines = [f"usage: uuvctl {verb} [-h, --help] "
              "[--ros-args -r __ns:=/rov1 -p name:=value --params-file FILE ...]", "",

@@ -17,13 +17,13 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from ..model.vehicle import ProfileError, Vehicle, load_vehicle
-from .allocation import MODES
-from .control import Gains, Integrator, Limits, Mode, PDController
-from .drive import Drive, check_failed, t200
-from .operator import GAIN_MIN, RELEASE_MODES, OperatorSettings
-from .teleop import JoyDecoder, PadError, PadMapping, load_pad
-from .validate import MAX_WRENCH
+from uuvctl.model.vehicle import ProfileError, Vehicle, load_vehicle
+from uuvctl.core.allocation import MODES
+from uuvctl.core.control import Gains, Integrator, Limits, Mode, PDController
+from uuvctl.core.drive import Drive, check_failed, t200
+from uuvctl.core.operator import GAIN_MIN, RELEASE_MODES, OperatorSettings
+from uuvctl.core.teleop import JoyDecoder, PadError, PadMapping, load_pad
+from uuvctl.core.validate import MAX_WRENCH
 
 # name: (default, description). None means "not set" (dynamic type).
 PARAMETERS: dict[str, tuple[Any, str]] = {

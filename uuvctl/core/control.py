@@ -16,8 +16,8 @@ from typing import Callable
 
 import numpy as np
 
-from . import quaternion as quat
-from .validate import all_finite
+from uuvctl.core import quaternion as quat
+from uuvctl.core.validate import all_finite
 
 
 @dataclasses.dataclass(frozen=True)

@@ -15,9 +15,9 @@ import functools
 
 import numpy as np
 
-from ..model.vehicle import Vehicle
-from .allocation import AXES, Allocation, Allocator
-from .thruster_model import t200, thrust_to_command
+from uuvctl.model.vehicle import Vehicle
+from uuvctl.core.allocation import AXES, Allocation, Allocator
+from uuvctl.core.thruster_model import t200, thrust_to_command
 
 
 @dataclasses.dataclass(frozen=True)

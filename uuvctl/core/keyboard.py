@@ -16,7 +16,7 @@ import dataclasses
 
 import numpy as np
 
-from .teleop import DOF_NAMES, PadMapping
+from uuvctl.core.teleop import DOF_NAMES, PadMapping
 
 #: key -> (DOF, sign): body FRD, the senses of the pad layouts' comments.
 DOF_KEYS = {

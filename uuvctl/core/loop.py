@@ -23,10 +23,10 @@ from typing import Callable
 
 import numpy as np
 
-from .config import ConfigError, ControllerConfig
-from .control import Mode
-from .operator import Operator, TickResult
-from .validate import all_finite
+from uuvctl.core.config import ConfigError, ControllerConfig
+from uuvctl.core.control import Mode
+from uuvctl.core.operator import Operator, TickResult
+from uuvctl.core.validate import all_finite
 
 #: Arming refused for a stale state (the node adds where and what to do).
 STALE_REFUSAL = "refused: the controller is enabled and the odometry is stale"

@@ -36,8 +36,8 @@ import functools
 
 import numpy as np
 
-from . import quaternion as quat
-from .control import Mode, PDController, Limits, saturate
+from uuvctl.core import quaternion as quat
+from uuvctl.core.control import Mode, PDController, Limits, saturate
 
 #: A world axis counts as commanded when the rotated stick has more than this.
 WORLD_AXIS_EPS = 1e-6

@@ -43,9 +43,9 @@ os.environ.setdefault("MAVLINK20", "1")  # RC_CHANNELS_OVERRIDE's 18 channels, M
 
 from pymavlink import mavutil  # noqa: E402
 
-from . import authority as auth  # noqa: E402
-from . import guard  # noqa: E402
-from . import mavlink as mav  # noqa: E402
+from uuvctl.io import authority as auth  # noqa: E402
+from uuvctl.io import guard  # noqa: E402
+from uuvctl.io import mavlink as mav  # noqa: E402
 
 DEFAULT_CONNECTION = "udpin:0.0.0.0:14550"  # the BlueOS topside endpoint
 DEFAULT_SAVED_PARAMS = "~/.local/state/uuvctl/ardusub_params.json"
@@ -891,7 +891,7 @@ PARAMETERS: dict[str, tuple] = {
 
 def build_settings(values) -> BridgeSettings:
     """Validate the node's parameters; raises ConfigError naming the bad one."""
-    from ..core.config import ConfigError, boolean, choice, number
+    from uuvctl.core.config import ConfigError, boolean, choice, number
 
     for name in ("connection", "vehicle", "saved_params", "world_frame", "body_frame"):
         if not isinstance(values[name], str) or not values[name].strip():
@@ -929,9 +929,9 @@ def vehicle_output(name: str, output: str, mode: str = "direction", failed=(0,))
     """(ThrusterOutput or None, the attainable wrench as 6 (min, max) pairs)
     for a vehicle profile, with ``failed`` (1-based motor numbers, 0 = none)
     left out; raises ValueError naming the problem."""
-    from ..core.config import ConfigError
-    from ..core.drive import Drive, check_failed
-    from ..model.vehicle import ProfileError, load_vehicle
+    from uuvctl.core.config import ConfigError
+    from uuvctl.core.drive import Drive, check_failed
+    from uuvctl.model.vehicle import ProfileError, load_vehicle
 
     try:
         vehicle = load_vehicle(name)

@@ -36,8 +36,8 @@ import time
 import zipfile
 from pathlib import Path
 
-from .recorder import COLUMNS, END_MARK, HEADER, JOURNAL_SUFFIX, N_NUMERIC
-from .xlsx_stream import XlsxStream, number_cells, text_cell
+from uuvctl.io.recorder import COLUMNS, END_MARK, HEADER, JOURNAL_SUFFIX, N_NUMERIC
+from uuvctl.io.xlsx_stream import XlsxStream, number_cells, text_cell
 
 WIDTH = len(COLUMNS) + 1  # fields of a journal line: the columns and the axes
 LOOKAHEAD = 4096  # rows held before a workbook's header is fixed: its axis columns are the widest seen

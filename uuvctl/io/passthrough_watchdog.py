@@ -24,7 +24,7 @@ def main(argv: list[str]) -> int:
     sys.stdin.buffer.read()  # until the bridge's end of the pipe closes
     if not os.path.exists(saved_path):
         return 0  # the bridge restored them itself
-    from .ardusub import BridgeSettings, restore
+    from uuvctl.io.ardusub import BridgeSettings, restore
 
     def say(level: str, text: str) -> None:
         print(f"[uuvctl ardusub watchdog] [{level}] {text}", file=sys.stderr, flush=True)

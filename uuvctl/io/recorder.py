@@ -36,7 +36,7 @@ from typing import Callable, Iterable
 
 import numpy as np
 
-from ..core.teleop import DOF_NAMES
+from uuvctl.core.teleop import DOF_NAMES
 
 # (column, unit) of the fixed part of a row; joystick axes follow.
 COLUMNS: tuple[tuple[str, str], ...] = (
@@ -210,7 +210,7 @@ def orphans(directory: Path) -> list[Path]:
     kept for a reason, unchanged since)."""
     if not directory.is_dir():
         return []
-    from .builder import is_kept, lock_path
+    from uuvctl.io.builder import is_kept, lock_path
 
     return [j for j in sorted(directory.glob(f"*/*{JOURNAL_SUFFIX}"))
             if j.is_file() and not _locked(j) and not _locked(lock_path(j))  # regular files only

@@ -7,15 +7,15 @@ from pathlib import Path
 
 import numpy as np
 
-from ..core import quaternion as quat
-from ..core.config import PARAMETERS
-from ..core.control import Gains, Mode
-from ..model.vehicle import Vehicle
-from ..sim import metrics as met
-from ..sim.dynamics import pack
-from ..sim.simulator import Simulator, pd_controller
-from . import plots
-from .logs import STEP_MIN_DEG, Log
+from uuvctl.core import quaternion as quat
+from uuvctl.core.config import PARAMETERS
+from uuvctl.core.control import Gains, Mode
+from uuvctl.model.vehicle import Vehicle
+from uuvctl.sim import metrics as met
+from uuvctl.sim.dynamics import pack
+from uuvctl.sim.simulator import Simulator, pd_controller
+from uuvctl.io import plots
+from uuvctl.io.logs import STEP_MIN_DEG, Log
 
 
 def step_figures(log: Log) -> dict:

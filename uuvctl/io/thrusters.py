@@ -9,11 +9,11 @@ from pathlib import Path
 
 import numpy as np
 
-from ..core import quaternion as quat
-from ..core.allocation import AXES, Allocator
-from ..core.control import Gains, pd_law
-from ..core.drive import Drive, check_failed
-from ..model.vehicle import Vehicle
+from uuvctl.core import quaternion as quat
+from uuvctl.core.allocation import AXES, Allocator
+from uuvctl.core.control import Gains, pd_law
+from uuvctl.core.drive import Drive, check_failed
+from uuvctl.model.vehicle import Vehicle
 
 UNITS = ("N", "N", "N", "N m", "N m", "N m")
 

@@ -30,10 +30,10 @@ from rclpy.qos import QoSProfile
 from std_msgs.msg import String
 from std_srvs.srv import SetBool
 
-from ..core import frames
-from ..core.validate import InputError
-from ..io import ardusub
-from . import runtime
+from uuvctl.core import frames
+from uuvctl.core.validate import InputError
+from uuvctl.io import ardusub
+from uuvctl.ros import runtime
 
 PARAMETERS = ardusub.PARAMETERS  # for `uuvctl ardusub --help`
 STATUS_PERIOD = 0.5  # s

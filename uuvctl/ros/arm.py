@@ -63,7 +63,7 @@ def call_arm(node, want: bool, timeout: float = 10.0, wait: float = 0.0, service
 
 
 def main(argv: list[str] | None = None) -> int:
-    from . import runtime
+    from uuvctl.ros import runtime
 
     argv = list(sys.argv[1:] if argv is None else argv)
     own, ros_args = runtime.split_ros_args(argv)

@@ -41,14 +41,14 @@ from sensor_msgs.msg import Joy
 from std_msgs.msg import Float64MultiArray, String
 from std_srvs.srv import SetBool
 
-from ..core import frames
-from ..core.config import PARAMETERS, ControllerConfig, build_config
-from ..core.loop import STALE_REFUSAL, ControlLoop
-from ..core.teleop import DOF_NAMES
-from ..core.validate import InputError
-from ..io.recorder import Recorder
-from . import convert
-from .runtime import CheckedNode, Instance, Throttle, arm_command, arm_hint, refuse_twin, refuse_unknown, run
+from uuvctl.core import frames
+from uuvctl.core.config import PARAMETERS, ControllerConfig, build_config
+from uuvctl.core.loop import STALE_REFUSAL, ControlLoop
+from uuvctl.core.teleop import DOF_NAMES
+from uuvctl.core.validate import InputError
+from uuvctl.io.recorder import Recorder
+from uuvctl.ros import convert
+from uuvctl.ros.runtime import CheckedNode, Instance, Throttle, arm_command, arm_hint, refuse_twin, refuse_unknown, run
 
 GRAPH_PERIOD = 1.0  # s between checks for other publishers on desired_wrench
 CLOCK_STOPPED = 1.0  # s (steady) without /clock advancing: reported as stopped

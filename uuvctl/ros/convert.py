@@ -13,9 +13,9 @@ from nav_msgs.msg import Odometry
 from rclpy.serialization import deserialize_message
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
-from ..core import frames
-from ..core.validate import InputError, check_pose, check_state
-from ..io.ros_types import typestore
+from uuvctl.core import frames
+from uuvctl.core.validate import InputError, check_pose, check_state
+from uuvctl.io.ros_types import typestore
 
 
 def odometry_from_cdr(raw: bytes):

@@ -38,10 +38,10 @@ from pathlib import Path
 
 import numpy as np
 
-from ..core import quaternion as quat
-from ..model.vehicle import load_vehicle
-from ..sim import metrics as met
-from ..sim.scenarios import PATH_GAINS, STEP_GAINS
+from uuvctl.core import quaternion as quat
+from uuvctl.model.vehicle import load_vehicle
+from uuvctl.sim import metrics as met
+from uuvctl.sim.scenarios import PATH_GAINS, STEP_GAINS
 
 STOP_TIMEOUT = 20.0  # s the nodes get to exit after SIGINT before they are killed
 
@@ -149,7 +149,7 @@ class Demo:
                 "logging.enabled": True, "logging.directory": str(self.out / "controller_logs" / v.ns.strip("/"))})
         if self.record_bag:
             # One rosbag2 (MCAP) of every vehicle's topics, as `uuvctl record` writes it.
-            from .record import DEFAULT_TOPICS
+            from uuvctl.ros.record import DEFAULT_TOPICS
 
             topics = [f"{v.ns}/{t}" for v in self.vehicles for t in DEFAULT_TOPICS]
             log = open(self.out / "logs" / "record.log", "w")
@@ -186,7 +186,7 @@ class Demo:
         from rclpy.qos import QoSProfile, qos_profile_sensor_data
         from geometry_msgs.msg import WrenchStamped
 
-        from .convert import wrench_to_tau
+        from uuvctl.ros.convert import wrench_to_tau
         from sensor_msgs.msg import Joy
         from std_msgs.msg import Float64MultiArray, String
 
@@ -253,7 +253,7 @@ class Demo:
         does (retried while the odometry is not yet fresh)."""
         import rclpy
 
-        from .arm import ArmError, call_arm
+        from uuvctl.ros.arm import ArmError, call_arm
 
         def spin_once():
             self.check_processes()
@@ -523,7 +523,7 @@ class Demo:
                 f"{len(names)} of {len(STEPS)} steps")
 
     def write_outputs(self) -> list[dict]:
-        from ..io import plots
+        from uuvctl.io import plots
 
         analyses = []
         for v in self.vehicles:
@@ -709,7 +709,7 @@ def run_demo(out: Path, rtf: float = 4.0, n_vehicles: int = 1, actuation: str = 
 def _own_domain(domain: int | None) -> None:
     """Run this demo, and every process it starts, in a ROS domain of its
     own: two demos at once share namespaces and /clock otherwise."""
-    from .runtime import free_domain
+    from uuvctl.ros.runtime import free_domain
 
     current = os.environ.get("ROS_DOMAIN_ID", "0")
     if domain is None:
@@ -752,7 +752,7 @@ def main(argv: list[str] | None = None) -> int:
             ap.error("--speedup: must be in [1, 5]")
         if args.vehicles != 1:
             ap.error("--vehicles: the ardusub-sitl backend flies one vehicle")
-        from . import demo_ardusub
+        from uuvctl.ros import demo_ardusub
 
         out = args.out or Path("runs") / time.strftime("%Y%m%d-%H%M%S-ardusub")
         return demo_ardusub.run(out, args.speedup, args.sitl)

@@ -26,9 +26,9 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from ..core import quaternion as quat
-from ..sim import metrics as met
-from .demo import STEPS, DemoError, run_on_ros
+from uuvctl.core import quaternion as quat
+from uuvctl.sim import metrics as met
+from uuvctl.ros.demo import STEPS, DemoError, run_on_ros
 
 GAINS = {"gains.position": [0.0, 0.0, 40.0], "gains.attitude": 20.0,
          "gains.damping": [20.0, 20.0, 20.0, 5.0, 5.0, 5.0]}  # table 4.1, plus depth hold
@@ -40,7 +40,7 @@ class Plant:
     """SITL, the bridge and the controller, and an observer on SERIAL1."""
 
     def __init__(self, out: Path, speedup: float, binary: str | None, progress):
-        from ..io.ardusub_sitl import Sitl
+        from uuvctl.io.ardusub_sitl import Sitl
 
         self.out, self.progress = out, progress
         self.ns = "/rov1"
@@ -129,7 +129,7 @@ class Pilot:
             self.spin(0.05)
 
     def arm(self) -> None:
-        from .arm import call_arm
+        from uuvctl.ros.arm import call_arm
 
         ok, message = call_arm(self.node, True, timeout=20, wait=20, service=f"{self.plant.ns}/arm")
         if not ok:
@@ -208,9 +208,9 @@ def scenario(pilot: Pilot, progress) -> dict:
 
 def builtin(vehicle_name: str = "bluerov2_heavy") -> dict:
     """The same steps and gains on the built-in simulator (the Fossen model)."""
-    from ..core.control import DEPTH, Gains
-    from ..model.vehicle import load_vehicle
-    from ..sim.scenarios import Step, run_step
+    from uuvctl.core.control import DEPTH, Gains
+    from uuvctl.model.vehicle import load_vehicle
+    from uuvctl.sim.scenarios import Step, run_step
 
     vehicle = load_vehicle(vehicle_name)
     gains = Gains(Kx=GAINS["gains.position"], c=GAINS["gains.attitude"], Kd=GAINS["gains.damping"])
@@ -256,7 +256,7 @@ def summary_markdown(sitl: dict, sim: dict, speedup: float) -> str:
 
 
 def run(out: Path, speedup: float, binary: str | None, progress=print) -> int:
-    from ..io import plots
+    from uuvctl.io import plots
 
     out.mkdir(parents=True, exist_ok=True)
     t_wall = time.monotonic()

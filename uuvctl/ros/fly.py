@@ -84,7 +84,7 @@ def parse_args(argv):
         ap.error("--keyboard flies without a pad: drop --device / --virtual-pad")
     if not 0 <= args.port <= 65535:
         ap.error("--port must be in 0..65535")
-    from ..model.vehicle import ProfileError, load_vehicle
+    from uuvctl.model.vehicle import ProfileError, load_vehicle
 
     try:
         vehicle = load_vehicle(args.vehicle)
@@ -102,7 +102,7 @@ def parse_args(argv):
 
 def free_namespace() -> str:
     """The first of /rov1, /rov2, ... with no simulator or controller in it."""
-    from . import runtime
+    from uuvctl.ros import runtime
 
     with runtime.tool_node(["uuvctl fly"], "uuvctl_fly") as node:
         time.sleep(runtime.DISCOVERY)  # what discovery finds by then

@@ -22,7 +22,7 @@ import argparse
 import sys
 import threading
 
-from ..io import gamepad
+from uuvctl.io import gamepad
 
 PARAMETERS = {"device_id": 0, "device_name": "", "deadzone": gamepad.DEADZONE,
               "autorepeat_rate": gamepad.AUTOREPEAT_RATE, "coalesce_interval_ms": gamepad.COALESCE_INTERVAL_MS,
@@ -63,7 +63,7 @@ def main(argv: list[str] | None = None) -> int:
     from rclpy.node import Node
     from sensor_msgs.msg import Joy
 
-    from . import runtime
+    from uuvctl.ros import runtime
 
     argv = list(sys.argv[1:] if argv is None else argv)
     own, ros_args = runtime.split_ros_args(argv)

@@ -20,8 +20,8 @@ import termios
 import time
 import tty
 
-from ..core import keyboard as kb
-from ..core.teleop import PadError, load_pad
+from uuvctl.core import keyboard as kb
+from uuvctl.core.teleop import PadError, load_pad
 
 ROLE_PRESS = 0.15  # s a role's buttons stay pressed after its key: long enough for a 40 Hz controller to see it
 
@@ -84,7 +84,7 @@ def main(argv: list[str] | None = None) -> int:
     from rclpy.node import Node
     from sensor_msgs.msg import Joy
 
-    from . import runtime
+    from uuvctl.ros import runtime
 
     argv = list(sys.argv[1:] if argv is None else argv)
     own, ros_args = runtime.split_ros_args(argv)

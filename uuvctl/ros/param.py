@@ -71,7 +71,7 @@ def main(argv: list[str] | None = None) -> int:
     from rcl_interfaces.srv import GetParameters, ListParameters, SetParameters
     from rclpy.parameter import Parameter, parameter_value_to_python
 
-    from . import runtime
+    from uuvctl.ros import runtime
 
     argv = list(sys.argv[1:] if argv is None else argv)
     own, ros_args = runtime.split_ros_args(argv)

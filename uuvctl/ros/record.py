@@ -60,7 +60,7 @@ class BagRecorder:
         from rclpy.qos import QoSProfile
         from rosbags.rosbag2 import StoragePlugin, Writer
 
-        from ..io.ros_types import typestore
+        from uuvctl.io.ros_types import typestore
 
         self.node = node
         self.typestore = typestore()
@@ -122,8 +122,8 @@ class BagRecorder:
 def main(argv: list[str] | None = None) -> int:
     import threading
 
-    from . import runtime
-    from .runtime import spin, split_ros_args, tool_node
+    from uuvctl.ros import runtime
+    from uuvctl.ros.runtime import spin, split_ros_args, tool_node
 
     argv = list(sys.argv[1:] if argv is None else argv)
     own, ros_args = split_ros_args(argv)

@@ -46,19 +46,19 @@ from rclpy.validate_full_topic_name import validate_full_topic_name
 from rosgraph_msgs.msg import Clock as ClockMsg
 from std_msgs.msg import Float64MultiArray
 
-from ..core import frames
-from ..core import quaternion as quat
-from ..core.config import boolean, choice, motors, number, vector
-from ..core.control import Limits, saturate
-from ..core.thruster_model import PWM_NEUTRAL
-from ..core.validate import MAX_WRENCH
-from ..model.vehicle import ProfileError, load_vehicle
-from ..sim import kernel
-from ..sim.dynamics import pack
-from ..sim.simulator import Noise, substeps
-from ..sim.thrusters import ThrusterPlant
-from . import convert
-from .runtime import CheckedNode, Instance, Throttle, refuse_twin, refuse_unknown, run
+from uuvctl.core import frames
+from uuvctl.core import quaternion as quat
+from uuvctl.core.config import boolean, choice, motors, number, vector
+from uuvctl.core.control import Limits, saturate
+from uuvctl.core.thruster_model import PWM_NEUTRAL
+from uuvctl.core.validate import MAX_WRENCH
+from uuvctl.model.vehicle import ProfileError, load_vehicle
+from uuvctl.sim import kernel
+from uuvctl.sim.dynamics import pack
+from uuvctl.sim.simulator import Noise, substeps
+from uuvctl.sim.thrusters import ThrusterPlant
+from uuvctl.ros import convert
+from uuvctl.ros.runtime import CheckedNode, Instance, Throttle, refuse_twin, refuse_unknown, run
 
 PARAMETERS = {
     "vehicle": ("bluerov2_heavy", "vehicle profile name or YAML path"),

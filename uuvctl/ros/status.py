@@ -51,7 +51,7 @@ def main(argv: list[str] | None = None) -> int:
     from rclpy.qos import QoSProfile
     from std_msgs.msg import String
 
-    from . import runtime
+    from uuvctl.ros import runtime
 
     argv = list(sys.argv[1:] if argv is None else argv)
     own, ros_args = runtime.split_ros_args(argv)

@@ -19,7 +19,7 @@ import threading
 import time
 from pathlib import Path
 
-from ..io import view as fv
+from uuvctl.io import view as fv
 
 
 def parse_args(argv):
@@ -37,7 +37,7 @@ def parse_args(argv):
         ap.error("--port must be in 0..65535")
     if not args.speed > 0:
         ap.error("--speed must be > 0")
-    from ..model.vehicle import ProfileError, load_vehicle
+    from uuvctl.model.vehicle import ProfileError, load_vehicle
 
     try:
         v = load_vehicle(args.vehicle)
@@ -147,8 +147,8 @@ def live(args, ros_args) -> int:
     from rclpy.node import Node
     from rclpy.qos import qos_profile_sensor_data
 
-    from . import runtime
-    from .record import message_class
+    from uuvctl.ros import runtime
+    from uuvctl.ros.record import message_class
 
     runtime.init(["uuvctl view", *ros_args])
     try:
@@ -170,7 +170,7 @@ def live(args, ros_args) -> int:
 
 
 def write_layout(path: Path, ros_args) -> int:
-    from ..io.layout import pilot_layout
+    from uuvctl.io.layout import pilot_layout
 
     ns = next((a.split(":=", 1)[1] for a in ros_args if a.startswith("__ns:=")), "/rov1")
     try:
@@ -183,7 +183,7 @@ def write_layout(path: Path, ros_args) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
-    from . import runtime
+    from uuvctl.ros import runtime
 
     argv = list(sys.argv[1:] if argv is None else argv)
     own, ros_args = runtime.split_ros_args(argv)

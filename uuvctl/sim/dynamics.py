@@ -22,8 +22,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..core import quaternion as quat
-from ..model.vehicle import Vehicle
+from uuvctl.core import quaternion as quat
+from uuvctl.model.vehicle import Vehicle
 
 STATE_SIZE = 13
 X, Q, NU = slice(0, 3), slice(3, 7), slice(7, 13)

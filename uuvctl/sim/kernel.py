@@ -17,7 +17,7 @@ from __future__ import annotations
 import numpy as np
 from numba import guvectorize, njit
 
-from ..model.vehicle import Vehicle
+from uuvctl.model.vehicle import Vehicle
 
 # Layout of the flat parameter vector; _HULL: box size [L, W, H], zeros for none.
 _M_INV, _M, _W, _B, _RG, _RB, _DL, _DQ, _HULL = 0, 36, 72, 73, 74, 77, 80, 86, 92

@@ -14,8 +14,8 @@ import math
 
 import numpy as np
 
-from ..core import quaternion as quat
-from ..core.allocation import AXES
+from uuvctl.core import quaternion as quat
+from uuvctl.core.allocation import AXES
 
 
 @dataclasses.dataclass(frozen=True)

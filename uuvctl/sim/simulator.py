@@ -15,12 +15,12 @@ from typing import Callable
 
 import numpy as np
 
-from ..core import quaternion as quat
-from ..core.control import Gains, Limits, Mode, ATTITUDE, PDController, pd_law, saturate
-from ..model.vehicle import Vehicle, restoring
-from . import kernel
-from .dynamics import NU, Q, STATE_SIZE, X
-from .thrusters import Thrusters
+from uuvctl.core import quaternion as quat
+from uuvctl.core.control import Gains, Limits, Mode, ATTITUDE, PDController, pd_law, saturate
+from uuvctl.model.vehicle import Vehicle, restoring
+from uuvctl.sim import kernel
+from uuvctl.sim.dynamics import NU, Q, STATE_SIZE, X
+from uuvctl.sim.thrusters import Thrusters
 
 Controller = Callable[[float, np.ndarray], np.ndarray]
 

@@ -17,10 +17,10 @@ import dataclasses
 
 import numpy as np
 
-from ..core.allocation import MODES, Allocation
-from ..core.drive import Drive, check_failed, t200
-from ..core.thruster_model import ThrusterLag, command_to_thrust
-from ..model.vehicle import Vehicle
+from uuvctl.core.allocation import MODES, Allocation
+from uuvctl.core.drive import Drive, check_failed, t200
+from uuvctl.core.thruster_model import ThrusterLag, command_to_thrust
+from uuvctl.model.vehicle import Vehicle
 
 ALLOCATION_MODES = MODES
 BASELINES = ("clip",)  # simulation only: the naive allocator the thruster flights are compared with

@@ -16,13 +16,13 @@ import math
 
 import numpy as np
 
-from ..core.control import ATTITUDE, FULL, Gains, Limits, Mode, saturate
-from ..model.vehicle import Vehicle
-from . import metrics as met
-from .dynamics import pack
-from .scenarios import Step
-from .simulator import Simulator, batch_pd_controller
-from .thrusters import Thrusters
+from uuvctl.core.control import ATTITUDE, FULL, Gains, Limits, Mode, saturate
+from uuvctl.model.vehicle import Vehicle
+from uuvctl.sim import metrics as met
+from uuvctl.sim.dynamics import pack
+from uuvctl.sim.scenarios import Step
+from uuvctl.sim.simulator import Simulator, batch_pd_controller
+from uuvctl.sim.thrusters import Thrusters
 
 
 MAX_VALUES = 4096  # per gain
