@@ -23,8 +23,8 @@ setup(
     license="BSD-3-Clause",
     python_requires=">=3.10",
     packages=find_packages(include=[PACKAGE, f"{PACKAGE}.*"]),
-    package_data={f"{PACKAGE}.model": ["profiles/*.yaml"], f"{PACKAGE}.core": ["pads/*.yaml", "data/*.csv"],
-                  f"{PACKAGE}.io": ["data/*.lua"]},
+    package_data={f"{PACKAGE}.model": ["profiles/*.yaml", "data/*.csv"], f"{PACKAGE}.core": ["pads/*.yaml"],
+                  f"{PACKAGE}.mavlink": ["data/*.lua"]},
     data_files=[
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
         (f"share/{PACKAGE}", ["package.xml"]),

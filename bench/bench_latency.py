@@ -173,7 +173,7 @@ def main() -> None:
     from geometry_msgs.msg import Wrench
     from std_msgs.msg import Float64MultiArray
 
-    from uuvctl.core.thruster_model import T200, command_to_thrust
+    from uuvctl.model.thruster_model import T200, command_to_thrust
     from uuvctl.model.vehicle import load_vehicle
 
     rov = load_vehicle("bluerov2_heavy")  # the controller's default profile

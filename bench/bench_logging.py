@@ -38,7 +38,7 @@ from bench_latency import KD, R_STEP, interleaved  # noqa: E402
 
 LENGTH_CHILD = """
 import json, resource, sys, tempfile, time
-from uuvctl.io.recorder import N_NUMERIC, Recorder
+from uuvctl.log.recorder import N_NUMERIC, Recorder
 n, rate = int(sys.argv[1]), float(sys.argv[2])
 rec = Recorder(tempfile.mkdtemp(prefix="uuvctl-lenbench-"), {}, session="s")
 values = [0.0] * N_NUMERIC
@@ -68,8 +68,8 @@ def builder_throughput(n: int = 100_000) -> float:
     """Rows a second the builder turns a finished journal into workbooks."""
     import time
 
-    from uuvctl.io import builder
-    from uuvctl.io.recorder import N_NUMERIC, Journal, _row_line
+    from uuvctl.log import builder
+    from uuvctl.log.recorder import N_NUMERIC, Journal, _row_line
 
     d = Path(tempfile.mkdtemp(prefix="uuvctl-buildbench-"))
     journal = Journal(d / "session.journal.csv")

@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from uuvctl.core import quaternion as quat
+from uuvctl.base import quaternion as quat
 from uuvctl.core.control import Gains
 from uuvctl.model.vehicle import load_vehicle
 from uuvctl.sim import kernel

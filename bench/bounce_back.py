@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from uuvctl.core import quaternion as quat
+from uuvctl.base import quaternion as quat
 from uuvctl.core.config import build_config, defaults
 from uuvctl.core.operator import Operator
 from uuvctl.sim import kernel
@@ -83,7 +83,7 @@ def main() -> None:
     args.json.parent.mkdir(parents=True, exist_ok=True)
     args.json.write_text(json.dumps(results, indent=2) + "\n")
     if args.png:
-        from uuvctl.io import plots  # noqa: F401  (selects the file backend)
+        from uuvctl.app import plots  # noqa: F401  (selects the file backend)
         import matplotlib.pyplot as plt
 
         fig, axes = plt.subplots(1, len(CASES), figsize=(5 * len(CASES), 3.8))

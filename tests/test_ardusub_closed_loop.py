@@ -20,7 +20,7 @@ import pytest
 
 import sitl
 from ros_harness import NodeProcess, unique_ns
-from uuvctl.core import quaternion as quat
+from uuvctl.base import quaternion as quat
 
 # Boot fast: the filter's origin comes some 40 s of simulated time after boot,
 # and nothing is flown (disarmed) before it. Fly at real time: a stalled

@@ -214,7 +214,7 @@ def test_a_guard_of_another_version_is_refused_with_the_way_out(vehicle, bridge,
     the bridge says so, names --install-guard, drives nothing, exits 1."""
     import re
 
-    from uuvctl.io import guard
+    from uuvctl.mavlink import guard
 
     sim, obs = vehicle
     other = re.sub(r"^local VERSION = \d+", "local VERSION = 999", guard.SCRIPT.read_text(), flags=re.M)

@@ -121,7 +121,7 @@ def test_controller_killed_gives_neutral_within_wrench_timeout(ros_node, tmp_pat
         assert b.wait(lambda: len(b.odometry) > 0, 20), "no odometry from the bridge"
         q = b.odometry[-1].pose.pose.orientation
         # ... relative to the current heading, so the torque is large whatever it is
-        from uuvctl.core import quaternion as quat
+        from uuvctl.base import quaternion as quat
 
         q_d = quat.multiply([q.w, q.x, q.y, q.z], quat.from_euler(0, 0, np.pi / 2))
         sp.orientation.w, sp.orientation.x, sp.orientation.y, sp.orientation.z = (float(v) for v in q_d)
@@ -152,7 +152,7 @@ def _watchdog_of(saved) -> int:
             cmd = open(f"/proc/{pid}/cmdline", "rb").read().split(b"\0")
         except OSError:
             continue
-        if b"uuvctl.io.passthrough_watchdog" in cmd and str(saved).encode() in cmd:
+        if b"uuvctl.mavlink.watchdog" in cmd and str(saved).encode() in cmd:
             return int(pid)
     raise AssertionError(f"no watchdog for {saved}")
 

@@ -1,5 +1,5 @@
-"""The ArduSub bridge's arming authority (io/authority.py) and the guard's
-protocol (io/guard.py), without a link.
+"""The ArduSub bridge's arming authority (mavlink/authority.py) and the guard's
+protocol (mavlink/guard.py), without a link.
 
 A stateful property test drives the authority with everything an
 autopilot and its pilots can do (explicit requests, heartbeats armed or
@@ -16,8 +16,8 @@ from hypothesis import settings
 from hypothesis import strategies as st
 from hypothesis.stateful import RuleBasedStateMachine, invariant, rule
 
-from uuvctl.io import guard
-from uuvctl.io.authority import Authority
+from uuvctl.mavlink import guard
+from uuvctl.mavlink.authority import Authority
 
 
 class AuthorityMachine(RuleBasedStateMachine):

@@ -84,7 +84,7 @@ def test_one_bag_of_two_vehicles_reads_back_per_vehicle(ros_node, tmp_path):
     import rclpy
     from nav_msgs.msg import Odometry
 
-    from uuvctl.io.logs import load_log
+    from uuvctl.log.load import load_log
 
     a, b = unique_ns("va"), unique_ns("vb")
     out = tmp_path / "bag"

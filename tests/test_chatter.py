@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from uuvctl.core import quaternion as quat
+from uuvctl.base import quaternion as quat
 from uuvctl.core.control import Gains, HysteresisSign, PDController
 from uuvctl.model.vehicle import load_vehicle
 from uuvctl.sim.dynamics import pack

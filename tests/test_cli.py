@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from uuvctl.cli import CSV_COLUMNS, main
-from uuvctl.core import quaternion as quat
+from uuvctl.base import quaternion as quat
 
 
 def test_step_writes_csv_metrics_and_plot(tmp_path):

@@ -5,7 +5,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from uuvctl.core import quaternion as quat
+from uuvctl.base import quaternion as quat
 from uuvctl.core.control import (
     ATTITUDE, DEPTH, FULL, Gains, Integrator, Limits, PDController, pd_law, saturate,
 )

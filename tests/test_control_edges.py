@@ -11,7 +11,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from uuvctl.core import quaternion as quat
+from uuvctl.base import quaternion as quat
 from uuvctl.core.control import (
     ATTITUDE, FULL, Gains, HysteresisSign, Integrator, Limits, PDController, error_vector, pd_law, saturate,
 )

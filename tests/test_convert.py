@@ -9,7 +9,7 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from uuvctl.core.validate import InputError
+from uuvctl.base.validate import InputError
 from uuvctl.ros import convert
 
 floats = st.floats(allow_nan=True, allow_infinity=True)

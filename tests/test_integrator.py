@@ -13,7 +13,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
 
-from uuvctl.core import quaternion as quat
+from uuvctl.base import quaternion as quat
 from uuvctl.core.control import FULL, Gains, Integrator, PDController
 
 LEVEL = np.array([1.0, 0.0, 0.0, 0.0])

@@ -16,7 +16,7 @@ import pytest
 
 pytest.importorskip("sdl2")
 
-from uuvctl.io import gamepad  # noqa: E402
+from uuvctl.station import gamepad  # noqa: E402
 
 
 # -- normalisation (joy_node's rules stated as facts, not its formula) ----------------

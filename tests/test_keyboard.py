@@ -13,7 +13,7 @@ import time
 import numpy as np
 import pytest
 
-from uuvctl.core import keyboard as kb
+from uuvctl.station import keyboard as kb
 from uuvctl.core.teleop import DOF_NAMES, JoyDecoder, load_pad
 
 

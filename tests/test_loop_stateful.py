@@ -26,7 +26,7 @@ from hypothesis import HealthCheck, settings
 from hypothesis import strategies as st
 from hypothesis.stateful import RuleBasedStateMachine, initialize, rule
 
-from uuvctl.core import quaternion as quat
+from uuvctl.base import quaternion as quat
 from uuvctl.core.config import LAW_PARAMETERS, OPERATOR_PARAMETERS, PARAMETERS, ConfigError, build_config, defaults
 from uuvctl.core.loop import ControlLoop
 

@@ -13,10 +13,10 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from uuvctl.core.config import ConfigError
-from uuvctl.core.thruster_model import T200
-from uuvctl.core.validate import InputError
-from uuvctl.io import ardusub
-from uuvctl.io import mavlink as mav
+from uuvctl.model.thruster_model import T200
+from uuvctl.base.validate import InputError
+from uuvctl.mavlink import bridge as ardusub
+from uuvctl.mavlink import protocol as mav
 from uuvctl.model.vehicle import load_vehicle
 
 
@@ -217,7 +217,7 @@ def test_a_stray_datagram_never_swallows_the_vehicles_next_one(tmp_path, bridge_
 
     from pymavlink import mavutil
 
-    from uuvctl.io.ardusub_sitl import free_udp_port
+    from uuvctl.peers.sitl import free_udp_port
 
     port = free_udp_port()
     settings = ardusub.BridgeSettings(connection=f"{bridge_side}:127.0.0.1:{port}",

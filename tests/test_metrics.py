@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from uuvctl.core import quaternion as quat
+from uuvctl.base import quaternion as quat
 from uuvctl.sim.metrics import attitude_metrics, step_metrics
 
 

@@ -8,7 +8,7 @@ import yaml
 from hypothesis import given
 from hypothesis import strategies as st
 
-from uuvctl.core import quaternion as quat
+from uuvctl.base import quaternion as quat
 from uuvctl.model.vehicle import ProfileError, Vehicle, load_vehicle, profile_names
 
 VEHICLES = [load_vehicle(n) for n in profile_names()]

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 import yaml
 
-from uuvctl.core import quaternion as quat
+from uuvctl.base import quaternion as quat
 from uuvctl.model.vehicle import (
     ProfileError, Vehicle, coriolis, damping_coefficients, load_vehicle, profile_names, restoring,
 )

@@ -135,7 +135,7 @@ def test_plot_of_an_empty_workbook_is_a_clear_error(tmp_path):
 
 def _journal_without_state(tmp_path):
     """A pure-teleoperation session recorded by the real recorder: no state."""
-    from uuvctl.io.recorder import Recorder
+    from uuvctl.log.recorder import Recorder
 
     rec = Recorder(tmp_path / "logs", {"enable_controller": False})
     for k in range(40):
@@ -209,7 +209,7 @@ def test_the_summary_table_has_human_labels_and_the_command_lines_precision(save
 
 
 def test_a_path_plot_marks_a_vehicle_that_did_not_move(saved_figures, tmp_path):
-    from uuvctl.io.plots import save_path
+    from uuvctl.app.plots import save_path
 
     save_path(tmp_path / "still.png", np.zeros((20, 3)), None, "still")
     top = saved_figures[0].axes[0]

@@ -142,7 +142,7 @@ def test_a_second_node_of_a_kind_in_a_namespace_is_refused_naming_the_first(tmp_
 def test_restore_with_nothing_saved_says_what_it_looks_for_and_gives_up_in_5_s(tmp_path):
     """`ardusub --restore` with nothing saved and no autopilot waited 31 s
     without a word."""
-    from uuvctl.io.ardusub_sitl import free_udp_port
+    from uuvctl.peers.sitl import free_udp_port
 
     t0 = time.monotonic()
     res = run("ardusub", "--restore", "--ros-args", "-p", f"connection:=udpin:127.0.0.1:{free_udp_port()}",

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from uuvctl.core import quaternion as quat
+from uuvctl.base import quaternion as quat
 from uuvctl.core.config import ConfigError, build_config, defaults
 from uuvctl.core.control import ATTITUDE, FULL, Gains, PDController
 from uuvctl.core.operator import Operator, OperatorSettings

@@ -6,7 +6,7 @@ Expected wrenches are worked by hand from eq. 2.11."""
 import numpy as np
 import pytest
 
-from uuvctl.core import quaternion as quat
+from uuvctl.base import quaternion as quat
 from uuvctl.core.control import ATTITUDE, FULL, Gains, Limits, PDController
 from uuvctl.core.operator import GAIN_MIN, Operator, OperatorSettings
 

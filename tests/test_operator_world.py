@@ -18,7 +18,7 @@ from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
 
-from uuvctl.core import quaternion as quat
+from uuvctl.base import quaternion as quat
 from uuvctl.core.control import FULL, Gains, PDController
 from uuvctl.core.operator import Operator, OperatorSettings
 from uuvctl.model.vehicle import load_vehicle

@@ -8,9 +8,9 @@ import pytest
 import yaml
 
 from uuvctl.cli import main
-from uuvctl.core import quaternion as quat
+from uuvctl.base import quaternion as quat
 from uuvctl.core.control import Gains
-from uuvctl.io.recorder import Recorder
+from uuvctl.log.recorder import Recorder
 from uuvctl.model.vehicle import load_vehicle
 from uuvctl.sim.dynamics import pack
 from uuvctl.sim.simulator import Simulator, pd_controller
@@ -158,7 +158,7 @@ def test_plot_and_compare_refuse_what_they_cannot_read(tmp_path, capsys):
 def test_enu_topics_are_read_back_as_ned():
     """Recorded ENU/FLU topics become the same NED/FRD log (frame matrices of tests/reference.py)."""
     from reference import B_FLU, ned_pose_to_enu
-    from uuvctl.io.logs import _assemble_topics
+    from uuvctl.log.load import _assemble_topics
 
     x, q = np.array([1.0, 2.0, 3.0]), quat.from_euler(0.1, -0.2, 0.7)
     nu, tau = np.array([0.3, -0.1, 0.2, 0.05, 0.1, -0.2]), np.array([5.0, -2.0, 1.0, 0.3, -0.2, 0.1])
@@ -177,7 +177,7 @@ def test_last_step_skips_a_setpoint_that_follows_the_vehicle():
     from tick 50 a stick turns the vehicle and the setpoint follows it (then
     holds where it stopped). The last step is the 90 deg one, ending where the
     setpoint first moves again."""
-    from uuvctl.io.logs import Log
+    from uuvctl.log.load import Log
 
     K = 80
     t = np.arange(K) * 0.02
@@ -199,7 +199,7 @@ def test_last_step_ends_at_a_slow_follow_with_a_residual_error_elsewhere():
     """At 100 Hz a stick turning the vehicle at 5 deg/s moves the setpoint by
     0.05 deg a tick, while a 1.5 deg pitch error stays: those ticks are not
     steps, and the 90 deg step before them ends where they begin."""
-    from uuvctl.io.logs import Log
+    from uuvctl.log.load import Log
 
     K, rate = 600, 100.0
     t = np.arange(K) / rate
@@ -220,8 +220,8 @@ def test_plot_draws_a_log_that_starts_without_state(tmp_path):
     """Ticks before the first estimate have NaN state: the figures are still
     drawn. A log with no state at all (pure teleoperation without an
     estimator) gets tau only, and says why."""
-    from uuvctl.io.logs import Log
-    from uuvctl.io.report import plot_log
+    from uuvctl.log.load import Log
+    from uuvctl.app.report import plot_log
 
     K = 50
     q = np.tile([1.0, 0, 0, 0], (K, 1))
@@ -251,7 +251,7 @@ def test_a_response_on_the_other_hemisphere_is_drawn_on_the_setpoints():
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from uuvctl.io.plots import quaternion_axes
+    from uuvctl.app.plots import quaternion_axes
 
     c = np.sqrt(0.5)
     q_d = np.array([c, c, 0.0, 0.0])
@@ -271,8 +271,8 @@ def test_a_session_flown_by_stick_alone_has_no_step_to_measure(tmp_path):
     it, the setpoint captures it). plot reported a '0.0 deg' step titled
     'rise n/a s ... settling n/a s'; now it says there is no step, draws the
     response without metrics, and compare refuses with the reason."""
-    from uuvctl.io.logs import Log
-    from uuvctl.io.report import compare_log, describe, step_figures
+    from uuvctl.log.load import Log
+    from uuvctl.app.report import compare_log, describe, step_figures
     from uuvctl.model.vehicle import load_vehicle
 
     K = 200

@@ -9,9 +9,9 @@ import numpy as np
 import openpyxl
 import pytest
 
-from uuvctl.io import builder
-from uuvctl.io.logs import load_log
-from uuvctl.io.recorder import COLUMNS, JOURNAL_SUFFIX, Journal, Recorder, iter_journal, recover
+from uuvctl.log import builder
+from uuvctl.log.load import load_log
+from uuvctl.log.recorder import COLUMNS, JOURNAL_SUFFIX, Journal, Recorder, iter_journal, recover
 
 N_FIXED = len(COLUMNS)
 
@@ -50,7 +50,7 @@ def test_session_and_interval_workbooks(tmp_path):
 
 def journal_line(i, axes=()):
     """A journal row as the recorder writes it, numbered i (in wall_time)."""
-    from uuvctl.io.recorder import _row_line
+    from uuvctl.log.recorder import _row_line
 
     return _row_line(row(i), "attitude", [False] * 6, axes)
 

@@ -15,7 +15,7 @@ from pathlib import Path
 import openpyxl
 import pytest
 
-from uuvctl.io.recorder import JOURNAL_SUFFIX, N_NUMERIC, Recorder
+from uuvctl.log.recorder import JOURNAL_SUFFIX, N_NUMERIC, Recorder
 
 SHEET_ROWS = 1_048_576  # an .xlsx sheet's rows (Office Open XML / Excel limit), the header included
 BASE = [0.0] * N_NUMERIC
@@ -75,7 +75,7 @@ def test_more_rows_than_a_sheet_holds_are_all_in_the_workbooks(tmp_path):
 
 CHILD = textwrap.dedent("""
     import sys, time
-    from uuvctl.io.recorder import Recorder, N_NUMERIC
+    from uuvctl.log.recorder import Recorder, N_NUMERIC
     rec = Recorder(sys.argv[1], {}, session="s")
     journal = next(iter(rec.builds))
     print("builder", rec.builds[journal].proc.pid, flush=True)

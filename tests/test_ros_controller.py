@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from reference import B_FLU, ned_pose_to_enu, reference_tau
-from uuvctl.core import quaternion as quat
+from uuvctl.base import quaternion as quat
 from uuvctl.model.vehicle import load_vehicle
 
 ROV = load_vehicle("bluerov2_heavy")

@@ -13,7 +13,7 @@ import pytest
 
 from reference import reference_tau, rot
 from ros_harness import wrench_array
-from uuvctl.core import quaternion as quat
+from uuvctl.base import quaternion as quat
 from uuvctl.model.vehicle import load_vehicle
 
 ROV = load_vehicle("bluerov2_heavy")

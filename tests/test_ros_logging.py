@@ -133,7 +133,7 @@ def builder_pids(session_dir):
             cmd = (p / "cmdline").read_bytes().split(b"\0")
         except OSError:
             continue
-        if b"uuvctl.io.builder" in cmd and any(str(session_dir).encode() in c for c in cmd):
+        if b"uuvctl.log.builder" in cmd and any(str(session_dir).encode() in c for c in cmd):
             pids.append(int(p.name))
     return pids
 

@@ -8,7 +8,7 @@ import numpy as np
 
 from reference import reference_tau
 from ros_harness import journal, wrench_array
-from uuvctl.core import quaternion as quat
+from uuvctl.base import quaternion as quat
 from uuvctl.model.vehicle import load_vehicle
 
 ROV = load_vehicle("bluerov2_heavy")

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from ros_harness import NodeProcess, unique_ns, wrench_array
-from uuvctl.core import quaternion as quat
+from uuvctl.base import quaternion as quat
 from uuvctl.model.vehicle import load_vehicle
 
 ROV = load_vehicle("bluerov2_heavy")

@@ -6,7 +6,7 @@ attitude and depth."""
 import numpy as np
 
 from reference import reference_tau
-from uuvctl.core import quaternion as quat
+from uuvctl.base import quaternion as quat
 from uuvctl.model.vehicle import load_vehicle
 
 

@@ -6,7 +6,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.integrate import solve_ivp
 
-from uuvctl.core import quaternion as quat
+from uuvctl.base import quaternion as quat
 from uuvctl.core.control import FULL, Gains, Limits
 from uuvctl.model.vehicle import Vehicle, load_vehicle
 from uuvctl.sim import kernel

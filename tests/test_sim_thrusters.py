@@ -9,11 +9,11 @@ import numpy as np
 import pytest
 
 from uuvctl.cli import main
-from uuvctl.core import quaternion as quat
+from uuvctl.base import quaternion as quat
 from uuvctl.core.control import FULL, Gains
 from uuvctl.model.vehicle import load_vehicle
 from uuvctl.sim.scenarios import TABLE_3_2, TABLE_4_2, Step, run_step
-from uuvctl.sim.thrusters import thrusters
+from uuvctl.sim.thruster_plant import thrusters
 
 ROV = load_vehicle("bluerov2_heavy")
 T = np.array(ROV.T)

@@ -6,7 +6,7 @@ import math
 import numpy as np
 import pytest
 
-from uuvctl.core import quaternion as quat
+from uuvctl.base import quaternion as quat
 from uuvctl.core.control import Gains
 from uuvctl.model.vehicle import load_vehicle
 from uuvctl.sim.scenarios import TABLE_3_2, Step, run_step

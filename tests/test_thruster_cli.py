@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from uuvctl.cli import main
-from uuvctl.core.thruster_model import T200
+from uuvctl.model.thruster_model import T200
 from uuvctl.model.vehicle import load_vehicle
 
 HEAVY = load_vehicle("bluerov2_heavy")

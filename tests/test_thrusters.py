@@ -8,7 +8,7 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from uuvctl.core.thruster_model import T200, ThrusterLag, command_to_thrust, thrust_to_command
+from uuvctl.model.thruster_model import T200, ThrusterLag, command_to_thrust, thrust_to_command
 from uuvctl.model.vehicle import ProfileError, Vehicle, load_vehicle
 
 HEAVIES = ("bluerov2_heavy", "bluerov2_heavy_vonbenzon")

@@ -12,7 +12,7 @@ from scipy.optimize import brentq
 
 from reference import reference_tau
 from uuvctl.cli import main
-from uuvctl.core import quaternion as quat
+from uuvctl.base import quaternion as quat
 from uuvctl.core.control import Limits
 from uuvctl.model.vehicle import Vehicle, load_vehicle
 from uuvctl.sim.dynamics import pack

@@ -221,8 +221,8 @@ def test_shipped_layout_shows_what_the_view_serves():
     import json
     from pathlib import Path
 
-    from uuvctl.io import view as fv
-    from uuvctl.io.layout import pilot_layout
+    from uuvctl.station import view as fv
+    from uuvctl.station.layout import pilot_layout
 
     shipped = (Path(__file__).resolve().parents[1] / "config" / "foxglove_layout.json").read_text()
     assert json.loads(shipped) == json.loads(pilot_layout("/rov1"))
@@ -249,7 +249,7 @@ def test_bad_messages_are_bridged_but_never_drawn():
     channel as they are, the scene keeps the last good pose."""
     import foxglove
 
-    from uuvctl.io import view as fv
+    from uuvctl.station import view as fv
 
     ctx = foxglove.Context()
     bridge = fv.Bridge("/rov1", (0.457, 0.575, 0.254), context=ctx)
@@ -286,7 +286,7 @@ def test_a_flood_of_sdk_warnings_is_throttled_to_a_line_per_kind_and_a_count():
     import io
     import logging
 
-    from uuvctl.ros.view import SdkLogThrottle
+    from uuvctl.ros.view_node import SdkLogThrottle
 
     out = io.StringIO()
     handler = logging.StreamHandler(out)

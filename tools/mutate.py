@@ -39,11 +39,11 @@ TARGETS = {
     + [f"test_chatter.py::{t}" for t in ("test_width_zero_is_the_thesis_sign", "test_hysteresis_switches_only_beyond_the_width",
                                          "test_controller_uses_the_hysteresis_sign")],
     "uuvctl/core/operator.py": ["test_operator.py", "test_operator_world.py", "test_operator_edges.py"],
-    "uuvctl/core/quaternion.py": ["test_quaternion.py", "test_quaternion_more.py"],
+    "uuvctl/base/quaternion.py": ["test_quaternion.py", "test_quaternion_more.py"],
     "uuvctl/core/frames.py": ["test_quaternion.py", "test_frames_batch.py"],
     "uuvctl/model/vehicle.py": ["test_model.py", "test_model_profiles.py", "test_thrusters.py", "test_allocation.py",
                                 "test_thruster_cli.py", "test_surface.py"],
-    "uuvctl/core/thruster_model.py": ["test_thrusters.py"],
+    "uuvctl/model/thruster_model.py": ["test_thrusters.py"],
     "uuvctl/core/drive.py": ["test_thrusters.py", "test_allocation.py", "test_mavlink.py"],
     "uuvctl/core/teleop.py": ["test_operator.py"],
     "uuvctl/core/config.py": ["test_operator.py"],
@@ -56,7 +56,7 @@ TARGETS = {
 # uuvctl/sim/kernel.py is compiled by numba: mutmut's trampolines (a Python
 # dispatch around every function) cannot be compiled, so it is not mutated.
 # It is held to the reference equations of dynamics.py by test_sim.py.
-# uuvctl/core/validate.py is only used by the ROS nodes (tests/test_ros_*).
+# uuvctl/base/validate.py is only used by the ROS nodes (tests/test_ros_*).
 
 EQUIVALENTS = ROOT / "docs" / "mutation_equivalents.yaml"
 

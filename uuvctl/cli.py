@@ -218,8 +218,8 @@ def _mode(name: str, is_attitude: bool):
 
 
 def _write_step(out: Path, result, gains_args: dict, vehicle_name: str, mode, extra: dict) -> dict:
-    from uuvctl.core import quaternion as quat
-    from uuvctl.io import plots
+    from uuvctl.base import quaternion as quat
+    from uuvctl.app import plots
     from uuvctl.sim import metrics as met
 
     traj = result.trajectory
@@ -306,7 +306,7 @@ def _target_step(args, parser):
 
 def cmd_tune(args, parser) -> int:
     from uuvctl.core.control import Limits
-    from uuvctl.io import plots
+    from uuvctl.app import plots
     from uuvctl.sim import tuning
 
     vehicle = _vehicle(args, parser)
@@ -398,8 +398,8 @@ def _thrusters(args, parser, vehicle, always: bool = False):
         if given:
             parser.error(f"--{given[0].replace('_', '-')} is for flying on thrusters: add --actuation thrusters")
         return None
-    from uuvctl.io.thrusters import parse_failed
-    from uuvctl.sim.thrusters import thrusters
+    from uuvctl.app.thrusters import parse_failed
+    from uuvctl.sim.thruster_plant import thrusters
 
     try:
         failed = [i + 1 for i in parse_failed(args.failed, len(vehicle.thrusters))]
@@ -523,7 +523,7 @@ def _write_summary(out: Path, scenario: str, results, vehicle_name: str, flights
     """summary.csv, summary.png (the table) and responses.png of a scenario.
     Flown on more than one actuation, each figure gets a column per actuation
     (side by side) and the responses a row per actuation."""
-    from uuvctl.io import plots
+    from uuvctl.app import plots
 
     by_step: dict[str, list] = {}
     for r, doc in results:
@@ -565,7 +565,7 @@ def _write_summary(out: Path, scenario: str, results, vehicle_name: str, flights
 
 
 def _load_log(args, parser):
-    from uuvctl.io.logs import load_log
+    from uuvctl.log.load import load_log
 
     try:
         return load_log(args.log, args.frames, args.ns)
@@ -581,7 +581,7 @@ def _out_for(args, suffix: str) -> Path:
 
 
 def cmd_plot(args, parser) -> int:
-    from uuvctl.io.report import describe, plot_log
+    from uuvctl.app.report import describe, plot_log
 
     log = _load_log(args, parser)
     for line in describe(log):
@@ -592,7 +592,7 @@ def cmd_plot(args, parser) -> int:
 
 
 def cmd_compare(args, parser) -> int:
-    from uuvctl.io.report import compare_log, describe
+    from uuvctl.app.report import compare_log, describe
 
     vehicle = _vehicle(args, parser)
     log = _load_log(args, parser)
@@ -623,7 +623,7 @@ def cmd_vehicles(args, parser) -> int:
 
 
 def _thruster_setup(args, parser, vehicle):
-    from uuvctl.io.thrusters import parse_failed
+    from uuvctl.app.thrusters import parse_failed
 
     if not vehicle.thrusters:
         parser.error(f"vehicle {vehicle.name!r} has no thrusters in its profile")
@@ -637,7 +637,7 @@ def _thruster_setup(args, parser, vehicle):
 
 
 def cmd_thrusters(args, parser) -> int:
-    from uuvctl.io import thrusters as thr
+    from uuvctl.app import thrusters as thr
 
     args.vehicle = args.profile
     vehicle = _vehicle(args, parser)
@@ -654,7 +654,7 @@ def cmd_thrusters(args, parser) -> int:
 
 
 def cmd_allocate(args, parser) -> int:
-    from uuvctl.io.thrusters import allocate_file
+    from uuvctl.app.thrusters import allocate_file
 
     vehicle = _vehicle(args, parser)
     failed = _thruster_setup(args, parser, vehicle)
@@ -698,6 +698,7 @@ def node_help(verb: str, module) -> str:
     lines += ["", NAMESPACE_EPILOG]
     return "\n".join(lines)
 #: The pilot station's tools (``uuvctl.ros.<verb>``; each parses its own arguments).
+TOOL_MODULES = {"joy": "joy_node", "keyboard": "keyboard_node", "view": "view_node"}
 PILOT_TOOLS = {
     "joy": "gamepad driver: sensor_msgs/Joy as joy_node publishes it, on SDL2",
     "keyboard": "terminal teleop: the same Joy layout from the keyboard",
@@ -723,7 +724,7 @@ def _dispatch(argv: list[str]) -> int:
         try:
             importlib.import_module("rclpy")
             module = importlib.import_module(
-                f"uuvctl.ros.{argv[0]}" if argv[0] in ros_tools else ROS_VERBS[argv[0]][0])
+                f"uuvctl.ros.{TOOL_MODULES.get(argv[0], argv[0])}" if argv[0] in ros_tools else ROS_VERBS[argv[0]][0])
         except ImportError as exc:
             print(f"uuvctl {argv[0]}: the ROS 2 runtime is not installed ({exc}); "
                   "install it with: pip install -e '.[ros]'", file=sys.stderr)

@@ -23,7 +23,7 @@ from uuvctl.core.control import Gains, Integrator, Limits, Mode, PDController
 from uuvctl.core.drive import Drive, check_failed, t200
 from uuvctl.core.operator import GAIN_MIN, RELEASE_MODES, OperatorSettings
 from uuvctl.core.teleop import JoyDecoder, PadError, PadMapping, load_pad
-from uuvctl.core.validate import MAX_WRENCH
+from uuvctl.base.validate import MAX_WRENCH
 
 # name: (default, description). None means "not set" (dynamic type).
 PARAMETERS: dict[str, tuple[Any, str]] = {

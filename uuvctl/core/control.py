@@ -16,8 +16,8 @@ from typing import Callable
 
 import numpy as np
 
-from uuvctl.core import quaternion as quat
-from uuvctl.core.validate import all_finite
+from uuvctl.base import quaternion as quat
+from uuvctl.base.validate import all_finite
 
 
 @dataclasses.dataclass(frozen=True)

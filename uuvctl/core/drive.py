@@ -17,7 +17,7 @@ import numpy as np
 
 from uuvctl.model.vehicle import Vehicle
 from uuvctl.core.allocation import AXES, Allocation, Allocator
-from uuvctl.core.thruster_model import t200, thrust_to_command
+from uuvctl.model.thruster_model import t200, thrust_to_command
 
 
 @dataclasses.dataclass(frozen=True)

@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from uuvctl.core import quaternion as quat
+from uuvctl.base import quaternion as quat
 
 P_WORLD = np.array([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])
 B_BODY = np.diag([1.0, -1.0, -1.0])

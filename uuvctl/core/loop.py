@@ -26,7 +26,7 @@ import numpy as np
 from uuvctl.core.config import ConfigError, ControllerConfig
 from uuvctl.core.control import Mode
 from uuvctl.core.operator import Operator, TickResult
-from uuvctl.core.validate import all_finite
+from uuvctl.base.validate import all_finite
 
 #: Arming refused for a stale state (the node adds where and what to do).
 STALE_REFUSAL = "refused: the controller is enabled and the odometry is stale"

@@ -36,7 +36,7 @@ import functools
 
 import numpy as np
 
-from uuvctl.core import quaternion as quat
+from uuvctl.base import quaternion as quat
 from uuvctl.core.control import Mode, PDController, Limits, saturate
 
 #: A world axis counts as commanded when the rotated stick has more than this.

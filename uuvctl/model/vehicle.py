@@ -50,8 +50,8 @@ from typing import Any, Mapping
 import numpy as np
 import yaml
 
-from uuvctl.core import quaternion as quat
-from uuvctl.core.thruster_model import t200
+from uuvctl.base import quaternion as quat
+from uuvctl.model.thruster_model import t200
 
 PROFILE_DIR = "profiles"
 

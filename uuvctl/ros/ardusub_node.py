@@ -10,7 +10,7 @@ link, the autopilot's armed state and mode, why the output is neutral);
 takes ``desired_wrench`` (geometry_msgs/Wrench); arms and disarms ArduSub
 with the controller (``controller/status``) or through the service
 ``ardusub/arm`` (std_srvs/SetBool). The MAVLink side, its failsafes and its
-parameter handling are in :mod:`uuvctl.io.ardusub`; this node converts and
+parameter handling are in :mod:`uuvctl.mavlink.bridge`; this node converts and
 publishes.
 """
 
@@ -31,8 +31,8 @@ from std_msgs.msg import String
 from std_srvs.srv import SetBool
 
 from uuvctl.core import frames
-from uuvctl.core.validate import InputError
-from uuvctl.io import ardusub
+from uuvctl.base.validate import InputError
+from uuvctl.mavlink import bridge as ardusub
 from uuvctl.ros import runtime
 
 PARAMETERS = ardusub.PARAMETERS  # for `uuvctl ardusub --help`

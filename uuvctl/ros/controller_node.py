@@ -45,8 +45,8 @@ from uuvctl.core import frames
 from uuvctl.core.config import PARAMETERS, ControllerConfig, build_config
 from uuvctl.core.loop import STALE_REFUSAL, ControlLoop
 from uuvctl.core.teleop import DOF_NAMES
-from uuvctl.core.validate import InputError
-from uuvctl.io.recorder import Recorder
+from uuvctl.base.validate import InputError
+from uuvctl.log.recorder import Recorder
 from uuvctl.ros import convert
 from uuvctl.ros.runtime import CheckedNode, Instance, Throttle, arm_command, arm_hint, refuse_twin, refuse_unknown, run
 

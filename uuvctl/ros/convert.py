@@ -14,8 +14,8 @@ from rclpy.serialization import deserialize_message
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
 from uuvctl.core import frames
-from uuvctl.core.validate import InputError, check_pose, check_state
-from uuvctl.io.ros_types import typestore
+from uuvctl.base.validate import InputError, check_pose, check_state
+from uuvctl.log.ros_types import typestore
 
 
 def odometry_from_cdr(raw: bytes):

@@ -38,7 +38,7 @@ from pathlib import Path
 
 import numpy as np
 
-from uuvctl.core import quaternion as quat
+from uuvctl.base import quaternion as quat
 from uuvctl.model.vehicle import load_vehicle
 from uuvctl.sim import metrics as met
 from uuvctl.sim.scenarios import PATH_GAINS, STEP_GAINS
@@ -523,7 +523,7 @@ class Demo:
                 f"{len(names)} of {len(STEPS)} steps")
 
     def write_outputs(self) -> list[dict]:
-        from uuvctl.io import plots
+        from uuvctl.app import plots
 
         analyses = []
         for v in self.vehicles:

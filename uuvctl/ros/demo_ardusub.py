@@ -26,7 +26,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from uuvctl.core import quaternion as quat
+from uuvctl.base import quaternion as quat
 from uuvctl.sim import metrics as met
 from uuvctl.ros.demo import STEPS, DemoError, run_on_ros
 
@@ -40,7 +40,7 @@ class Plant:
     """SITL, the bridge and the controller, and an observer on SERIAL1."""
 
     def __init__(self, out: Path, speedup: float, binary: str | None, progress):
-        from uuvctl.io.ardusub_sitl import Sitl
+        from uuvctl.peers.sitl import Sitl
 
         self.out, self.progress = out, progress
         self.ns = "/rov1"
@@ -256,7 +256,7 @@ def summary_markdown(sitl: dict, sim: dict, speedup: float) -> str:
 
 
 def run(out: Path, speedup: float, binary: str | None, progress=print) -> int:
-    from uuvctl.io import plots
+    from uuvctl.app import plots
 
     out.mkdir(parents=True, exist_ok=True)
     t_wall = time.monotonic()

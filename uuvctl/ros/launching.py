@@ -140,7 +140,7 @@ class Bridge:
     def __init__(self, file_argument: str = "params_file", always: tuple[str, ...] = ()):
         """``always``: parameters passed from their argument (its default if
         not given) whatever the file says."""
-        from uuvctl.io.ardusub import PARAMETERS  # the bridge's own parameter table: one source of truth
+        from uuvctl.mavlink.bridge import PARAMETERS  # the bridge's own parameter table: one source of truth
 
         self.parameters = PARAMETERS
         self.file_argument, self.always = file_argument, set(always)

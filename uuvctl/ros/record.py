@@ -60,7 +60,7 @@ class BagRecorder:
         from rclpy.qos import QoSProfile
         from rosbags.rosbag2 import StoragePlugin, Writer
 
-        from uuvctl.io.ros_types import typestore
+        from uuvctl.log.ros_types import typestore
 
         self.node = node
         self.typestore = typestore()

@@ -47,16 +47,16 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 from std_msgs.msg import Float64MultiArray
 
 from uuvctl.core import frames
-from uuvctl.core import quaternion as quat
+from uuvctl.base import quaternion as quat
 from uuvctl.core.config import boolean, choice, motors, number, vector
 from uuvctl.core.control import Limits, saturate
-from uuvctl.core.thruster_model import PWM_NEUTRAL
-from uuvctl.core.validate import MAX_WRENCH
+from uuvctl.model.thruster_model import PWM_NEUTRAL
+from uuvctl.base.validate import MAX_WRENCH
 from uuvctl.model.vehicle import ProfileError, load_vehicle
 from uuvctl.sim import kernel
 from uuvctl.sim.dynamics import pack
 from uuvctl.sim.simulator import Noise, substeps
-from uuvctl.sim.thrusters import ThrusterPlant
+from uuvctl.sim.thruster_plant import ThrusterPlant
 from uuvctl.ros import convert
 from uuvctl.ros.runtime import CheckedNode, Instance, Throttle, refuse_twin, refuse_unknown, run
 

@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from uuvctl.core import quaternion as quat
+from uuvctl.base import quaternion as quat
 from uuvctl.model.vehicle import Vehicle
 
 STATE_SIZE = 13

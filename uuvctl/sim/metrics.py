@@ -14,7 +14,7 @@ import math
 
 import numpy as np
 
-from uuvctl.core import quaternion as quat
+from uuvctl.base import quaternion as quat
 from uuvctl.core.allocation import AXES
 
 

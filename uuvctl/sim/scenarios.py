@@ -15,13 +15,13 @@ import math
 
 import numpy as np
 
-from uuvctl.core import quaternion as quat
+from uuvctl.base import quaternion as quat
 from uuvctl.core.control import ATTITUDE, FULL, Gains, Limits, Mode
 from uuvctl.model.vehicle import Vehicle
 from uuvctl.sim import metrics as met
 from uuvctl.sim.dynamics import pack
 from uuvctl.sim.simulator import Noise, Simulator, Trajectory, pd_controller
-from uuvctl.sim.thrusters import Thrusters
+from uuvctl.sim.thruster_plant import Thrusters
 
 #: A rotation smaller than this is no attitude step (floating-point noise of
 #: a 360 deg turn is about 1e-8 rad).

@@ -4,7 +4,7 @@ The plant integrates with a fixed step ``dt`` (default 1 ms). The controller
 runs every ``1/control_rate`` seconds (default 40 Hz, as on the vehicle) on
 the possibly noisy measured state, and its wrench is held in between. On the
 ideal wrench the plant gets that wrench (cut by ``thrust_limits``, if any); on
-thrusters (:mod:`uuvctl.sim.thrusters`) it gets what the thrusters give for
+thrusters (:mod:`uuvctl.sim.thruster_plant`) it gets what the thrusters give for
 the PWM the controller's allocation sends.
 """
 
@@ -15,12 +15,12 @@ from typing import Callable
 
 import numpy as np
 
-from uuvctl.core import quaternion as quat
+from uuvctl.base import quaternion as quat
 from uuvctl.core.control import Gains, Limits, Mode, ATTITUDE, PDController, pd_law, saturate
 from uuvctl.model.vehicle import Vehicle, restoring
 from uuvctl.sim import kernel
 from uuvctl.sim.dynamics import NU, Q, STATE_SIZE, X
-from uuvctl.sim.thrusters import Thrusters
+from uuvctl.sim.thruster_plant import Thrusters
 
 Controller = Callable[[float, np.ndarray], np.ndarray]
 
@@ -113,7 +113,7 @@ class Simulator:
     for a batch of different vehicles. ``thrust_limits`` saturate the applied
     wrench (the actuators), whatever the controller asks. ``current`` is a
     constant world-frame (NED) water velocity in m/s. ``thrusters``
-    (:func:`uuvctl.sim.thrusters.thrusters`) flies on thrusters instead of
+    (:func:`uuvctl.sim.thruster_plant.thrusters`) flies on thrusters instead of
     the ideal wrench.
     """
 

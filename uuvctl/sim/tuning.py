@@ -22,7 +22,7 @@ from uuvctl.sim import metrics as met
 from uuvctl.sim.dynamics import pack
 from uuvctl.sim.scenarios import Step
 from uuvctl.sim.simulator import Simulator, batch_pd_controller
-from uuvctl.sim.thrusters import Thrusters
+from uuvctl.sim.thruster_plant import Thrusters
 
 
 MAX_VALUES = 4096  # per gain

@@ -28,7 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
-from uuvctl.io.ros_types import typestore
+from uuvctl.log.ros_types import typestore
 
 #: Relative topic -> ROS 2 type, bridged when present.
 TOPICS = {
@@ -211,7 +211,7 @@ class Bridge:
 
 
 def _rotate(q_wxyz, v) -> np.ndarray:
-    from uuvctl.core import quaternion as quat
+    from uuvctl.base import quaternion as quat
 
     return quat.R(np.asarray(q_wxyz, dtype=float)) @ np.asarray(v, dtype=float)
 

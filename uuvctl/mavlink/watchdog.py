@@ -1,7 +1,7 @@
 """The pass-through bridge's watchdog: a process of its own that puts the
 autopilot's parameters back when the bridge dies without doing so.
 
-    python -m uuvctl.io.passthrough_watchdog CONNECTION SAVED_PATH LOCK_FD
+    python -m uuvctl.mavlink.watchdog CONNECTION SAVED_PATH LOCK_FD
 
 The bridge starts it with a pipe on its stdin and its lock on the saved
 parameters (``LOCK_FD``, inherited). When the pipe closes (the bridge
@@ -24,7 +24,7 @@ def main(argv: list[str]) -> int:
     sys.stdin.buffer.read()  # until the bridge's end of the pipe closes
     if not os.path.exists(saved_path):
         return 0  # the bridge restored them itself
-    from uuvctl.io.ardusub import BridgeSettings, restore
+    from uuvctl.mavlink.bridge import BridgeSettings, restore
 
     def say(level: str, text: str) -> None:
         print(f"[uuvctl ardusub watchdog] [{level}] {text}", file=sys.stderr, flush=True)

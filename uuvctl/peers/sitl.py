@@ -83,7 +83,7 @@ class Sitl:
         self.workdir = Path(workdir)
         self.workdir.mkdir(parents=True, exist_ok=True)
         if guard:
-            from uuvctl.io.guard import SCRIPT
+            from uuvctl.mavlink.guard import SCRIPT
 
             params = {"SCR_ENABLE": 1, "SCR_HEAP_SIZE": 100000, **(params or {})}
             (self.workdir / "scripts").mkdir(exist_ok=True)

@@ -26,8 +26,8 @@ from pathlib import Path
 
 import numpy as np
 
-from uuvctl.core import quaternion as quat
-from uuvctl.core.validate import InputError, check_quaternion, check_state
+from uuvctl.base import quaternion as quat
+from uuvctl.base.validate import InputError, check_quaternion, check_state
 
 # MAVLink and ArduPilot constants (common.xml, ardupilotmega.xml, ArduSub)
 MAV_TYPE_GCS = 6

@@ -1,6 +1,6 @@
 """``uuvctl joy``: a gamepad driver without the ROS ``joy`` package. It
 publishes ``joy`` (sensor_msgs/Joy) as ``joy_node`` does on Linux (the rules
-are in :mod:`uuvctl.io.gamepad`), so the pad layouts in
+are in :mod:`uuvctl.station.gamepad`), so the pad layouts in
 ``uuvctl/core/pads`` work with either driver.
 
     uuvctl joy [--list] [--device INDEX|NAME] [--virtual] [--ros-args ...]
@@ -22,7 +22,7 @@ import argparse
 import sys
 import threading
 
-from uuvctl.io import gamepad
+from uuvctl.station import gamepad
 
 PARAMETERS = {"device_id": 0, "device_name": "", "deadzone": gamepad.DEADZONE,
               "autorepeat_rate": gamepad.AUTOREPEAT_RATE, "coalesce_interval_ms": gamepad.COALESCE_INTERVAL_MS,

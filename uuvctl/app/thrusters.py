@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
-from uuvctl.core import quaternion as quat
+from uuvctl.base import quaternion as quat
 from uuvctl.core.allocation import AXES, Allocator
 from uuvctl.core.control import Gains, pd_law
 from uuvctl.core.drive import Drive, check_failed

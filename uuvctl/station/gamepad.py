@@ -26,7 +26,7 @@ The rules, from joy_node's source (ros-drivers/joystick_drivers, ``joy.cpp``):
 Beyond joy_node: the device is selected by index or by name (exact, else a
 unique case-insensitive part of it), the connected devices can be listed,
 and every open and unplug is logged. No ROS here: :class:`Gamepad` says when
-to publish, the node in ``uuvctl.ros.joy`` publishes.
+to publish, the node in ``uuvctl.ros.joy_node`` publishes.
 """
 
 from __future__ import annotations

@@ -4,13 +4,13 @@ One thread owns the link: it reads every message, keeps the GCS heartbeat
 (system id 255, 2 Hz), streams the output at ``rate`` Hz and runs the
 failsafes on the monotonic clock, so they act even if the caller (the ROS
 node) stalls. Other threads call :meth:`Bridge.command`, :meth:`Bridge.arm`
-and :meth:`Bridge.stop`. Arming follows :mod:`uuvctl.io.authority`: the
+and :meth:`Bridge.stop`. Arming follows :mod:`uuvctl.mavlink.authority`: the
 pilot's disarm wins, from any source, and latches.
 
 Direct thruster control has two ways in:
 
 * ``output="thrusters"`` (the default): through the guard, a Lua script on
-  the autopilot (:mod:`uuvctl.io.guard`). The bridge streams each
+  the autopilot (:mod:`uuvctl.mavlink.guard`). The bridge streams each
   thruster's PWM in ACTUATOR_CONTROL_TARGET; the guard writes it with a
   short timeout, only while ArduSub is armed, for one bridge at a time. No
   parameter is changed, so a dead bridge leaves nothing to undo. At start
@@ -19,11 +19,11 @@ Direct thruster control has two ways in:
 * ``output="passthrough"``, the fallback for autopilots without scripting:
   ArduSub's RC input pass-through. At start the bridge saves
   SERVOn_FUNCTION and RC_OVERRIDE_TIME to disk
-  (:class:`~uuvctl.io.mavlink.SavedParams`, locked while it runs), sets
+  (:class:`~uuvctl.mavlink.protocol.SavedParams`, locked while it runs), sets
   SERVOn_FUNCTION = RCINn and a short RC_OVERRIDE_TIME, and then streams
   RC_CHANNELS_OVERRIDE with the PWM of each thruster. At stop it sends
   neutral, disarms and puts the saved values back; after a ``kill -9`` its
-  watchdog process does (:mod:`uuvctl.io.passthrough_watchdog`).
+  watchdog process does (:mod:`uuvctl.mavlink.watchdog`).
 
 A second bridge on the same autopilot (seen by its heartbeat or by the
 guard) refuses to start, so two bridges never flap the outputs.
@@ -43,9 +43,9 @@ os.environ.setdefault("MAVLINK20", "1")  # RC_CHANNELS_OVERRIDE's 18 channels, M
 
 from pymavlink import mavutil  # noqa: E402
 
-from uuvctl.io import authority as auth  # noqa: E402
-from uuvctl.io import guard  # noqa: E402
-from uuvctl.io import mavlink as mav  # noqa: E402
+from uuvctl.mavlink import authority as auth  # noqa: E402
+from uuvctl.mavlink import guard  # noqa: E402
+from uuvctl.mavlink import protocol as mav  # noqa: E402
 
 DEFAULT_CONNECTION = "udpin:0.0.0.0:14550"  # the BlueOS topside endpoint
 DEFAULT_SAVED_PARAMS = "~/.local/state/uuvctl/ardusub_params.json"
@@ -81,7 +81,7 @@ class BridgeSettings:
 
 
 class Bridge:
-    """``output``: a :class:`~uuvctl.io.mavlink.ThrusterOutput` (thrusters)
+    """``output``: a :class:`~uuvctl.mavlink.protocol.ThrusterOutput` (thrusters)
     or ``None``; ``max_wrench``: 6 (min, max) pairs for manual_control.
     ``on_state(Estimate)`` is called on the link thread at the attitude rate
     while the vehicle's heartbeat is fresh; ``on_event(level, text)`` for
@@ -716,7 +716,7 @@ class Bridge:
         import sys
 
         self._watchdog = subprocess.Popen(
-            [sys.executable, "-m", "uuvctl.io.passthrough_watchdog", self.settings.connection,
+            [sys.executable, "-m", "uuvctl.mavlink.watchdog", self.settings.connection,
              str(self.saved.path), str(self.saved.lock_fd)],
             stdin=subprocess.PIPE, pass_fds=(self.saved.lock_fd,), start_new_session=True)
 

@@ -7,15 +7,15 @@ from pathlib import Path
 
 import numpy as np
 
-from uuvctl.core import quaternion as quat
+from uuvctl.base import quaternion as quat
 from uuvctl.core.config import PARAMETERS
 from uuvctl.core.control import Gains, Mode
 from uuvctl.model.vehicle import Vehicle
 from uuvctl.sim import metrics as met
 from uuvctl.sim.dynamics import pack
 from uuvctl.sim.simulator import Simulator, pd_controller
-from uuvctl.io import plots
-from uuvctl.io.logs import STEP_MIN_DEG, Log
+from uuvctl.app import plots
+from uuvctl.log.load import STEP_MIN_DEG, Log
 
 
 def step_figures(log: Log) -> dict:

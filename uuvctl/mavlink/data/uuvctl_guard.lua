@@ -13,7 +13,7 @@
 --    session token. Others are ignored until the owner has been silent
 --    for OWNER_MS.
 --
--- Protocol (uuvctl.io.guard is the other end). The bridge sends
+-- Protocol (uuvctl.mavlink.guard is the other end). The bridge sends
 -- ACTUATOR_CONTROL_TARGET (id 140), which ArduSub itself ignores:
 --   time_usec bytes 0-1: the bridge's session token (1..65535),
 --             bytes 2-3: MAGIC;

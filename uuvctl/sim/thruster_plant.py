@@ -19,7 +19,7 @@ import numpy as np
 
 from uuvctl.core.allocation import MODES, Allocation
 from uuvctl.core.drive import Drive, check_failed, t200
-from uuvctl.core.thruster_model import ThrusterLag, command_to_thrust
+from uuvctl.model.thruster_model import ThrusterLag, command_to_thrust
 from uuvctl.model.vehicle import Vehicle
 
 ALLOCATION_MODES = MODES

@@ -2,7 +2,7 @@
 ``teleop_twist_keyboard``, publishing ``joy`` (sensor_msgs/Joy) in a pad's
 layout (``--pad``, the Xbox pad by default) so that the controller flies as
 with that pad. The keys and the release rule are in
-:mod:`uuvctl.core.keyboard`; ``h`` shows the help screen.
+:mod:`uuvctl.station.keyboard`; ``h`` shows the help screen.
 
     uuvctl keyboard [--pad xbox] [--deflection 0.5] [--ros-args -r __ns:=/rov1]
 
@@ -20,7 +20,7 @@ import termios
 import time
 import tty
 
-from uuvctl.core import keyboard as kb
+from uuvctl.station import keyboard as kb
 from uuvctl.core.teleop import PadError, load_pad
 
 ROLE_PRESS = 0.15  # s a role's buttons stay pressed after its key: long enough for a 40 Hz controller to see it

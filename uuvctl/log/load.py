@@ -14,8 +14,8 @@ from pathlib import Path
 import numpy as np
 
 from uuvctl.core import frames
-from uuvctl.core import quaternion as quat
-from uuvctl.io.recorder import COLUMNS, JOURNAL_SUFFIX, N_NUMERIC, iter_journal
+from uuvctl.base import quaternion as quat
+from uuvctl.log.recorder import COLUMNS, JOURNAL_SUFFIX, N_NUMERIC, iter_journal
 
 
 STEP_MIN_DEG = 1.0  # a setpoint change that raises the attitude error by less is not a step
@@ -148,7 +148,7 @@ def _hold(t_src: np.ndarray, v_src: np.ndarray, t: np.ndarray, width: int) -> np
 def load_bag(path: Path, ns: str | None = None, convention: str = "ned") -> Log:
     from rosbags.highlevel import AnyReader
 
-    from uuvctl.io.ros_types import typestore
+    from uuvctl.log.ros_types import typestore
 
     odom, held, wrench = [], [], []
     with AnyReader([path], default_typestore=typestore()) as reader:

@@ -21,7 +21,7 @@ from importlib import resources
 
 import numpy as np
 
-from uuvctl.core.validate import all_finite
+from uuvctl.base.validate import all_finite
 
 G0 = 9.80665  # standard gravity, kgf -> N
 PWM_NEUTRAL = 1500.0

@@ -1,7 +1,7 @@
 """``uuvctl view``: a live view of a vehicle in the Foxglove app, without a
 ROS install: a Foxglove WebSocket server (foxglove-sdk, ``ws://HOST:8765``)
 that bridges the vehicle's topics and draws a 3D scene (the channels are
-described in :mod:`uuvctl.io.view`). Open it in Foxglove with "Open
+described in :mod:`uuvctl.station.view`). Open it in Foxglove with "Open
 connection" -> Foxglove WebSocket, and import the layout
 ``config/foxglove_layout.json``.
 
@@ -19,7 +19,7 @@ import threading
 import time
 from pathlib import Path
 
-from uuvctl.io import view as fv
+from uuvctl.station import view as fv
 
 
 def parse_args(argv):
@@ -170,7 +170,7 @@ def live(args, ros_args) -> int:
 
 
 def write_layout(path: Path, ros_args) -> int:
-    from uuvctl.io.layout import pilot_layout
+    from uuvctl.station.layout import pilot_layout
 
     ns = next((a.split(":=", 1)[1] for a in ros_args if a.startswith("__ns:=")), "/rov1")
     try:

@@ -1,9 +1,9 @@
 """The workbook builder: turns one journal into its workbooks while the
-session runs, in a process of its own (``python -m uuvctl.io.builder
+session runs, in a process of its own (``python -m uuvctl.log.builder
 JOURNAL``), so the control loop pays nothing for it.
 
 It follows the journal as the recorder appends to it, streams each row into
-the open workbook (:class:`~uuvctl.io.xlsx_stream.XlsxStream`) and goes on in
+the open workbook (:class:`~uuvctl.log.xlsx_stream.XlsxStream`) and goes on in
 a numbered workbook when a sheet is full: ``session.xlsx``, ``session_2.xlsx``,
 ... The journal is finished when the recorder writes its end line (with its
 row count) or when its writer's lock is gone (the recorder crashed). Then the
@@ -36,8 +36,8 @@ import time
 import zipfile
 from pathlib import Path
 
-from uuvctl.io.recorder import COLUMNS, END_MARK, HEADER, JOURNAL_SUFFIX, N_NUMERIC
-from uuvctl.io.xlsx_stream import XlsxStream, number_cells, text_cell
+from uuvctl.log.recorder import COLUMNS, END_MARK, HEADER, JOURNAL_SUFFIX, N_NUMERIC
+from uuvctl.log.xlsx_stream import XlsxStream, number_cells, text_cell
 
 WIDTH = len(COLUMNS) + 1  # fields of a journal line: the columns and the axes
 LOOKAHEAD = 4096  # rows held before a workbook's header is fixed: its axis columns are the widest seen
@@ -303,7 +303,7 @@ def _build_locked(journal: Path, max_rows: int | None, poll: float) -> BuildResu
 def main(argv: list[str] | None = None) -> int:
     args = sys.argv[1:] if argv is None else argv
     if len(args) != 1:
-        print("usage: python -m uuvctl.io.builder JOURNAL", file=sys.stderr)
+        print("usage: python -m uuvctl.log.builder JOURNAL", file=sys.stderr)
         return 2
     journal = Path(args[0])
     try:
