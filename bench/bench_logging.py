@@ -69,12 +69,12 @@ def builder_throughput(n: int = 100_000) -> float:
     import time
 
     from uuvctl.log import builder
-    from uuvctl.log.recorder import N_NUMERIC, Journal, _row_line
+    from uuvctl.log.journal import N_NUMERIC, Journal, row_line
 
     d = Path(tempfile.mkdtemp(prefix="uuvctl-buildbench-"))
     journal = Journal(d / "session.journal.csv")
     for i in range(n):
-        journal.add(_row_line([1.7e9 + i * 1e-3, i * 1e-3] + [0.1 * i] * (N_NUMERIC - 2), "attitude",
+        journal.add(row_line([1.7e9 + i * 1e-3, i * 1e-3] + [0.1 * i] * (N_NUMERIC - 2), "attitude",
                               (False,) * 6, (0.0,) * 8))
     journal.end()
     t0 = time.perf_counter()

@@ -263,7 +263,7 @@ def journal(logdir: Path) -> list[tuple[float, np.ndarray, np.ndarray, list]]:
     position x, the joystick axes as last heard). The ROS time is read with
     the tick's steady time (the system clock without use_sim_time): times
     from here are the node's own, free of the delivery to a loaded test."""
-    from uuvctl.log.recorder import COLUMNS, iter_journal
+    from uuvctl.log.journal import COLUMNS, iter_journal
 
     path = next(Path(logdir).glob("*/session.journal.csv"), None)
     if path is None:

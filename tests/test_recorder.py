@@ -11,7 +11,9 @@ import pytest
 
 from uuvctl.log import builder
 from uuvctl.log.load import load_log
-from uuvctl.log.recorder import COLUMNS, JOURNAL_SUFFIX, Journal, Recorder, iter_journal, recover
+from uuvctl.log import journal as journal_format
+from uuvctl.log.journal import COLUMNS, JOURNAL_SUFFIX, Journal, iter_journal
+from uuvctl.log.recorder import Recorder, recover
 
 N_FIXED = len(COLUMNS)
 
@@ -50,9 +52,9 @@ def test_session_and_interval_workbooks(tmp_path):
 
 def journal_line(i, axes=()):
     """A journal row as the recorder writes it, numbered i (in wall_time)."""
-    from uuvctl.log.recorder import _row_line
+    from uuvctl.log.journal import row_line
 
-    return _row_line(row(i), "attitude", [False] * 6, axes)
+    return row_line(row(i), "attitude", [False] * 6, axes)
 
 
 def orphan_journal(path, n, torn=False):
@@ -171,13 +173,13 @@ def test_a_corrupt_end_line_is_reported_with_its_number_and_the_rows_still_reach
     assert "line 6: wrong number of fields" in res.message and "line 7: an end line without a row count" in \
         res.message, res.message
     assert wall_times(res.workbooks[0]) == [1e9 + i for i in range(4)]
-    assert journal.exists() and builder.is_kept(journal)
+    assert journal.exists() and journal_format.is_kept(journal)
     messages = []
     Recorder(tmp_path, {}, report=messages.append).close()
     assert not any("recovering" in m for m in messages), messages
     with open(journal, "a") as fh:  # it changed: built again
         fh.write(journal_line(9))
-    assert not builder.is_kept(journal)
+    assert not journal_format.is_kept(journal)
 
 
 def test_a_disk_that_fills_during_the_build_keeps_the_journal_for_the_next_start(tmp_path):

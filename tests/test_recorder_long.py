@@ -15,7 +15,8 @@ from pathlib import Path
 import openpyxl
 import pytest
 
-from uuvctl.log.recorder import JOURNAL_SUFFIX, N_NUMERIC, Recorder
+from uuvctl.log.journal import JOURNAL_SUFFIX
+from uuvctl.log.recorder import N_NUMERIC, Recorder
 
 SHEET_ROWS = 1_048_576  # an .xlsx sheet's rows (Office Open XML / Excel limit), the header included
 BASE = [0.0] * N_NUMERIC

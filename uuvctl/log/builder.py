@@ -15,7 +15,7 @@ and keeps the journal for the next start's recovery.
 
 A journal kept for a reason (malformed lines, counts that differ) gets
 ``<stem>.kept.json`` beside it, with the reason and the journal's size and
-time: its good rows are in the workbooks already, and :func:`is_kept` tells
+time: its good rows are in the workbooks already, and :func:`uuvctl.log.journal.is_kept` tells
 the next start not to build it, and warn about it, again.
 
 The builder holds ``<stem>.build.lock``; a second builder of the same journal
@@ -36,7 +36,7 @@ import time
 import zipfile
 from pathlib import Path
 
-from uuvctl.log.recorder import COLUMNS, END_MARK, HEADER, JOURNAL_SUFFIX, N_NUMERIC
+from uuvctl.log.journal import COLUMNS, END_MARK, HEADER, N_NUMERIC, lock_path, mark_kept, workbook_path
 from uuvctl.log.xlsx_stream import XlsxStream, number_cells, text_cell
 
 WIDTH = len(COLUMNS) + 1  # fields of a journal line: the columns and the axes
@@ -62,45 +62,6 @@ class BuildResult:
 
     def to_json(self) -> str:
         return json.dumps(dataclasses.asdict(self))
-
-
-def stem_of(journal: Path) -> str:
-    return journal.name[: -len(JOURNAL_SUFFIX)]
-
-
-def workbook_path(journal: Path, n: int) -> Path:
-    """The n-th workbook (1-based) of a journal: session.xlsx, session_2.xlsx, ..."""
-    stem = stem_of(journal)
-    return journal.with_name(f"{stem}.xlsx" if n == 1 else f"{stem}_{n}.xlsx")
-
-
-def lock_path(journal: Path) -> Path:
-    return journal.with_name(f"{stem_of(journal)}.build.lock")
-
-
-def kept_path(journal: Path) -> Path:
-    return journal.with_name(f"{stem_of(journal)}.kept.json")
-
-
-def _identity(journal: Path) -> dict:
-    st = os.stat(journal)
-    return {"size": st.st_size, "mtime_ns": st.st_mtime_ns}
-
-
-def is_kept(journal: Path) -> bool:
-    """The journal was built and kept for a reason, and has not changed since."""
-    try:
-        doc = json.loads(kept_path(journal).read_text())
-        return {k: doc.get(k) for k in ("size", "mtime_ns")} == _identity(journal)
-    except (OSError, ValueError, AttributeError):
-        return False
-
-
-def _mark_kept(journal: Path, message: str) -> None:
-    try:
-        kept_path(journal).write_text(json.dumps({**_identity(journal), "message": message}) + "\n")
-    except OSError:
-        pass  # no room for the marker: the next start builds it again, and says so again
 
 
 _PLAIN = re.compile(r"[-+0-9.enaif,;]*")  # the characters of repr(float) texts and their separators
@@ -294,7 +255,7 @@ def _build_locked(journal: Path, max_rows: int | None, poll: float) -> BuildResu
             problems.append(f"{p} does not read back ({exc})")
     if problems:
         message = f"{journal} kept: " + "; ".join(problems) + " (its good rows are in the workbooks)"
-        _mark_kept(journal, message)
+        mark_kept(journal, message)
         return result("kept", message)
     journal.unlink()
     return result("ok", f"{books.rows} rows in {len(books.done)} workbook(s){torn}")

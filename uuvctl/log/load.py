@@ -15,7 +15,7 @@ import numpy as np
 
 from uuvctl.core import frames
 from uuvctl.base import quaternion as quat
-from uuvctl.log.recorder import COLUMNS, JOURNAL_SUFFIX, N_NUMERIC, iter_journal
+from uuvctl.log.journal import COLUMNS, JOURNAL_SUFFIX, N_NUMERIC, iter_journal
 
 
 STEP_MIN_DEG = 1.0  # a setpoint change that raises the attitude error by less is not a step
