@@ -18,17 +18,16 @@ from __future__ import annotations
 
 import json
 import os
-import subprocess
 import sys
 import time
 from pathlib import Path
 
 import numpy as np
-import yaml
 
+from uuvctl.app.demo import STEPS, DemoError
 from uuvctl.base import quaternion as quat
+from uuvctl.ros.supervisor import Supervisor, run_on_ros
 from uuvctl.sim import metrics as met
-from uuvctl.ros.demo import STEPS, DemoError, run_on_ros
 
 GAINS = {"gains.position": [0.0, 0.0, 40.0], "gains.attitude": 20.0,
          "gains.damping": [20.0, 20.0, 20.0, 5.0, 5.0, 5.0]}  # table 4.1, plus depth hold
@@ -44,47 +43,27 @@ class Plant:
 
         self.out, self.progress = out, progress
         self.ns = "/rov1"
-        self.procs: list[subprocess.Popen] = []
+        self.nodes = Supervisor(out, ns=self.ns, say=progress)
         self.sitl = Sitl(out / "sitl", speedup=speedup, binary=binary, guard=True)  # FileNotFoundError if absent
         self.observer = None
-        self._logs = []
 
     def start(self) -> None:
         self.observer = self.sitl.observer()
         self.observer.interval(30, 20)  # ATTITUDE: the autopilot's clock
         self.observer.interval(108, 25)  # SIM_STATE: the ground truth
-        self._start("ardusub", {"connection": self.sitl.connection,
-                                "saved_params": str(self.out / "sitl" / "saved_params.json")})
-        self._start("controller", {"enable_controller": True, "setpoint_from_topic": True,
-                                   "linear_control_z": True, **GAINS})
-
-    def _start(self, verb: str, params: dict) -> None:
-        pfile = self.out / f"{verb}.params.yaml"
-        pfile.write_text(yaml.safe_dump({"/**": {"ros__parameters": params}}))
-        log = open(self.out / f"{verb}.log", "w")
-        self._logs.append(log)
-        self.procs.append(subprocess.Popen(
-            [sys.executable, "-m", "uuvctl.cli", verb, "--ros-args", "-r", f"__ns:={self.ns}",
-             "--params-file", str(pfile)], stdout=log, stderr=subprocess.STDOUT))
+        # The bridge first, so that it is stopped last: it hands the outputs back.
+        self.nodes.start("ardusub", ["ardusub"], {"connection": self.sitl.connection,
+                                                  "saved_params": str(self.out / "sitl" / "saved_params.json")})
+        self.nodes.start("controller", ["controller"], {"enable_controller": True, "setpoint_from_topic": True,
+                                                        "linear_control_z": True, **GAINS})
 
     def check(self) -> None:
-        for p in self.procs:
-            if p.poll() is not None:
-                raise DemoError(f"{p.args[3]} exited (code {p.returncode}); see {self.out}")
+        self.nodes.check()
         if self.sitl.proc.poll() is not None:
             raise DemoError(f"ArduSub SITL exited; see {self.sitl.log_path}")
 
     def stop(self) -> None:
-        for p in reversed(self.procs):  # the bridge last: it restores the autopilot's parameters
-            if p.poll() is None:
-                p.send_signal(2)
-                try:
-                    p.wait(20)
-                except subprocess.TimeoutExpired:
-                    p.kill()
-                    p.wait()
-        for log in self._logs:
-            log.close()
+        self.nodes.stop()
         if self.observer is not None:
             self.observer.close()
         self.sitl.stop()

@@ -33,6 +33,8 @@ import threading
 import time
 from pathlib import Path
 
+from uuvctl.ros.supervisor import Supervisor
+
 # The controller as a pilot wants it: the thesis' attitude gains (table 4.1)
 # and a depth hold (Kx, Kd on heave as in the demo's path segment).
 CONTROLLER = {
@@ -113,59 +115,6 @@ def free_namespace() -> str:
     return f"/rov{k}"
 
 
-class Station:
-    """The processes of the station, started and stopped together."""
-
-    def __init__(self, out: Path, ns: str):
-        self.out, self.ns = out, ns
-        self.procs: list[tuple[str, subprocess.Popen]] = []
-        (out / "logs").mkdir(parents=True, exist_ok=True)
-
-    def start(self, name: str, verb_args: list[str], params: dict | None = None, foreground: bool = False,
-              stdin=subprocess.DEVNULL) -> subprocess.Popen:
-        import yaml
-
-        ros = ["--ros-args", "-r", f"__ns:={self.ns}"]
-        if params:
-            pfile = self.out / "logs" / f"{name}.params.yaml"
-            pfile.write_text(yaml.safe_dump({"/**": {"ros__parameters": params}}))
-            ros += ["--params-file", str(pfile)]
-        cmd = [sys.executable, "-m", "uuvctl.cli", *verb_args, *ros]
-        if foreground:  # the keyboard: this terminal, this process group (Ctrl-C reaches it)
-            proc = subprocess.Popen(cmd)
-        else:  # own process group: stopped by us, in order, not by the terminal's Ctrl-C
-            log = open(self.out / "logs" / f"{name}.log", "w")
-            proc = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, stdin=stdin, start_new_session=True)
-            log.close()
-        self.procs.append((name, proc))
-        return proc
-
-    def exited(self) -> tuple[str, int] | None:
-        for name, proc in self.procs:
-            if proc.poll() is not None:
-                return name, proc.returncode
-        return None
-
-    def stop(self) -> None:
-        """SIGINT to each, the pilot first and the simulator last; kill what
-        has not stopped after STOP_TIMEOUT."""
-        for _, proc in reversed(self.procs):
-            if proc.poll() is None:
-                proc.send_signal(signal.SIGINT)
-        deadline = time.monotonic() + STOP_TIMEOUT
-        for name, proc in reversed(self.procs):
-            timeout = max(0.1, deadline - time.monotonic())
-            if name == "controller" and proc.poll() is None:
-                print("uuvctl fly: waiting for the controller to write the session log ...", flush=True)
-                timeout = LOG_WRITE_TIMEOUT
-            try:
-                proc.wait(timeout=timeout)
-            except subprocess.TimeoutExpired:
-                print(f"uuvctl fly: {name} did not stop; killed", file=sys.stderr)
-                proc.kill()
-                proc.wait()
-
-
 def _waiting_for_pad(log: Path) -> str | None:
     """uuvctl joy's 'waiting for joystick ...' line, if it logged one."""
     text = log.read_text(errors="replace") if log.exists() else ""
@@ -194,7 +143,7 @@ def main(argv: list[str] | None = None) -> int:
     out = args.out or Path("runs") / time.strftime("fly-%Y%m%d-%H%M%S")
     if args.ns is None:
         args.ns = free_namespace()
-    station = Station(out, args.ns)
+    station = Supervisor(out / "logs", ns=args.ns, stop_timeout=STOP_TIMEOUT)
     stop = threading.Event()
     interrupted = []
 
@@ -208,7 +157,9 @@ def main(argv: list[str] | None = None) -> int:
         station.start("simulator", ["simulator"], {**SIMULATOR, "vehicle": args.vehicle,
                                                    "initial_position": [0.0, 0.0, args.start_z]})
         station.start("controller", ["controller"], {**CONTROLLER, "vehicle": args.vehicle,
-                                                     "logging.directory": str(out / "session")})
+                                                     "logging.directory": str(out / "session")},
+                      stop_timeout=LOG_WRITE_TIMEOUT,
+                      stop_note="uuvctl fly: waiting for the controller to write the session log ...")
         view = station.start("view", ["view", "--port", str(args.port), "--vehicle", args.vehicle])
         url = wait_for_view(out / "logs" / "view.log", view)
         print(f"uuvctl fly: simulator (start depth {args.start_z:.3f} m), controller (disarmed) and live view "
