@@ -9,7 +9,8 @@ import sys
 import numpy as np
 import pytest
 
-from uuvctl.cli import CSV_COLUMNS, main
+from uuvctl.app.step import CSV_COLUMNS
+from uuvctl.cli import main
 from uuvctl.base import quaternion as quat
 
 

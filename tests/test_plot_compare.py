@@ -221,7 +221,7 @@ def test_plot_draws_a_log_that_starts_without_state(tmp_path):
     drawn. A log with no state at all (pure teleoperation without an
     estimator) gets tau only, and says why."""
     from uuvctl.log.load import Log
-    from uuvctl.app.report import plot_log
+    from uuvctl.app.plot import plot_log
 
     K = 50
     q = np.tile([1.0, 0, 0, 0], (K, 1))
@@ -272,7 +272,8 @@ def test_a_session_flown_by_stick_alone_has_no_step_to_measure(tmp_path):
     'rise n/a s ... settling n/a s'; now it says there is no step, draws the
     response without metrics, and compare refuses with the reason."""
     from uuvctl.log.load import Log
-    from uuvctl.app.report import compare_log, describe, step_figures
+    from uuvctl.app.compare import compare_log
+    from uuvctl.app.plot import describe, step_figures
     from uuvctl.model.vehicle import load_vehicle
 
     K = 200

@@ -3,16 +3,18 @@
 
 from __future__ import annotations
 
-import csv
+import json
 import math
+import sys
 from pathlib import Path
 
 import numpy as np
 
+from uuvctl.app.args import positive, vehicle_arg
 from uuvctl.base import quaternion as quat
 from uuvctl.core.allocation import AXES, Allocator
 from uuvctl.core.control import Gains, pd_law
-from uuvctl.core.drive import Drive, check_failed
+from uuvctl.core.drive import check_failed
 from uuvctl.model.vehicle import Vehicle
 
 UNITS = ("N", "N", "N", "N m", "N m", "N m")
@@ -171,59 +173,46 @@ def plot_attainable(vehicle: Vehicle, path: Path, voltage: float | None = None, 
     return path
 
 
-def read_wrenches(path: Path) -> np.ndarray:
-    """IN.csv with the columns X,Y,Z,K,M,N (any order, others ignored)."""
-    path = Path(path)
-    if not path.is_file():
-        raise ValueError(f"{path}: file not found")
-    with open(path, newline="") as fh:
-        reader = csv.reader(fh)
-        try:
-            header = [h.strip() for h in next(reader)]
-        except StopIteration:
-            raise ValueError(f"{path}: empty file (expected a header X,Y,Z,K,M,N)") from None
-        missing = [a for a in AXES if a not in header]
-        if missing:
-            raise ValueError(f"{path}: missing column(s) {', '.join(missing)} (need X,Y,Z,K,M,N)")
-        cols = [header.index(a) for a in AXES]
-        rows = []
-        for line, row in enumerate(reader, start=2):
-            if not row or all(not c.strip() for c in row):
-                continue
-            try:
-                values = [float(row[c]) for c in cols]
-            except (ValueError, IndexError):
-                raise ValueError(f"{path}:{line}: expected numbers in X,Y,Z,K,M,N, got {row!r}") from None
-            if not all(math.isfinite(v) for v in values):
-                raise ValueError(f"{path}:{line}: NaN or infinity in {row!r}")
-            rows.append(values)
-    if not rows:
-        raise ValueError(f"{path}: no wrenches (only a header)")
-    return np.array(rows)
+def thruster_options(cmd) -> None:
+    """--failed and --voltage (thrusters, allocate)."""
+    cmd.add_argument("--failed", metavar="LIST", help="failed thrusters, motor numbers (e.g. 3,7)")
+    cmd.add_argument("--voltage", type=positive, help="battery voltage, V [the profile's]")
 
 
-def allocate_file(vehicle: Vehicle, src: Path, dst: Path, failed=(), mode: str = "direction",
-                  voltage: float | None = None) -> dict:
-    """Allocate every wrench of src and write dst: the inputs, then t1..tn
-    (N), pwm1..pwmn (us), aX..aN (achieved), rX..rN (the residual tau -
-    achieved: what is not given) and saturated (0/1)."""
-    taus = read_wrenches(src)
-    drive = Drive(vehicle, voltage, mode, [k + 1 for k in failed])  # the controller's chain
-    volts = drive.voltage
-    f, pwm, achieved, saturated = drive.command_many(taus)
-    n = f.shape[1]
-    header = list(AXES) + [f"t{k}" for k in range(1, n + 1)] + [f"pwm{k}" for k in range(1, n + 1)]
-    header += [f"a{a}" for a in AXES] + [f"r{a}" for a in AXES] + ["saturated"]
-    residual = Allocator.residual(taus, achieved)
-    dst = Path(dst)
-    dst.parent.mkdir(parents=True, exist_ok=True)
-    with open(dst, "w", newline="") as fh:
-        w = csv.writer(fh)
-        w.writerow(header)
-        for k in range(len(taus)):
-            w.writerow(
-                [repr(float(v)) for v in taus[k]] + [f"{v:.6f}" for v in f[k]] + [f"{v:.1f}" for v in pwm[k]]
-                + [f"{v:.6f}" for v in achieved[k]] + [f"{v:.6f}" for v in residual[k]] + [int(saturated[k])]
-            )
-    return {"rows": len(taus), "saturated": int(saturated.sum()), "voltage": volts, "mode": mode,
-            "rank": drive.allocator.rank}
+def add_parser(sub) -> None:
+    thr = sub.add_parser("thrusters", help="a profile's thruster matrix, rank and attainable wrench")
+    thr.add_argument("profile", help="profile name or YAML path")
+    thr.add_argument("--json", action="store_true", help="print JSON instead of a table")
+    thr.add_argument("--plot", nargs="?", const="attainable.png", type=Path, metavar="PNG",
+                     help="draw the attainable set (slices) [attainable.png]")
+    thruster_options(thr)
+    thr.set_defaults(func=run, parser=thr)
+
+
+def thruster_setup(args, parser, vehicle):
+    """The failed thrusters of --failed, checked with --voltage against the profile."""
+    if not vehicle.thrusters:
+        parser.error(f"vehicle {vehicle.name!r} has no thrusters in its profile")
+    try:
+        failed = parse_failed(args.failed, len(vehicle.thrusters))
+        if args.voltage is not None:
+            vehicle.thruster_limits(args.voltage)
+    except ValueError as exc:
+        parser.error(str(exc))
+    return failed
+
+
+def run(args, parser) -> int:
+    args.vehicle = args.profile
+    vehicle = vehicle_arg(args, parser)
+    failed = thruster_setup(args, parser, vehicle)
+    try:
+        doc = report(vehicle, args.voltage, failed)
+    except ValueError as exc:
+        parser.error(str(exc))
+    print(json.dumps(doc, indent=2) if args.json else format_report(doc))
+    if args.plot:
+        path = plot_attainable(vehicle, args.plot, args.voltage, failed)
+        print(f"wrote {path}", file=sys.stderr if args.json else sys.stdout)
+    return 0
+

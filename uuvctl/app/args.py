@@ -1,0 +1,56 @@
+"""Argument types and shared checks of the offline verbs: a bad value is an
+argparse error (exit 2, one line), never a traceback."""
+
+from __future__ import annotations
+
+import argparse
+import math
+
+
+def finite_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    if not math.isfinite(value):
+        raise argparse.ArgumentTypeError(f"must be finite: {text!r}")
+    return value
+
+
+def gain(text: str):
+    """A scalar gain, or comma-separated per-axis values."""
+    parts = [finite_float(p) for p in text.split(",")]
+    return parts[0] if len(parts) == 1 else parts
+
+
+def gain_range(text: str) -> tuple[float, ...]:
+    from uuvctl.sim.tuning import parse_range
+
+    try:
+        return parse_range(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
+def positive(text: str) -> float:
+    value = finite_float(text)
+    if value <= 0:
+        raise argparse.ArgumentTypeError(f"must be positive: {text!r}")
+    return value
+
+
+
+def vehicle_arg(args, parser):
+    """The profile of ``--vehicle``, or the parser's error."""
+    from uuvctl.model.vehicle import ProfileError, load_vehicle
+
+    try:
+        return load_vehicle(args.vehicle)
+    except ProfileError as exc:
+        parser.error(f"--vehicle: {exc}")
+
+
+
+def fmt(value, spec: str) -> str:
+    return "n/a" if value is None else format(value, spec)
+
