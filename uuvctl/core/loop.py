@@ -13,7 +13,8 @@ Two clocks, given by the caller on every call:
   the stamp ordering starts again (with a warning) and that tick has dt = 0.
 
 The node (:mod:`uuvctl.ros.controller_node`) converts messages and
-publishes; everything it decides is here.
+publishes; everything it decides is here, down to the thrusts and the PWM
+of a vehicle on thrusters (:class:`LoopResult`).
 """
 
 from __future__ import annotations
@@ -23,10 +24,11 @@ from typing import Callable
 
 import numpy as np
 
+from uuvctl.base.validate import all_finite
+from uuvctl.core.allocation import Allocation
 from uuvctl.core.config import ConfigError, ControllerConfig
 from uuvctl.core.control import Mode
 from uuvctl.core.operator import Operator, TickResult
-from uuvctl.base.validate import all_finite
 
 #: Arming refused for a stale state (the node adds where and what to do).
 STALE_REFUSAL = "refused: the controller is enabled and the odometry is stale"
@@ -44,6 +46,10 @@ class LoopResult:
     joy_fresh: bool
     events: set  # the operator's, plus "armed", "disarmed", "arm_refused" (the pad's), "clock_jump"
     refused: tuple = ()  # linear DOFs ("xy", "z") configured closed but left open: their position is unknown
+    # On thrusters (the config has a drive): tau allocated and sent, as plain floats (core.drive.Drive.command_floats).
+    thrust: list | None = None  # N per thruster
+    pwm: list | None = None  # us per thruster
+    allocation: Allocation | None = None
 
 
 class ControlLoop:
@@ -229,4 +235,19 @@ class ControlLoop:
         if not all_finite(tau.tolist()):  # the last line of defence: never command garbage thrust
             self.report("tau-bad", f"computed a non-finite wrench {tau}; publishing zero")
             tau = np.zeros(6)
-        return LoopResult(tau, res, state_fresh, joy_fresh, events | res.events, refused)
+        return LoopResult(tau, res, state_fresh, joy_fresh, events | res.events, refused, *self.command(tau))
+
+    def command(self, tau) -> tuple:
+        """(thrust, pwm, allocation) of ``tau`` on the configured thrusters,
+        or (None, None, None) without them. The output stage allocated this
+        wrench already (its anti-windup hears the saturation); the drive
+        keeps that allocation, so it is not computed twice. A failure never
+        leaves the ESCs on a stale command: zero thrust goes out instead."""
+        drive = self.config.drive
+        if drive is None:
+            return None, None, None
+        try:
+            return drive.command_floats(tau)  # the T200 lookup refuses a non-finite thrust
+        except Exception as exc:  # noqa: BLE001 - see above
+            self.report("alloc-bad", f"allocation failed ({exc}); commanding zero thrust")
+            return drive.command_floats(np.zeros(6))

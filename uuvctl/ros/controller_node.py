@@ -41,11 +41,10 @@ from sensor_msgs.msg import Joy
 from std_msgs.msg import Float64MultiArray, String
 from std_srvs.srv import SetBool
 
-from uuvctl.core import frames
+from uuvctl.base.validate import InputError
 from uuvctl.core.config import PARAMETERS, ControllerConfig, build_config
 from uuvctl.core.loop import STALE_REFUSAL, ControlLoop
 from uuvctl.core.teleop import DOF_NAMES
-from uuvctl.base.validate import InputError
 from uuvctl.log.recorder import Recorder
 from uuvctl.ros import convert
 from uuvctl.ros.runtime import CheckedNode, Instance, Throttle, arm_command, arm_hint, refuse_twin, refuse_unknown, run
@@ -349,7 +348,7 @@ class ControllerNode(CheckedNode):
         except Exception as exc:  # noqa: BLE001 - see above
             self._error("tick-failed", f"control tick failed ({exc!r}); commanding zero thrust")
             try:
-                self._publish_outputs(np.zeros(6), 0.0)
+                self._publish_outputs(np.zeros(6), *self.loop.command(np.zeros(6)), 0.0)
             except Exception as again:  # noqa: BLE001 - nothing more this node can do
                 self._error("zero-failed", f"could not command zero thrust either ({again!r})")
 
@@ -359,7 +358,8 @@ class ControllerNode(CheckedNode):
         last = self.loop.last_tick
         out = self.loop.tick(mono, ros)
         cfg, res, events = self.config, out.res, out.events
-        self._publish_outputs(out.tau, 0.0 if last is None else mono - last)  # the outputs first
+        self._publish_outputs(out.tau, out.thrust, out.pwm, out.allocation,
+                              0.0 if last is None else mono - last)  # the outputs first
 
         if events:
             self._log_events(events, res)
@@ -381,14 +381,24 @@ class ControllerNode(CheckedNode):
             if self.pub_status in self._listened:
                 self._publish_status(res, out, events, clock)
 
-    def _publish_outputs(self, tau, dt: float) -> None:
-        """The wrench, and with thrusters its thrusts and PWM (``dt``: s since
+    def _publish_outputs(self, tau, thrust, pwm_us, allocation, dt: float) -> None:
+        """The wrench, and on thrusters its thrusts and PWM (``dt``: s since
         the last tick), each only when someone listens: a message nobody
         matched reaches no one, and a publish costs more than the law."""
         if self.pub_wrench in self._listened:
             self.pub_wrench.publish(convert.tau_to_wrench(tau, self.config.frame_convention, self._wrench))
-        if self.config.drive is not None:
-            self._command_thrusters(self.config.drive, tau, dt)
+        if allocation is None:
+            return
+        if self._allocation is not None and self._allocation.saturated:
+            self._saturated_time += dt
+        self._allocation = allocation
+        thrust_msg, pwm_msg = self._thrust_msgs
+        if self.pub_pwm in self._listened:  # the ESCs' input first
+            pwm_msg.data = pwm_us
+            self.pub_pwm.publish(pwm_msg)
+        if self.pub_thrust in self._listened:
+            thrust_msg.data = thrust
+            self.pub_thrust.publish(thrust_msg)
 
     def _log_events(self, events: set, res) -> None:
         """What the pilot is told of the loop's events (arming, stale state, gain, logging)."""
@@ -410,26 +420,6 @@ class ControllerNode(CheckedNode):
                 done = self.recorder.toggle_interval()
                 if done is not None:
                     self.get_logger().info(f"interval ended: {done} is being finished in the background")
-
-    def _command_thrusters(self, drive, tau, dt: float) -> None:
-        """Allocate tau and publish the thrusts and the PWM (the controller's
-        output stage allocated the law's wrench already: its anti-windup hears
-        the saturation, and the same wrench is not allocated twice)."""
-        if self._allocation is not None and self._allocation.saturated:
-            self._saturated_time += dt
-        try:
-            # The T200 lookup refuses a non-finite thrust; its PWM is then finite.
-            f, pwm_us, self._allocation = drive.command_floats(tau)
-        except Exception as exc:  # noqa: BLE001 - never leave the ESCs on a stale command
-            self._warn("alloc-bad", f"allocation failed ({exc}); commanding zero thrust")
-            f, pwm_us, self._allocation = drive.command_floats(np.zeros(6))
-        thrust, pwm = self._thrust_msgs
-        if self.pub_pwm in self._listened:  # the ESCs' input first
-            pwm.data = pwm_us
-            self.pub_pwm.publish(pwm)
-        if self.pub_thrust in self._listened:
-            thrust.data = f
-            self.pub_thrust.publish(thrust)
 
     def _record(self, now: float, tau, res) -> None:
         """One row of table 3.1 (internal NED/FRD) per tick. Before the first
@@ -488,10 +478,8 @@ def _allocation_status(drive, alloc, saturated_time: float, convention: str, tau
     """The status' allocation part: the achieved wrench and the residual
     (what is not given: tau - achieved), in the message convention like
     desired_wrench, the saturation flag, the rank and the authority left."""
-    residual = drive.allocator.residual(tau, alloc.achieved)
-    achieved = alloc.achieved
-    if convention == "enu":
-        achieved, residual = frames.wrench_frd_to_flu(achieved), frames.wrench_frd_to_flu(residual)
+    residual = convert.wrench_out(drive.allocator.residual(tau, alloc.achieved), convention)
+    achieved = convert.wrench_out(alloc.achieved, convention)
     return {
         "saturated": bool(alloc.saturated),
         "achieved_wrench": [round(float(v), 4) for v in achieved],
