@@ -20,7 +20,6 @@ import argparse
 import json
 import sys
 import threading
-import time
 
 from geometry_msgs.msg import Wrench
 from nav_msgs.msg import Odometry
@@ -30,10 +29,9 @@ from rclpy.qos import QoSProfile
 from std_msgs.msg import String
 from std_srvs.srv import SetBool
 
-from uuvctl.core import frames
 from uuvctl.base.validate import InputError
 from uuvctl.mavlink import bridge as ardusub
-from uuvctl.ros import runtime
+from uuvctl.ros import convert, runtime
 
 PARAMETERS = ardusub.PARAMETERS  # for `uuvctl ardusub --help`
 STATUS_PERIOD = 0.5  # s
@@ -88,33 +86,14 @@ class ArduSubNode(runtime.CheckedNode):
 
     # -- state in (called on the link thread) -----------------------------------------
     def _on_state(self, est) -> None:
-        x, q, nu = est.x, est.q, est.nu
-        pose_var, twist_var = est.pose_variance(), est.twist_variance()
-        if self.convention == "enu":
-            x, q = frames.pose_ned_to_enu(x, q)
-            nu = frames.twist_frd_to_flu(nu)
-            pose_var = [pose_var[1], pose_var[0], *pose_var[2:]]  # north/east swap places
-        msg = self._odom
-        msg.header.stamp = self.get_clock().now().to_msg()
-        p, o = msg.pose.pose.position, msg.pose.pose.orientation
-        p.x, p.y, p.z = (float(v) for v in x)
-        o.w, o.x, o.y, o.z = (float(v) for v in q)
-        t = msg.twist.twist
-        t.linear.x, t.linear.y, t.linear.z, t.angular.x, t.angular.y, t.angular.z = (float(v) for v in nu)
-        cov_p, cov_t = [0.0] * 36, [0.0] * 36
-        for i in range(6):
-            cov_p[7 * i], cov_t[7 * i] = pose_var[i], twist_var[i]
-        msg.pose.covariance, msg.twist.covariance = cov_p, cov_t
-        self.pub_odom.publish(msg)
+        self.pub_odom.publish(convert.state_to_odometry(
+            est.x, est.q, est.nu, self.convention, self.get_clock().now().to_msg(), self.world_frame,
+            self.body_frame, self._odom, est.pose_variance(), est.twist_variance()))
 
     # -- thrust out ---------------------------------------------------------------------
     def _on_wrench(self, msg: Wrench) -> None:
-        f, m = msg.force, msg.torque
-        tau = [f.x, f.y, f.z, m.x, m.y, m.z]
         try:
-            if self.convention == "enu":
-                tau = frames.wrench_flu_to_frd(ardusub.mav.check_wrench(tau))
-            self.bridge.command(tau)
+            self.bridge.command(convert.wrench_to_tau(msg, self.convention))  # checked there
         except InputError as exc:
             self.bridge.rejected_wrenches += 1
             self._warn("wrench-bad", f"rejected desired_wrench: {exc}; the last good one stays")

@@ -1,8 +1,9 @@
-"""ROS message <-> core conversions, the only place frames are switched.
+"""ROS message <-> core conversions, the only place a message's frames are
+switched (a node's parameters given in ENU are converted where they are read).
 
 Quaternion fields map ``x, y, z, w`` -> ``e1, e2, e3, eta``. With the ``enu``
 convention, incoming poses are ENU/FLU and twists FLU; they are converted to
-NED/FRD here, and outgoing wrenches and poses back.
+NED/FRD here, and outgoing wrenches, poses and odometry back.
 """
 
 from __future__ import annotations
@@ -13,8 +14,8 @@ from nav_msgs.msg import Odometry
 from rclpy.serialization import deserialize_message
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
-from uuvctl.core import frames
 from uuvctl.base.validate import InputError, check_pose, check_state
+from uuvctl.core import frames
 from uuvctl.log.ros_types import typestore
 
 
@@ -66,6 +67,32 @@ def fill_pose(pose, x, q, convention: str):
     return pose
 
 
+def state_to_odometry(x, q, nu, convention: str, stamp, frame_id: str, child_frame_id: str,
+                      msg: Odometry | None = None, pose_variance=None, twist_variance=None) -> Odometry:
+    """Fill ``msg`` (or a new Odometry) with a NED/FRD state: the pose in
+    the world frame, the twist in the body (the child frame), as the
+    controller reads it. ``pose_variance`` and ``twist_variance`` (6 each,
+    NED/FRD axes) fill the covariances' diagonals when given."""
+    if convention == "enu":
+        x, q = frames.pose_ned_to_enu(x, q)
+        nu = frames.twist_frd_to_flu(nu)
+        if pose_variance is not None:
+            pose_variance = [pose_variance[1], pose_variance[0], *pose_variance[2:]]  # north and east swap places
+    msg = Odometry() if msg is None else msg
+    msg.header.stamp = stamp
+    msg.header.frame_id, msg.child_frame_id = frame_id, child_frame_id
+    fill_pose(msg.pose.pose, x, q, "ned")  # converted above
+    t = msg.twist.twist
+    t.linear.x, t.linear.y, t.linear.z, t.angular.x, t.angular.y, t.angular.z = (float(v) for v in nu)
+    if pose_variance is not None or twist_variance is not None:
+        cov_p, cov_t = [0.0] * 36, [0.0] * 36
+        for i in range(6):
+            cov_p[7 * i] = pose_variance[i] if pose_variance is not None else 0.0
+            cov_t[7 * i] = twist_variance[i] if twist_variance is not None else 0.0
+        msg.pose.covariance, msg.twist.covariance = cov_p, cov_t
+    return msg
+
+
 def tau_to_wrench(tau, convention: str, w: Wrench | None = None) -> Wrench:
     """Fill ``w`` (or a new Wrench) with tau."""
     if convention == "enu":
@@ -74,6 +101,12 @@ def tau_to_wrench(tau, convention: str, w: Wrench | None = None) -> Wrench:
     f, m = w.force, w.torque
     f.x, f.y, f.z, m.x, m.y, m.z = np.asarray(tau, dtype=float).tolist()
     return w
+
+
+def wrench_out(tau, convention: str) -> np.ndarray:
+    """A body wrench in the message convention (FLU with ``enu``), for the
+    fields of a status that carry one like ``desired_wrench``."""
+    return frames.wrench_frd_to_flu(tau) if convention == "enu" else np.asarray(tau, dtype=float)
 
 
 def wrench_to_tau(msg: Wrench, convention: str) -> np.ndarray:

@@ -46,19 +46,19 @@ from rclpy.validate_full_topic_name import validate_full_topic_name
 from rosgraph_msgs.msg import Clock as ClockMsg
 from std_msgs.msg import Float64MultiArray
 
-from uuvctl.core import frames
 from uuvctl.base import quaternion as quat
+from uuvctl.base.validate import MAX_WRENCH
+from uuvctl.core import frames
 from uuvctl.core.config import boolean, choice, motors, number, vector
 from uuvctl.core.control import Limits, saturate
 from uuvctl.model.thruster_model import PWM_NEUTRAL
-from uuvctl.base.validate import MAX_WRENCH
 from uuvctl.model.vehicle import ProfileError, load_vehicle
+from uuvctl.ros import convert
+from uuvctl.ros.runtime import CheckedNode, Instance, Throttle, refuse_twin, refuse_unknown, run
 from uuvctl.sim import kernel
 from uuvctl.sim.dynamics import pack
 from uuvctl.sim.simulator import Noise, substeps
 from uuvctl.sim.thruster_plant import ThrusterPlant
-from uuvctl.ros import convert
-from uuvctl.ros.runtime import CheckedNode, Instance, Throttle, refuse_twin, refuse_unknown, run
 
 PARAMETERS = {
     "vehicle": ("bluerov2_heavy", "vehicle profile name or YAML path"),
@@ -312,19 +312,9 @@ class SimulatorNode(CheckedNode):
         if self.plant is None:
             self.s = kernel.rk4_hold(self.s, self.tau, self.P, self.dt, self.substeps, self.current, self.surface)
             self.applied = self.tau.copy()
-        elif not self.plant.lagged:
-            self.thrust = self.plant.thrust(self.pwm, self.substeps * self.dt)
-            self.applied = self.plant.wrench(self.thrust)
-            self.s = kernel.rk4_hold(self.s, self.applied, self.P, self.dt, self.substeps, self.current, self.surface)
-        else:  # the thrust moves within the period: step by step
-            total = np.zeros_like(self.thrust)
-            for _ in range(self.substeps):
-                f = self.plant.thrust(self.pwm, self.dt)
-                self.s = kernel.rk4_hold(self.s, self.plant.wrench(f), self.P, self.dt, 1, self.current,
-                                         self.surface)
-                total += f
-            self.thrust = total / self.substeps
-            self.applied = self.plant.wrench(self.thrust)
+        else:  # the wrench of the period: the mean thrust's (it moves within the period with lag or slew)
+            self.s, self.thrust, self.applied = self.plant.fly(self.s, self.pwm, self.P, self.dt, self.substeps,
+                                                               self.current, self.surface)
 
     def _stamp(self) -> TimeMsg:
         if self.pub_clock is None:
@@ -343,18 +333,8 @@ class SimulatorNode(CheckedNode):
         if timed:  # timing starts once the controller answers, after the delay
             self.sent_measured += 1
         for i, s in enumerate(states):
-            x, q, nu = s[0:3], s[3:7], s[7:13]
-            if self.convention == "enu":
-                x, q = frames.pose_ned_to_enu(x, q)
-                nu = frames.twist_frd_to_flu(nu)
-            msg = Odometry()
-            msg.header.stamp = stamp
-            msg.header.frame_id = self.world_frame
-            msg.child_frame_id = self.body_frame
-            convert.fill_pose(msg.pose.pose, x, q, "ned")  # already converted
-            t = msg.twist.twist
-            t.linear.x, t.linear.y, t.linear.z, t.angular.x, t.angular.y, t.angular.z = np.asarray(nu).tolist()
-            self.pub_odom[i].publish(msg)
+            self.pub_odom[i].publish(convert.state_to_odometry(
+                s[0:3], s[3:7], s[7:13], self.convention, stamp, self.world_frame, self.body_frame))
             self._publish_applied(i, stamp)
             if timed:
                 now, pending = time.monotonic(), self._pending[i]
