@@ -16,10 +16,10 @@ from typing import Callable
 import numpy as np
 
 from uuvctl.base import quaternion as quat
-from uuvctl.core.control import Gains, Limits, Mode, ATTITUDE, PDController, pd_law, saturate
+from uuvctl.core.control import ATTITUDE, Gains, Limits, Mode, PDController, pd_law, saturate
 from uuvctl.model.vehicle import Vehicle, restoring
 from uuvctl.sim import kernel
-from uuvctl.sim.dynamics import NU, Q, STATE_SIZE, X
+from uuvctl.sim.dynamics import NU, STATE_SIZE, Q, X
 from uuvctl.sim.thruster_plant import Thrusters
 
 Controller = Callable[[float, np.ndarray], np.ndarray]
@@ -183,7 +183,6 @@ class Simulator:
         # period: integrate step by step, each step under the thrust reached
         # at its end (a lead of one 1 ms step on a lag of tens of ms).
         stepwise = record_every_step or (thr is not None and thr.plant.lagged)
-        period = 1.0 / self.control_rate
         k = 0
         for tick in range(ticks):
             t = tick / self.control_rate
@@ -194,15 +193,21 @@ class Simulator:
             if thr is not None:
                 tau_d = tau
                 _, pwm, _, sat = thr.command(tau_d)
-            for i in range(self.substeps if stepwise else 1):
-                if thr is not None and (i == 0 or thr.plant.lagged):  # without lag: constant over the tick
-                    f = thr.plant.thrust(pwm, self.dt if stepwise else period)
-                    tau = thr.plant.wrench(f)
-                if record_every_step or i == 0:
-                    t_rec[k], s_rec[k], tau_rec[k] = t + i * self.dt, s, tau
-                    if thr is not None:
+
+                def record(i, s_i, f, tau_i, t=t, tau_d=tau_d, pwm=pwm, sat=sat):
+                    nonlocal k
+                    if record_every_step or i == 0:
+                        t_rec[k], s_rec[k], tau_rec[k] = t + i * self.dt, s_i, tau_i
                         for key, value in zip(extra, (tau_d, f, pwm, sat)):
                             extra[key][k] = value
+                        k += 1
+
+                s, _, _ = thr.plant.fly(s, pwm, self.P, self.dt, self.substeps, self.current, self.surface,
+                                        stepwise, record)
+                continue
+            for i in range(self.substeps if stepwise else 1):
+                if record_every_step or i == 0:
+                    t_rec[k], s_rec[k], tau_rec[k] = t + i * self.dt, s, tau
                     k += 1
                 s = kernel.rk4_hold(s, tau, self.P, self.dt, 1 if stepwise else self.substeps, self.current,
                                     self.surface)

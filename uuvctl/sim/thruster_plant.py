@@ -21,6 +21,7 @@ from uuvctl.core.allocation import MODES, Allocation
 from uuvctl.core.drive import Drive, check_failed, t200
 from uuvctl.model.thruster_model import ThrusterLag, command_to_thrust
 from uuvctl.model.vehicle import Vehicle
+from uuvctl.sim import kernel
 
 ALLOCATION_MODES = MODES
 BASELINES = ("clip",)  # simulation only: the naive allocator the thruster flights are compared with
@@ -66,6 +67,38 @@ class ThrusterPlant:
     def wrench(self, f) -> np.ndarray:
         """tau = T f (body FRD), for thrusts f (..., n)."""
         return np.asarray(f, dtype=float) @ self.T.T
+
+    def fly(self, s, pwm, P, dt: float, substeps: int, current, surface, stepwise: bool | None = None,
+            record=None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``substeps`` RK4 steps of ``dt`` (:func:`uuvctl.sim.kernel.rk4_hold`
+        with the kernel's ``P``, ``current`` and ``surface``) with the ESCs'
+        ``pwm`` held, as :class:`~uuvctl.sim.simulator.Simulator` and the
+        simulator node fly a control or odometry period.
+
+        Without lag or slew the thrust is constant over the hold: one
+        wrench, one kernel call. ``stepwise`` (the default with lag or slew)
+        steps one ``dt`` at a time, each step under the thrust reached at its
+        end. ``record(i, s, f, tau)`` sees the state before step i and the
+        thrust and wrench it flies under. Returns the state after the hold
+        and the mean thrust and wrench over it."""
+        stepwise = self.lagged if stepwise is None else stepwise
+        if not stepwise:
+            f = self.thrust(pwm, substeps * dt)
+            tau = self.wrench(f)
+            if record is not None:
+                record(0, s, f, tau)
+            return kernel.rk4_hold(s, tau, P, dt, substeps, current, surface), f, tau
+        total = 0.0
+        for i in range(substeps):
+            if i == 0 or self.lagged:  # without lag: constant over the hold
+                f = self.thrust(pwm, dt)
+                tau = self.wrench(f)
+            if record is not None:
+                record(i, s, f, tau)
+            s = kernel.rk4_hold(s, tau, P, dt, 1, current, surface)
+            total = total + f
+        f_mean = total / substeps
+        return s, f_mean, self.wrench(f_mean)
 
 
 class ClipDrive(Drive):
