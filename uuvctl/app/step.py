@@ -85,8 +85,8 @@ def mode_of(name: str, is_attitude: bool):
 
 
 def write_step(out: Path, result, gains_args: dict, vehicle_name: str, mode, extra: dict) -> dict:
-    from uuvctl.base import quaternion as quat
     from uuvctl.app import plots
+    from uuvctl.base import quaternion as quat
     from uuvctl.sim import metrics as met
 
     traj = result.trajectory

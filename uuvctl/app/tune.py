@@ -50,8 +50,8 @@ def peak_text(peak: float, limit: float | None, what: str, unit: str) -> str:
 
 
 def run(args, parser) -> int:
-    from uuvctl.core.control import Limits
     from uuvctl.app import plots
+    from uuvctl.core.control import Limits
     from uuvctl.sim import tuning
 
     vehicle = vehicle_arg(args, parser)

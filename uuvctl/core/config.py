@@ -17,13 +17,13 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from uuvctl.model.vehicle import ProfileError, Vehicle, load_vehicle
+from uuvctl.base.validate import MAX_WRENCH
 from uuvctl.core.allocation import MODES
 from uuvctl.core.control import Gains, Integrator, Limits, Mode, PDController
 from uuvctl.core.drive import Drive, check_failed, t200
 from uuvctl.core.operator import GAIN_MIN, RELEASE_MODES, OperatorSettings
 from uuvctl.core.teleop import JoyDecoder, PadError, PadMapping, load_pad
-from uuvctl.base.validate import MAX_WRENCH
+from uuvctl.model.vehicle import ProfileError, Vehicle, load_vehicle
 
 # name: (default, description). None means "not set" (dynamic type).
 PARAMETERS: dict[str, tuple[Any, str]] = {

@@ -15,9 +15,9 @@ import functools
 
 import numpy as np
 
-from uuvctl.model.vehicle import Vehicle
 from uuvctl.core.allocation import AXES, Allocation, Allocator
 from uuvctl.model.thruster_model import t200, thrust_to_command
+from uuvctl.model.vehicle import Vehicle
 
 
 @dataclasses.dataclass(frozen=True)

@@ -37,7 +37,7 @@ import functools
 import numpy as np
 
 from uuvctl.base import quaternion as quat
-from uuvctl.core.control import Mode, PDController, Limits, saturate
+from uuvctl.core.control import Limits, Mode, PDController, saturate
 
 #: A world axis counts as commanded when the rotated stick has more than this.
 WORLD_AXIS_EPS = 1e-6

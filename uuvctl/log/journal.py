@@ -22,6 +22,7 @@ from typing import Iterable
 import numpy as np
 
 from uuvctl.core.teleop import DOF_NAMES
+
 # (column, unit) of the fixed part of a row; joystick axes follow.
 COLUMNS: tuple[tuple[str, str], ...] = (
     ("wall_time", "s (Unix)"),

@@ -13,10 +13,9 @@ from pathlib import Path
 
 import numpy as np
 
-from uuvctl.core import frames
 from uuvctl.base import quaternion as quat
+from uuvctl.core import frames
 from uuvctl.log.journal import COLUMNS, JOURNAL_SUFFIX, N_NUMERIC, iter_journal
-
 
 STEP_MIN_DEG = 1.0  # a setpoint change that raises the attitude error by less is not a step
 CHANGE_MIN = 1e-9  # |eps~| between ticks: the setpoint changed (above rounding, below any follow)

@@ -32,8 +32,8 @@ from pathlib import Path
 
 import numpy as np
 
-from uuvctl.app.demo import (HOLD_TIME, JOY_STICK, JOY_TIME, LEVEL_TIME, PATH_DEPTH, PATH_LENGTH, PATH_SPEED,
-                             STEP_TIME, STEPS, DemoError, Pair, Report)
+from uuvctl.app.demo import (HOLD_TIME, JOY_STICK, JOY_TIME, LEVEL_TIME, PATH_DEPTH, PATH_LENGTH, PATH_SPEED, STEP_TIME,
+                             STEPS, DemoError, Pair, Report)
 from uuvctl.base import quaternion as quat
 from uuvctl.model.vehicle import load_vehicle
 from uuvctl.ros.supervisor import Supervisor, run_on_ros
@@ -125,15 +125,14 @@ class Demo:
     # -- ROS side ---------------------------------------------------------------
     def connect(self) -> None:
         import rclpy
-        from geometry_msgs.msg import Pose, PoseStamped, Wrench
+        from geometry_msgs.msg import Pose, PoseStamped, Wrench, WrenchStamped
         from nav_msgs.msg import Odometry
         from rclpy.parameter import Parameter
         from rclpy.qos import QoSProfile, qos_profile_sensor_data
-        from geometry_msgs.msg import WrenchStamped
-
-        from uuvctl.ros.convert import wrench_to_tau
         from sensor_msgs.msg import Joy
         from std_msgs.msg import Float64MultiArray, String
+
+        from uuvctl.ros.convert import wrench_to_tau
 
         self.node = rclpy.create_node(
             "uuvctl_demo", parameter_overrides=[Parameter("use_sim_time", value=not self.wall_clock)])

@@ -20,8 +20,8 @@ import termios
 import time
 import tty
 
-from uuvctl.station import keyboard as kb
 from uuvctl.core.teleop import PadError, load_pad
+from uuvctl.station import keyboard as kb
 
 ROLE_PRESS = 0.15  # s a role's buttons stay pressed after its key: long enough for a 40 Hz controller to see it
 

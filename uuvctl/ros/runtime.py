@@ -21,7 +21,6 @@ import rclpy.node
 from rclpy.clock import Clock, ClockType
 from rclpy.signals import SignalHandlerOptions
 
-
 #: How every ROS command is pointed at a vehicle: the epilog of their --help.
 NAMESPACE_EPILOG = ("The vehicle's namespace and remaps go after --ros-args, as for any ROS 2 node: "
                     "--ros-args -r __ns:=/rov1 (parameters: -p name:=value, a file: --params-file FILE).")

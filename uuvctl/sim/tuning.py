@@ -24,7 +24,6 @@ from uuvctl.sim.scenarios import Step
 from uuvctl.sim.simulator import Simulator, batch_pd_controller
 from uuvctl.sim.thruster_plant import Thrusters
 
-
 MAX_VALUES = 4096  # per gain
 MAX_VEHICLE_TICKS = 2_000_000  # combinations x control ticks: the batch's recorded states stay < 0.5 GB
 
