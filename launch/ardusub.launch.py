@@ -13,11 +13,11 @@ from launch import LaunchDescription
 from launch.actions import DeclareLaunchArgument
 from launch.substitutions import LaunchConfiguration
 
-from uuvctl.ros.launching import Bridge, start
+from uuvctl.ros.launching import BridgeLaunch, start
 
 
 def generate_launch_description():
-    bridge = Bridge()
+    bridge = BridgeLaunch()
     return LaunchDescription(
         [
             *bridge.arguments(),

@@ -16,13 +16,13 @@ from launch.actions import DeclareLaunchArgument
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
-from uuvctl.ros.launching import Bridge, end_launch, params_file_argument, pilot_arguments, pilot_nodes, start
+from uuvctl.ros.launching import BridgeLaunch, end_launch, params_file_argument, pilot_arguments, pilot_nodes, start
 
 
 def generate_launch_description():
     ns = LaunchConfiguration("namespace")
     # One vehicle: `vehicle` is the profile of both nodes, whatever their files say.
-    bridge = Bridge(file_argument="ardusub_params_file", always=("vehicle",))
+    bridge = BridgeLaunch(file_argument="ardusub_params_file", always=("vehicle",))
     return LaunchDescription(
         [
             *bridge.arguments(),

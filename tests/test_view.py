@@ -252,7 +252,7 @@ def test_bad_messages_are_bridged_but_never_drawn():
     from uuvctl.station import view as fv
 
     ctx = foxglove.Context()
-    bridge = fv.Bridge("/rov1", (0.457, 0.575, 0.254), context=ctx)
+    bridge = fv.VehicleChannels("/rov1", (0.457, 0.575, 0.254), context=ctx)
     store = fv.typestore()
     Odometry = store.types["nav_msgs/msg/Odometry"]
 

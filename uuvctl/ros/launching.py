@@ -15,7 +15,7 @@ imported by them; needs the ROS 2 launch system (``launch``, ``launch_ros``).
   (``with_joy``: ROS ``joy_node``, or ``uuvctl joy`` with
   ``joy_driver:=uuvctl``) and the live view (``with_view``: ``uuvctl view``)
   in the vehicle's namespace.
-- :class:`Bridge`: the ArduSub bridge (``uuvctl ardusub``), one launch
+- :class:`BridgeLaunch`: the ArduSub bridge (``uuvctl ardusub``), one launch
   argument per bridge parameter (the names and defaults of
   ``uuvctl ardusub --help``) and a parameter file; an argument given on the
   command line wins over the file, one left out leaves the file's value.
@@ -134,7 +134,7 @@ class DeferredNode(OpaqueFunction):
         self.node_package, self.node_executable = package, executable
 
 
-class Bridge:
+class BridgeLaunch:
     """The ArduSub bridge of a launch file: :meth:`arguments` first among the
     launch file's entities, then :meth:`node` (inside :func:`start`)."""
 

@@ -124,7 +124,7 @@ def play(args) -> int:
     if not found:
         print(f"uuvctl view: {args.bag} has none of the topics {', '.join(fv.TOPICS)}", file=sys.stderr)
         return 1
-    bridges = {ns: (fv.Bridge(ns, args.dimensions, args.frames), topics) for ns, topics in found.items()}
+    bridges = {ns: (fv.VehicleChannels(ns, args.dimensions, args.frames), topics) for ns, topics in found.items()}
     playback = fv.Playback(args.bag, bridges, args.speed)
     server = _start_server(args, capabilities=[Capability.PlaybackControl, Capability.Time],
                            server_listener=playback, playback_time_range=(playback.start, playback.end))
@@ -153,7 +153,7 @@ def live(args, ros_args) -> int:
     runtime.init(["uuvctl view", *ros_args])
     try:
         node = Node("view")
-        bridge = fv.Bridge(node.get_namespace(), args.dimensions, args.frames)
+        bridge = fv.VehicleChannels(node.get_namespace(), args.dimensions, args.frames)
         server = _start_server(args)
         for rel, type_name in fv.TOPICS.items():
             # Best effort matches reliable and best-effort publishers alike.

@@ -13,7 +13,7 @@ setpoint:
 - ``<ns>/pilot``: the controller's status as a JSON table (armed, mode,
   freshness, overrides).
 
-:class:`Bridge` takes serialized messages (live from rclpy, or from a bag) and
+:class:`VehicleChannels` takes serialized messages (live from rclpy, or from a bag) and
 logs them; :func:`play_bag` plays a rosbag2 bag through it under the Foxglove
 app's playback controls.
 """
@@ -90,7 +90,7 @@ class Trail:
         self.points.clear()
 
 
-class Bridge:
+class VehicleChannels:
     """Foxglove channels for one vehicle namespace, fed with serialized ROS 2
     messages (:meth:`log`)."""
 
