@@ -1,13 +1,48 @@
-"""Test-run isolation for the ROS 2 tests: every run gets its own DDS domain
-and discovery stays on this host, so parallel runs never see each other."""
+"""Test-run isolation for the ROS 2 tests: every test process (each run, each
+xdist worker) gets a DDS domain of its own and discovery stays on this host,
+so parallel runs never see each other."""
 
+import fcntl
 import os
-import random
+import socket
+import tempfile
+
+#: Test processes take their domain from here; ``uuvctl demo`` picks its own
+#: from 1..101 (uuvctl.ros.runtime.free_domain), so the two never meet.
+TEST_DOMAINS = range(102, 201)
+_domain_lock = None  # held open for the life of this process: the domain is ours
+
+
+def _own_domain() -> int:
+    """A ROS domain for this test process alone: unique among concurrent
+    runs and xdist workers on this machine (an exclusive lock per domain, in
+    the temporary directory), and unused by any other DDS program (its first
+    participant's port, 7400 + 250 d + 10, is free)."""
+    global _domain_lock
+    start = (os.getpid() * 7919) % len(TEST_DOMAINS)  # spread the first tries
+    for i in range(len(TEST_DOMAINS)):
+        d = TEST_DOMAINS[(start + i) % len(TEST_DOMAINS)]
+        fh = open(os.path.join(tempfile.gettempdir(), f"uuvctl-test-domain-{d}.lock"), "w")
+        try:
+            fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            fh.close()
+            continue
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
+            try:
+                sock.bind(("0.0.0.0", 7400 + 250 * d + 10))
+            except OSError:
+                fh.close()
+                continue
+        _domain_lock = fh
+        return d
+    raise RuntimeError(f"no free ROS domain in {TEST_DOMAINS.start}..{TEST_DOMAINS.stop - 1} for this test run")
+
 
 if "UUVCTL_TEST_DOMAIN_ID" in os.environ:
     os.environ["ROS_DOMAIN_ID"] = os.environ["UUVCTL_TEST_DOMAIN_ID"]
 else:
-    os.environ["ROS_DOMAIN_ID"] = str(random.Random(os.getpid() ^ int.from_bytes(os.urandom(4), "little")).randint(1, 100))
+    os.environ["ROS_DOMAIN_ID"] = str(_own_domain())
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 os.environ.pop("ROS_LOCALHOST_ONLY", None)
 os.environ.setdefault("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp")
