@@ -119,9 +119,11 @@ def test_live_view_bridges_the_simulator(ros_node, tmp_path):
             spin(0.05)
             yaws = drawn_yaws()
             heard_both = sum((m.header.stamp.sec, m.header.stamp.nanosec) in published for _, m in list(got_odom))
-            # The ghost too: the view's setpoint subscription may match late on a loaded machine.
-            ghost_drawn = bool(got_scene) and any(e.id == "setpoint" for e in got_scene[-1][1].entities)
-            if len(yaws) > 10 and max(yaws) - min(yaws) > math.radians(10) and heard_both > 50 and ghost_drawn:
+            drawn_ids = {e.id for e in got_scene[-1][1].entities} if got_scene else set()
+            # The ghost too (the view's setpoint subscription may match late on a loaded machine), and
+            # the trail, drawn once the vehicle has moved two trail spacings.
+            if (len(yaws) > 10 and max(yaws) - min(yaws) > math.radians(10) and heard_both > 50
+                    and {"setpoint", "trail"} <= drawn_ids):
                 break
         assert len(got_odom) > 50 and len(got_scene) > 10, (len(got_odom), len(got_scene))
 

@@ -621,14 +621,13 @@ def test_bluerov2_launch_puts_the_controller_on_the_bridge(workspace, shell, ros
         launch = shell(f"ros2 launch uuvctl bluerov2.launch.py namespace:=/blue connection:=udpin:127.0.0.1:{port} "
                        f"ardusub_params_file:={bridge_file} rate:=50.0 vehicle:=bluerov2_heavy_vonbenzon "
                        f"saved_params:={tmp_path / 'saved.json'}")
-        assert spin_until(ros_node, lambda: (wired() and status) or launch.proc.poll() is not None,
-                          START_TIMEOUT), launch.output()
+        ready = ("controller ready: vehicle bluerov2_heavy_vonbenzon",
+                 f"ardusub bridge on udpin:127.0.0.1:{port}: output manual_control, vehicle bluerov2_heavy_vonbenzon")
+        # The nodes log their ready line after their endpoints appear in the graph: wait for both.
+        assert spin_until(ros_node, lambda: (wired() and status and all(line in launch.output() for line in ready))
+                          or launch.proc.poll() is not None, START_TIMEOUT), launch.output()
         assert launch.proc.poll() is None, launch.output()
         assert status[-1]["connected"] is False and status[-1]["output"] == "manual_control", status[-1]
-        out = launch.output()
-        assert "controller ready: vehicle bluerov2_heavy_vonbenzon" in out, out
-        assert f"ardusub bridge on udpin:127.0.0.1:{port}: output manual_control, vehicle bluerov2_heavy_vonbenzon" \
-            in out, out
         assert launch.interrupt() == 0, launch.output()
     finally:
         ros_node.destroy_subscription(sub)
