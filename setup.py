@@ -51,7 +51,9 @@ setup(
         # psutil is the one PyPI dependency of the ros2 command line that the
         # ROS runtime wheels do not bring (the launch wheels themselves are a
         # test peer, installed by that test with --no-deps).
-        "test": ["pytest>=7", "hypothesis>=6", "scipy>=1.10", "mcap>=1.1", "mcap-ros2-support>=0.5",
+        # pytest-xdist: ./run test spreads the modules over worker processes.
+        "test": ["pytest>=7", "pytest-xdist>=3.5", "hypothesis>=6", "scipy>=1.10", "mcap>=1.1",
+                 "mcap-ros2-support>=0.5",
                  # websockets + protobuf: a Foxglove protocol client for the live view's tests
                  "websockets>=13", "protobuf>=4",
                  "colcon-common-extensions>=0.3", "psutil>=5.9"],

@@ -57,6 +57,15 @@ settings.register_profile("uuvctl", deadline=None)
 settings.load_profile("uuvctl")
 
 
+def pytest_collection_modifyitems(config, items):
+    """Under pytest-xdist (``./run test`` uses ``--dist loadgroup``), a
+    module's tests run on one worker, so its module fixtures (a SITL, a
+    workspace, a demo run) are made once; a module may name a wider group."""
+    for item in items:
+        if item.get_closest_marker("xdist_group") is None:
+            item.add_marker(pytest.mark.xdist_group(item.module.__name__))
+
+
 @pytest.fixture(scope="session")
 def ros_node():
     """One rclpy context and test node for the whole run."""

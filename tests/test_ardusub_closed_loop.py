@@ -22,6 +22,9 @@ import sitl
 from ros_harness import NodeProcess, unique_ns
 from uuvctl.base import quaternion as quat
 
+# ArduSub SITL: a system test; one xdist worker runs every SITL module, one SITL at a time.
+pytestmark = [pytest.mark.sitl, pytest.mark.xdist_group("ardusub-sitl")]
+
 # Boot fast: the filter's origin comes some 40 s of simulated time after boot,
 # and nothing is flown (disarmed) before it. Fly at real time: a stalled
 # process on a loaded machine then costs no more simulated time than it takes.

@@ -21,6 +21,9 @@ import pytest
 
 import sitl
 
+# ArduSub SITL: a system test; one xdist worker runs every SITL module, one SITL at a time.
+pytestmark = [pytest.mark.sitl, pytest.mark.xdist_group("ardusub-sitl")]
+
 MOTORS = {f"SERVO{i}_FUNCTION": 32.0 + i for i in range(1, 9)}  # ArduSub's Motor1..8 on outputs 1..8
 CMD_ARM_DISARM, FORCE = 400, 21196
 

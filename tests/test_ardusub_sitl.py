@@ -22,6 +22,9 @@ import pytest
 import sitl
 from ros_harness import NodeProcess
 
+# ArduSub SITL: a system test; one xdist worker runs every SITL module, one SITL at a time.
+pytestmark = [pytest.mark.sitl, pytest.mark.xdist_group("ardusub-sitl")]
+
 DEAD_BAND = sitl.DEAD_BAND
 ORIGINAL = sitl.ORIGINAL
 

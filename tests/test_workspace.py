@@ -33,6 +33,9 @@ from pathlib import Path
 import pytest
 import yaml
 
+# A colcon workspace and the ros2 launch system: a slow system test.
+pytestmark = pytest.mark.workspace
+
 ROOT = Path(__file__).resolve().parents[1]
 WHEELS_ENV = "UUVCTL_ROS2_LAUNCH_WHEELS"
 
