@@ -422,8 +422,8 @@ def test_with_joy_without_joy_fails_before_starting_anything(launch_file, worksp
     rc = s.wait(60)
     out = s.output()
     assert rc != 0, out
-    time.sleep(1.0)  # an orphan would outlive the launch
-    assert not group_members(s.pgid), f"left behind: {group_members(s.pgid)}\n{out}"
+    left = wait_group_empty(s.pgid, 5.0)  # a process on its way out is not left behind; an orphan outlives this
+    assert not left, f"left behind: {left}\n{out}"
     assert "process started" not in out, out
     assert "package 'joy' not found" in out and "nothing was started" in out, out
 
