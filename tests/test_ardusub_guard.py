@@ -102,7 +102,7 @@ def test_install_guard_uploads_the_script_and_it_answers(vehicle):
     assert out.returncode == 0, out.stdout + out.stderr
     assert "the guard runs on the autopilot (version" in out.stdout
     assert (sim.workdir / "scripts" / "uuvctl_guard.lua").read_bytes() == \
-        (sitl.ROOT / "uuvctl" / "io" / "data" / "uuvctl_guard.lua").read_bytes()
+        (sitl.ROOT / "uuvctl" / "mavlink" / "data" / "uuvctl_guard.lua").read_bytes()
     assert _functions(obs) == MOTORS  # nothing changed on the autopilot's outputs
 
 

@@ -77,6 +77,8 @@ class ControlLoop:
         self.last_tick: float | None = None  # mono
         self._last_ros: int | None = None  # ns, the ROS clock at the last call
         self._ros_dt = 0.0  # s of ROS time since the last tick (0 across a jump)
+        self._tick_ros = 0  # ns, the ROS clock at the last tick
+        self._tick_joy_fresh = False  # the pad was fresh at the last tick
         self._jumped = False
 
     # -- the clocks ---------------------------------------------------------------
@@ -90,6 +92,28 @@ class ControlLoop:
         elif self._last_ros is not None:
             self._ros_dt += (ros - self._last_ros) * 1e-9
         self._last_ros = ros
+
+    def timer_due(self, mono: float, ros: int) -> bool:
+        """The node's timer ticks when no tick came for 0.9 control periods
+        (its jitter must not halve the rate) of the steady clock, and
+
+        - of the ROS clock too: the odometry is late in the vehicle's time
+          (on the wall clock, the same thing); or
+        - the state is not fresh: the failsafe (zero, or the sticks alone)
+          ticks at the rate; or
+        - the pad's dead-man changes: a silent pad is released on time.
+
+        Under simulated time, a lock-step simulator holds its clock until
+        the controller answers each odometry; a timer tick then would send
+        the last state's command as the answer to the next odometry, and
+        leave the plant a period behind for the rest of the run."""
+        if self.last_tick is None:
+            return True
+        period = 0.9 / self.config.rate
+        if mono - self.last_tick < period:
+            return False
+        return ((ros - self._tick_ros) * 1e-9 >= period or not self.state_fresh(mono)
+                or self.joy_fresh(mono) != self._tick_joy_fresh)
 
     def state_fresh(self, mono: float) -> bool:
         return self.state is not None and mono - self.state_time <= self.config.odometry_timeout
@@ -225,7 +249,7 @@ class ControlLoop:
         # captures the pose bumplessly), and the wrench is zero.
         dt = self._ros_dt if not self._jumped and self._ros_dt <= MAX_DT else 0.0  # a jump is not elapsed time
         self._ros_dt, self._jumped = 0.0, False
-        self.last_tick = mono
+        self.last_tick, self._tick_ros, self._tick_joy_fresh = mono, ros, joy_fresh
         operator, controller, refused = self._measured()
         res = self.operator.tick(
             operator if self.armed else cfg.operator_off, controller,

@@ -333,8 +333,7 @@ class ControllerNode(CheckedNode):
 
     def _on_timer(self) -> None:
         mono = time.monotonic()
-        last = self.loop.last_tick
-        if last is None or mono - last >= 0.9 / self.config.rate:
+        if self.loop.timer_due(mono, self._ros_now()):
             self.tick(mono)
 
     # -- the control tick ---------------------------------------------------------
