@@ -54,7 +54,9 @@ setup(
         "test": ["pytest>=7", "hypothesis>=6", "scipy>=1.10", "mcap>=1.1", "mcap-ros2-support>=0.5",
                  # websockets + protobuf: a Foxglove protocol client for the live view's tests
                  "websockets>=13", "protobuf>=4",
-                 "colcon-common-extensions>=0.3", "psutil>=5.9"],
+                 "colcon-common-extensions>=0.3", "psutil>=5.9",
+                 # the docs site (mkdocs.yml) the README links to; tests/test_docs.py builds it strictly
+                 "mkdocs>=1.6", "mkdocs-material>=9.5"],
         # Mutation testing (./run mutate); pinned because tools/mutate.py reads
         # its results through mutmut's own modules.
         "mutate": ["mutmut==3.8.1"],
