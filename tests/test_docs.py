@@ -1,8 +1,10 @@
-"""The README's commands, checked so that the documentation cannot drift
-from what works: every ``uuvctl`` command it shows uses only options its
-``--help`` lists; the offline commands in its code blocks run, and print the
-figures the README shows after them; the node commands start and answer as
-described, against nodes this test starts; the library example runs.
+"""The commands of the README and of every page under docs/, checked so
+that the documentation cannot drift from what works: every ``uuvctl`` command
+a page shows uses only options its ``--help`` lists; the offline commands in
+its code blocks run, and print the figures the page shows after them; the
+node commands start and answer as described, against nodes this test starts;
+the library example runs. The docs site builds with ``mkdocs build
+--strict``.
 
 ``ros2 ...`` and ``colcon ...`` lines are run by the workspace tests (with
 the launch system's wheels); ``./run test`` is this suite itself."""
@@ -20,15 +22,17 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-README = (ROOT / "README.md").read_text()
+#: The README and every page of the docs site, by path from the root.
+PAGES = {path.relative_to(ROOT).as_posix(): path.read_text()
+         for path in [ROOT / "README.md", *sorted((ROOT / "docs").rglob("*.md"))]}
 UUVCTL = str(Path(sys.executable).with_name("uuvctl"))
 OFFLINE = {"step", "tune", "vehicles", "thrusters"}  # run for real: seconds each
 STARTERS = (".venv/bin/uuvctl ", "uuvctl ", "./run ", "cp ", "ros2 ", "colcon ")
 
 
-def _blocks():
-    """(language, lines) of every fenced block, continuation lines joined."""
-    for lang, body in re.findall(r"^```(\w*)\n(.*?)^```", README, re.S | re.M):
+def _blocks(text: str):
+    """(language, lines) of every fenced block of a page, continuation lines joined."""
+    for lang, body in re.findall(r"^```(\w*)\n(.*?)^```", text, re.S | re.M):
         yield lang, body.replace("\\\n", " ").splitlines()
 
 
@@ -43,28 +47,39 @@ def _command(line: str) -> list[str] | None:
 
 
 def block_commands():
-    """Code blocks of commands, each with the output block that follows it."""
-    blocks = [(lang, lines) for lang, lines in _blocks()]
-    for i, (lang, lines) in enumerate(blocks):
-        cmds = [c for c in map(_command, lines) if c]
-        if lang or not cmds:
-            continue
-        after = blocks[i + 1][1] if i + 1 < len(blocks) and not blocks[i + 1][0] else []
-        shown = [ln for ln in after if ln.strip()] if not any(map(_command, after)) else []
-        yield cmds, shown
+    """(page, commands, shown output) of every code block of commands, each
+    with the output block that follows it on the same page."""
+    for page, text in PAGES.items():
+        blocks = list(_blocks(text))
+        for i, (lang, lines) in enumerate(blocks):
+            cmds = [c for c in map(_command, lines) if c]
+            if lang or not cmds:
+                continue
+            after = blocks[i + 1][1] if i + 1 < len(blocks) and not blocks[i + 1][0] else []
+            shown = [ln for ln in after if ln.strip()] if not any(map(_command, after)) else []
+            yield page, cmds, shown
 
 
 def uuvctl_commands():
-    """Every uuvctl command: in code blocks, and inline in the prose."""
-    found = [c for cmds, _ in block_commands() for c in cmds if c[0] == UUVCTL]
-    for text in re.findall(r"`((?:\.venv/bin/)?uuvctl [^`]+)`", README):
-        text = re.sub(r"\[[^\]]*\]", "", text)  # optional parts: [--pdf] [--out DIR]
-        try:
-            argv = shlex.split(text)
-        except ValueError:
-            continue
-        found.append([UUVCTL] + argv[1:])
+    """(page, argv) of every uuvctl command: in code blocks, and inline in the prose."""
+    found = [(page, c) for page, cmds, _ in block_commands() for c in cmds if c[0] == UUVCTL]
+    for page, text in PAGES.items():
+        for inline in re.findall(r"`((?:\.venv/bin/)?uuvctl [^`]+)`", text):
+            inline = re.sub(r"\[[^\]]*\]", "", inline)  # optional parts: [--pdf] [--out DIR]
+            try:
+                argv = shlex.split(inline)
+            except ValueError:
+                continue
+            found.append((page, [UUVCTL] + argv[1:]))
     return found
+
+
+def test_every_page_is_read():
+    """The README and each page of the site, and commands on them."""
+    assert "README.md" in PAGES and "docs/reference.md" in PAGES and "docs/mutation.md" in PAGES
+    with_commands = {page for page, _, _ in block_commands()}
+    assert {"README.md", "docs/getting-started.md", "docs/tuning.md", "docs/thrusters.md",
+            "docs/vehicle.md", "docs/ros-workspace.md"} <= with_commands, with_commands
 
 
 def _verb(argv):
@@ -85,12 +100,16 @@ def help_text(verb) -> str:
     return _helps[key]
 
 
-@pytest.mark.parametrize("argv", uuvctl_commands(), ids=lambda a: " ".join(a[1:4]))
-def test_every_readme_command_uses_options_its_help_lists(argv):
+UUVCTL_COMMANDS = uuvctl_commands()
+
+
+@pytest.mark.parametrize("page, argv", UUVCTL_COMMANDS, ids=[f"{p}: {' '.join(a[1:4])}" for p, a in UUVCTL_COMMANDS])
+def test_every_documented_command_uses_options_its_help_lists(page, argv):
     own = argv[:argv.index("--ros-args")] if "--ros-args" in argv else argv
     text = help_text(_verb(argv))
     for opt in (a.split("=")[0] for a in own if a.startswith("--")):
-        assert re.search(rf"(?<![\w-]){re.escape(opt)}(?![\w-])", text), f"{opt} not in uuvctl {_verb(argv)} --help"
+        assert re.search(rf"(?<![\w-]){re.escape(opt)}(?![\w-])", text), \
+            f"{page}: {opt} not in uuvctl {_verb(argv)} --help"
 
 
 def _matches(shown: str, printed: str) -> bool:
@@ -109,20 +128,22 @@ def _in_order(line: str, pieces) -> bool:
     return True
 
 
-OFFLINE_BLOCKS = [(c, shown) for c, shown in block_commands() if c[0][0] == UUVCTL and _verb(c[0])[0] in OFFLINE]
+OFFLINE_BLOCKS = [(page, c, shown) for page, c, shown in block_commands()
+                  if c[0][0] == UUVCTL and _verb(c[0])[0] in OFFLINE]
 
 
-@pytest.mark.parametrize("cmds, shown", OFFLINE_BLOCKS, ids=[" ".join(c[0][1:3]) for c, _ in OFFLINE_BLOCKS])
-def test_readme_offline_commands_run_and_print_what_the_readme_shows(cmds, shown, tmp_path):
+@pytest.mark.parametrize("page, cmds, shown", OFFLINE_BLOCKS,
+                         ids=[f"{p}: {' '.join(c[0][1:3])}" for p, c, _ in OFFLINE_BLOCKS])
+def test_offline_commands_run_and_print_what_the_page_shows(page, cmds, shown, tmp_path):
     for argv in cmds:
         res = subprocess.run(argv, capture_output=True, text=True, timeout=300, cwd=tmp_path)
-        assert res.returncode == 0, res.stderr
+        assert res.returncode == 0, f"{page}: {res.stderr}"
         for line in shown:
-            assert _matches(line, res.stdout), f"README shows {line!r}; the command printed:\n{res.stdout}"
+            assert _matches(line, res.stdout), f"{page} shows {line!r}; the command printed:\n{res.stdout}"
 
 
 class Started:
-    """A README command that starts a node, run until the test is done."""
+    """A documented command that starts a node, run until the test is done."""
 
     def __init__(self, argv, cwd: Path, log: Path):
         self.log_path = log
@@ -152,13 +173,14 @@ class Started:
         return self.proc.returncode
 
 
-NODE_BLOCKS = [cmds for cmds, _ in block_commands()
+NODE_BLOCKS = [(page, cmds) for page, cmds, _ in block_commands()
                if any(c[0] == UUVCTL and _verb(c)[0] in ("controller", "simulator") for c in cmds)]
 
 
-@pytest.mark.parametrize("cmds", NODE_BLOCKS, ids=[" + ".join(c[1] for c in cmds) for cmds in NODE_BLOCKS])
-def test_readme_node_commands_start_and_answer(cmds, tmp_path):
-    """The block's node commands start (in the README's own namespace); its
+@pytest.mark.parametrize("page, cmds", NODE_BLOCKS,
+                         ids=[f"{p}: {' + '.join(c[1] for c in cmds)}" for p, cmds in NODE_BLOCKS])
+def test_node_commands_start_and_answer(page, cmds, tmp_path):
+    """The block's node commands start (in the page's own namespace); its
     tool commands then run against them as a user would type them."""
     shutil.copytree(ROOT / "config", tmp_path / "config")
     started = []
@@ -180,7 +202,7 @@ def test_readme_node_commands_start_and_answer(cmds, tmp_path):
                     follow.wait(timeout=10)
             else:
                 res = subprocess.run(argv, cwd=tmp_path, capture_output=True, text=True, timeout=60)
-                assert res.returncode == 0, f"{' '.join(argv[1:])}: {res.stdout}{res.stderr}"
+                assert res.returncode == 0, f"{page}: {' '.join(argv[1:])}: {res.stdout}{res.stderr}"
         for node in started:
             assert node.proc.poll() is None, node.log_path.read_text()
     finally:
@@ -188,19 +210,50 @@ def test_readme_node_commands_start_and_answer(cmds, tmp_path):
     assert all(c == 0 for c in codes), codes
 
 
-def test_the_readme_library_example_runs():
-    code = next("\n".join(lines) for lang, lines in _blocks() if lang == "python")
-    scope: dict = {}
-    exec(compile(code, "README.md", "exec"), scope)
-    traj = scope["traj"]
-    assert traj.t[-1] == pytest.approx(20.0)
+PYTHON_BLOCKS = [(page, "\n".join(lines)) for page, text in PAGES.items()
+                 for lang, lines in _blocks(text) if lang == "python"]
 
 
-def test_run_script_knows_every_verb_the_readme_uses():
+def test_the_library_example_runs():
+    """Every Python block of every page runs; the library example of the
+    reference page simulates its 20 s."""
+    assert any(page == "docs/reference.md" for page, _ in PYTHON_BLOCKS), "the library example is gone"
+    for page, code in PYTHON_BLOCKS:
+        scope: dict = {}
+        exec(compile(code, page, "exec"), scope)
+        if page == "docs/reference.md":
+            assert scope["traj"].t[-1] == pytest.approx(20.0)
+
+
+def test_run_script_knows_every_verb_the_pages_use():
     run = (ROOT / "run").read_text()
-    for cmds, _ in block_commands():
+    for page, cmds, _ in block_commands():
         for argv in cmds:
             if argv[0] == "./run":
-                assert re.search(rf"^\s+{re.escape(argv[1])}\)", run, re.M), f"./run {argv[1]}"
+                assert re.search(rf"^\s+{re.escape(argv[1])}\)", run, re.M), f"{page}: ./run {argv[1]}"
     res = subprocess.run([str(ROOT / "run"), "demo", "--help"], capture_output=True, text=True, timeout=300)
     assert res.returncode == 0 and "uuvctl demo" in res.stdout, res.stderr
+
+
+def test_the_site_builds_strictly(tmp_path):
+    """``mkdocs build --strict``: every link and anchor resolves, every page is
+    in the nav, and the hook put the parameter table on the reference page."""
+    mkdocs = Path(sys.executable).with_name("mkdocs")
+    assert mkdocs.exists(), f"{mkdocs} is missing: the test extra of setup.py installs it"
+    site = tmp_path / "site"
+    res = subprocess.run([str(mkdocs), "build", "--strict", "-f", str(ROOT / "mkdocs.yml"), "-d", str(site)],
+                         cwd=ROOT, capture_output=True, text=True, timeout=300,
+                         env=dict(os.environ, NO_MKDOCS_2_WARNING="1"))
+    assert res.returncode == 0, res.stdout + res.stderr
+    reference = (site / "reference" / "index.html").read_text()
+    assert "<!-- parameters -->" not in reference
+    from uuvctl.core.config import PARAMETERS
+
+    for name in PARAMETERS:
+        assert f"<td><code>{name}</code></td>" in reference, name
+    for page in PAGES:
+        if page.startswith("docs/"):
+            built = site / page[len("docs/"):].removesuffix(".md")
+            built = site / "index.html" if page == "docs/index.md" else built / "index.html"
+            assert built.exists(), f"{page} was not built"
+
