@@ -4,7 +4,7 @@ a page shows uses only options its ``--help`` lists; the offline commands in
 its code blocks run, and print the figures the page shows after them; the
 node commands start and answer as described, against nodes this test starts;
 the library example runs. The docs site builds with ``mkdocs build
---strict``.
+--strict``, and the README stays short and links to every page.
 
 ``ros2 ...`` and ``colcon ...`` lines are run by the workspace tests (with
 the launch system's wheels); ``./run test`` is this suite itself."""
@@ -17,6 +17,7 @@ import signal
 import subprocess
 import sys
 import time
+import unicodedata
 from pathlib import Path
 
 import pytest
@@ -257,3 +258,27 @@ def test_the_site_builds_strictly(tmp_path):
             built = site / "index.html" if page == "docs/index.md" else built / "index.html"
             assert built.exists(), f"{page} was not built"
 
+
+def _slug(heading: str) -> str:
+    """The anchor mkdocs gives a heading (Python-Markdown's toc slugify)."""
+    text = unicodedata.normalize("NFKD", re.sub(r"`", "", heading)).encode("ascii", "ignore").decode()
+    text = re.sub(r"[^\w\s-]", "", text).strip().lower()
+    return re.sub(r"[-\s]+", "-", text)
+
+
+def test_the_readme_is_short_and_links_to_every_page():
+    readme = PAGES["README.md"]
+    assert len(readme.splitlines()) <= 260, "the README has grown: move the detail to a page under docs/"
+    links = re.findall(r"\]\(([^)\s]+)\)", readme)
+    local = [link for link in links if not re.match(r"\w+://", link)]
+    for link in local:
+        path, _, anchor = link.partition("#")
+        assert (ROOT / path).exists(), f"the README links to {path}, which does not exist"
+        if anchor:
+            headings = re.findall(r"^#+ (.+)$", (ROOT / path).read_text(), re.M)
+            assert anchor in map(_slug, headings), f"the README links to {link}: no such heading"
+    linked = {link.partition("#")[0] for link in local}
+    pages = {page for page in PAGES if page.startswith("docs/")}
+    assert pages <= linked, f"pages the README does not link to: {sorted(pages - linked)}"
+    for image in re.findall(r"!\[[^\]]*\]\(([^)]+)\)", readme):
+        assert image.startswith("docs/") and image.endswith(".png"), image

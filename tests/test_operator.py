@@ -209,14 +209,42 @@ def test_every_numeric_parameter_is_refused_beyond_its_physical_bounds():
             assert info.value.name == name, (name, x)
 
 
-def test_the_readme_lists_the_bounds_of_every_numeric_parameter():
+def test_the_reference_page_lists_every_parameter_with_its_default_and_bounds():
+    """docs/reference.md's parameter table is made at build time by the site's
+    hook (docs/hooks/parameters.py) from PARAMETERS and BOUNDS: the page must
+    hold its marker, and the table made must have one row per parameter, in
+    order, with the default, the bounds and the meaning the code has."""
+    import importlib.util
+    import re
     from pathlib import Path
 
-    from uuvctl.core.config import BOUNDS, bound_text
+    from uuvctl.core.config import BOUNDS, PARAMETERS
 
-    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
-    for name in BOUNDS:
-        assert f"| `{name}` | {bound_text(name)} |" in readme, name
+    docs = Path(__file__).resolve().parents[1] / "docs"
+    spec = importlib.util.spec_from_file_location("docs_parameters_hook", docs / "hooks" / "parameters.py")
+    hook = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(hook)
+    page = (docs / "reference.md").read_text()
+    assert page.count(hook.MARKER) == 1, "docs/reference.md must hold the marker once"
+    rendered = hook.render(page)
+    assert hook.MARKER not in rendered
+    header = "| parameter | default | bounds | meaning |"
+    assert rendered.count(header) == 1
+    table = rendered.split(header + "\n|---|---|---|---|\n", 1)[1].split("\n\n", 1)[0].splitlines()
+    assert len(table) == len(PARAMETERS), table
+    assert set(BOUNDS) <= set(PARAMETERS), set(BOUNDS) - set(PARAMETERS)
+    for row, (name, (default, meaning)) in zip(table, PARAMETERS.items()):
+        cells = [c.strip() for c in re.split(r"(?<!\\)\|", row)[1:-1]]
+        assert cells[0] == f"`{name}`", (name, row)
+        shown_default = ("unset" if default is None else f"`{str(default).lower()}`" if isinstance(default, bool)
+                         else f"`{default}`")
+        assert cells[1] == shown_default, (name, row)
+        if name in BOUNDS:
+            lo, hi, lo_open = BOUNDS[name]
+            assert cells[2] == f"{lo:g} {'<' if lo_open else '<='} x <= {hi:g}", (name, row)
+        else:
+            assert cells[2] == "", (name, row)
+        assert cells[3].replace("\\|", "|") == meaning, (name, row)
 
 
 def test_arm_combination_is_configurable():

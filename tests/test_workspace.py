@@ -1,7 +1,7 @@
 """The ROS 2 workspace path, run for real: `colcon build` of this package into
 a temporary workspace, then `ros2 launch`, `ros2 run`, `ros2 service` and
-`ros2 param` from its install, as the README's "In a ROS 2 workspace" runs
-them.
+`ros2 param` from its install, as the docs page "In a ROS 2 workspace"
+(docs/ros-workspace.md) runs them.
 
 The launch system and the ros2 command line are not on PyPI: they come as
 wheels built from the official ROS 2 Jazzy sources, a test peer found at
@@ -36,7 +36,7 @@ import yaml
 ROOT = Path(__file__).resolve().parents[1]
 WHEELS_ENV = "UUVCTL_ROS2_LAUNCH_WHEELS"
 
-#: Exactly the commands of the README's "In a ROS 2 workspace" section; each is run below.
+#: Exactly the commands of docs/ros-workspace.md ("In a ROS 2 workspace"); each is run below.
 COMMANDS = {
     "build": "colcon build --packages-select uuvctl",
     "build_symlink": "colcon build --symlink-install --packages-select uuvctl",
@@ -330,15 +330,15 @@ def test_the_arm_hint_names_the_command_of_the_install():
             == "ros2 run uuvctl uuvctl arm --wait 10 --ros-args -r __ns:=/rov1")
 
 
-def test_the_readme_shows_exactly_the_commands_these_tests_run():
-    text = (ROOT / "README.md").read_text()
-    section = re.search(r"^## In a ROS 2 workspace\n(.*?)(?=^## )", text, re.S | re.M)
-    assert section, "README lacks the section 'In a ROS 2 workspace'"
+def test_the_docs_page_shows_exactly_the_commands_these_tests_run():
+    text = (ROOT / "docs" / "ros-workspace.md").read_text()
+    section = re.match(r"# In a ROS 2 workspace\n(.*)", text, re.S)
+    assert section, "docs/ros-workspace.md is no longer the page 'In a ROS 2 workspace'"
     blocks = re.findall(r"^```\n(.*?)^```", section.group(1), re.S | re.M)
     lines = [line.split("  #")[0].strip() for block in blocks for line in block.splitlines()]
     shown = {line for line in lines if line}
     assert shown == set(COMMANDS.values()), (
-        f"in the README only: {shown - set(COMMANDS.values())}; tested only: {set(COMMANDS.values()) - shown}")
+        f"on the page only: {shown - set(COMMANDS.values())}; tested only: {set(COMMANDS.values()) - shown}")
 
 
 def test_colcon_build_installs_the_whole_package(workspace):
