@@ -107,7 +107,7 @@ def test_ticks_without_a_time_step_integrate_nothing():
     np.testing.assert_allclose(res.tau, [0, 0, -1.0, 0, 0, 0])  # the P term alone
 
 
-# --- the stopped release at its boundaries (README "Bounce-back") ------------------
+# --- the stopped release at its boundaries (docs/safety.md, "Bounce-back") -------
 
 def _released_surge(op, settings, ctl, dt, speed=0.5):
     """Surge stick at level attitude, released while moving at ``speed``."""

@@ -2,7 +2,8 @@
 pitched, rolled), against the world-frame rule written out here on its own,
 with rotations from scipy.
 
-The rule (thesis 3.1.2, README "Operator behaviour", "Bounce-back"):
+The rule (thesis 3.1.2; docs/vehicle.md "Operator behaviour", docs/safety.md
+"Bounce-back"):
 
 * a linear stick vector ``a`` (body) commands the world axes where
   ``R(q) a`` has a component; those axes of the position setpoint follow the
@@ -24,7 +25,7 @@ from uuvctl.core.operator import Operator, OperatorSettings
 from uuvctl.model.vehicle import load_vehicle
 
 ROV = load_vehicle("bluerov2_heavy")
-STOP_SPEED = 0.02  # m/s, README "Bounce-back"
+STOP_SPEED = 0.02  # m/s, docs/safety.md "Bounce-back"
 
 
 def world_matrix(roll, pitch, yaw):
