@@ -1,4 +1,4 @@
-# uuvctl controller parameters (see the README). Load with
+# uuvctl controller parameters (see docs/reference.md). Load with
 #   uuvctl controller --ros-args --params-file config/controller.yaml
 # or the launch file. "/**" matches the node in any namespace.
 /**:

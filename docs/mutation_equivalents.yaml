@@ -395,280 +395,280 @@
   - 'if moving or settings.limits.active:'
   reason: without a moved stick tau is the controller's output, already saturated with the same limits (config.make_controller builds the controller with the operator's limits); saturating it again changes
     nothing
-- file: uuvctl/core/quaternion.py
+- file: uuvctl/base/quaternion.py
   function: S
   from:
   - a = np.asarray(a, dtype=float)
   to:
   - a = np.asarray(a, dtype=None)
   reason: 'cast: the values are then combined in float arithmetic or stored into a float array; the callers'' own casts make them floats already'
-- file: uuvctl/core/quaternion.py
+- file: uuvctl/base/quaternion.py
   function: S
   from:
   - a = np.asarray(a, dtype=float)
   to:
   - a = np.asarray(a, )
   reason: 'cast: the values are then combined in float arithmetic or stored into a float array; the callers'' own casts make them floats already'
-- file: uuvctl/core/quaternion.py
+- file: uuvctl/base/quaternion.py
   function: assemble
   from:
   - 'out = np.array(values, dtype=float)  # all floats, or arrays of one shape'
   to:
   - 'out = np.array(values, dtype=None)  # all floats, or arrays of one shape'
   reason: 'cast: the values are then combined in float arithmetic or stored into a float array; the callers'' own casts make them floats already'
-- file: uuvctl/core/quaternion.py
+- file: uuvctl/base/quaternion.py
   function: assemble
   from:
   - 'out = np.array(values, dtype=float)  # all floats, or arrays of one shape'
   to:
   - 'out = np.array(values, )  # all floats, or arrays of one shape'
   reason: 'cast: the values are then combined in float arithmetic or stored into a float array; the callers'' own casts make them floats already'
-- file: uuvctl/core/quaternion.py
+- file: uuvctl/base/quaternion.py
   function: assemble
   from:
   - out = np.array(np.broadcast_arrays(*values), dtype=float)
   to:
   - out = np.array(np.broadcast_arrays(*values), dtype=None)
   reason: 'cast: the values are then combined in float arithmetic or stored into a float array; the callers'' own casts make them floats already'
-- file: uuvctl/core/quaternion.py
+- file: uuvctl/base/quaternion.py
   function: assemble
   from:
   - out = np.array(np.broadcast_arrays(*values), dtype=float)
   to:
   - out = np.array(np.broadcast_arrays(*values), )
   reason: 'cast: the values are then combined in float arithmetic or stored into a float array; the callers'' own casts make them floats already'
-- file: uuvctl/core/quaternion.py
+- file: uuvctl/base/quaternion.py
   function: assemble
   from:
   - 'if out.ndim > 1:'
   to:
   - 'if out.ndim >= 1:'
   reason: for a 1-D result moveaxis(out, 0, -1) is the identity
-- file: uuvctl/core/quaternion.py
+- file: uuvctl/base/quaternion.py
   function: multiply
   from:
   - pw, px, py, pz = components(np.asarray(p, dtype=float))
   to:
   - pw, px, py, pz = components(np.asarray(p, dtype=None))
   reason: 'cast: the values are then combined in float arithmetic or stored into a float array; the callers'' own casts make them floats already'
-- file: uuvctl/core/quaternion.py
+- file: uuvctl/base/quaternion.py
   function: multiply
   from:
   - pw, px, py, pz = components(np.asarray(p, dtype=float))
   to:
   - pw, px, py, pz = components(np.asarray(p, ))
   reason: 'cast: the values are then combined in float arithmetic or stored into a float array; the callers'' own casts make them floats already'
-- file: uuvctl/core/quaternion.py
+- file: uuvctl/base/quaternion.py
   function: multiply
   from:
   - qw, qx, qy, qz = components(np.asarray(q, dtype=float))
   to:
   - qw, qx, qy, qz = components(np.asarray(q, dtype=None))
   reason: 'cast: the values are then combined in float arithmetic or stored into a float array; the callers'' own casts make them floats already'
-- file: uuvctl/core/quaternion.py
+- file: uuvctl/base/quaternion.py
   function: multiply
   from:
   - qw, qx, qy, qz = components(np.asarray(q, dtype=float))
   to:
   - qw, qx, qy, qz = components(np.asarray(q, ))
   reason: 'cast: the values are then combined in float arithmetic or stored into a float array; the callers'' own casts make them floats already'
-- file: uuvctl/core/quaternion.py
+- file: uuvctl/base/quaternion.py
   function: cross
   from:
   - a1, a2, a3 = components(np.asarray(a, dtype=float))
   to:
   - a1, a2, a3 = components(np.asarray(a, dtype=None))
   reason: 'cast: the values are then combined in float arithmetic or stored into a float array; the callers'' own casts make them floats already'
-- file: uuvctl/core/quaternion.py
+- file: uuvctl/base/quaternion.py
   function: cross
   from:
   - a1, a2, a3 = components(np.asarray(a, dtype=float))
   to:
   - a1, a2, a3 = components(np.asarray(a, ))
   reason: 'cast: the values are then combined in float arithmetic or stored into a float array; the callers'' own casts make them floats already'
-- file: uuvctl/core/quaternion.py
+- file: uuvctl/base/quaternion.py
   function: cross
   from:
   - b1, b2, b3 = components(np.asarray(b, dtype=float))
   to:
   - b1, b2, b3 = components(np.asarray(b, dtype=None))
   reason: 'cast: the values are then combined in float arithmetic or stored into a float array; the callers'' own casts make them floats already'
-- file: uuvctl/core/quaternion.py
+- file: uuvctl/base/quaternion.py
   function: cross
   from:
   - b1, b2, b3 = components(np.asarray(b, dtype=float))
   to:
   - b1, b2, b3 = components(np.asarray(b, ))
   reason: 'cast: the values are then combined in float arithmetic or stored into a float array; the callers'' own casts make them floats already'
-- file: uuvctl/core/quaternion.py
+- file: uuvctl/base/quaternion.py
   function: conjugate
   from:
   - eta, e1, e2, e3 = components(np.asarray(q, dtype=float))
   to:
   - eta, e1, e2, e3 = components(np.asarray(q, dtype=None))
   reason: 'cast: the values are then combined in float arithmetic or stored into a float array; the callers'' own casts make them floats already'
-- file: uuvctl/core/quaternion.py
+- file: uuvctl/base/quaternion.py
   function: conjugate
   from:
   - eta, e1, e2, e3 = components(np.asarray(q, dtype=float))
   to:
   - eta, e1, e2, e3 = components(np.asarray(q, ))
   reason: 'cast: the values are then combined in float arithmetic or stored into a float array; the callers'' own casts make them floats already'
-- file: uuvctl/core/quaternion.py
+- file: uuvctl/base/quaternion.py
   function: normalize
   from:
   - q = np.asarray(q, dtype=float)
   to:
   - q = np.asarray(q, dtype=None)
   reason: 'cast: the values are then combined in float arithmetic or stored into a float array; the callers'' own casts make them floats already'
-- file: uuvctl/core/quaternion.py
+- file: uuvctl/base/quaternion.py
   function: normalize
   from:
   - q = np.asarray(q, dtype=float)
   to:
   - q = np.asarray(q, )
   reason: 'cast: the values are then combined in float arithmetic or stored into a float array; the callers'' own casts make them floats already'
-- file: uuvctl/core/quaternion.py
+- file: uuvctl/base/quaternion.py
   function: R_entries
   from:
   - eta, e1, e2, e3 = components(np.asarray(q, dtype=float))
   to:
   - eta, e1, e2, e3 = components(np.asarray(q, dtype=None))
   reason: 'cast: the values are then combined in float arithmetic or stored into a float array; the callers'' own casts make them floats already'
-- file: uuvctl/core/quaternion.py
+- file: uuvctl/base/quaternion.py
   function: R_entries
   from:
   - eta, e1, e2, e3 = components(np.asarray(q, dtype=float))
   to:
   - eta, e1, e2, e3 = components(np.asarray(q, ))
   reason: 'cast: the values are then combined in float arithmetic or stored into a float array; the callers'' own casts make them floats already'
-- file: uuvctl/core/quaternion.py
+- file: uuvctl/base/quaternion.py
   function: down_in_body
   from:
   - q = np.asarray(q, dtype=float)
   to:
   - q = np.asarray(q, dtype=None)
   reason: 'cast: the values are then combined in float arithmetic or stored into a float array; the callers'' own casts make them floats already'
-- file: uuvctl/core/quaternion.py
+- file: uuvctl/base/quaternion.py
   function: down_in_body
   from:
   - q = np.asarray(q, dtype=float)
   to:
   - q = np.asarray(q, )
   reason: 'cast: the values are then combined in float arithmetic or stored into a float array; the callers'' own casts make them floats already'
-- file: uuvctl/core/quaternion.py
+- file: uuvctl/base/quaternion.py
   function: U
   from:
   - q = np.asarray(q, dtype=float)
   to:
   - q = np.asarray(q, dtype=None)
   reason: 'cast: the values are then combined in float arithmetic or stored into a float array; the callers'' own casts make them floats already'
-- file: uuvctl/core/quaternion.py
+- file: uuvctl/base/quaternion.py
   function: U
   from:
   - q = np.asarray(q, dtype=float)
   to:
   - q = np.asarray(q, )
   reason: 'cast: the values are then combined in float arithmetic or stored into a float array; the callers'' own casts make them floats already'
-- file: uuvctl/core/quaternion.py
+- file: uuvctl/base/quaternion.py
   function: from_euler
   from:
   - hr, hp, hy = (0.5 * np.asarray(a, dtype=float) for a in (roll, pitch, yaw))
   to:
   - hr, hp, hy = (0.5 * np.asarray(a, dtype=None) for a in (roll, pitch, yaw))
   reason: 'cast: the values are then combined in float arithmetic or stored into a float array; the callers'' own casts make them floats already'
-- file: uuvctl/core/quaternion.py
+- file: uuvctl/base/quaternion.py
   function: from_euler
   from:
   - hr, hp, hy = (0.5 * np.asarray(a, dtype=float) for a in (roll, pitch, yaw))
   to:
   - hr, hp, hy = (0.5 * np.asarray(a, ) for a in (roll, pitch, yaw))
   reason: 'cast: the values are then combined in float arithmetic or stored into a float array; the callers'' own casts make them floats already'
-- file: uuvctl/core/quaternion.py
+- file: uuvctl/base/quaternion.py
   function: to_euler
   from:
   - q = np.asarray(q, dtype=float)
   to:
   - q = np.asarray(q, dtype=None)
   reason: 'cast: the values are then combined in float arithmetic or stored into a float array; the callers'' own casts make them floats already'
-- file: uuvctl/core/quaternion.py
+- file: uuvctl/base/quaternion.py
   function: to_euler
   from:
   - q = np.asarray(q, dtype=float)
   to:
   - q = np.asarray(q, )
   reason: 'cast: the values are then combined in float arithmetic or stored into a float array; the callers'' own casts make them floats already'
-- file: uuvctl/core/quaternion.py
+- file: uuvctl/base/quaternion.py
   function: to_euler
   from:
   - locked = np.abs(sin_pitch) > 1.0 - 1e-9
   to:
   - locked = np.abs(sin_pitch) >= 1.0 - 1e-9
   reason: 'a threshold inside the rounding of the gimbal-lock test: at |sin pitch| = 1 - 1e-9 both branches give angles that reproduce the attitude to the accuracy either formula has there (about 5e-5 rad)'
-- file: uuvctl/core/quaternion.py
+- file: uuvctl/base/quaternion.py
   function: from_axis_angle
   from:
   - axis = np.asarray(axis, dtype=float)
   to:
   - axis = np.asarray(axis, dtype=None)
   reason: 'cast: the values are then combined in float arithmetic or stored into a float array; the callers'' own casts make them floats already'
-- file: uuvctl/core/quaternion.py
+- file: uuvctl/base/quaternion.py
   function: from_axis_angle
   from:
   - axis = np.asarray(axis, dtype=float)
   to:
   - axis = np.asarray(axis, )
   reason: 'cast: the values are then combined in float arithmetic or stored into a float array; the callers'' own casts make them floats already'
-- file: uuvctl/core/quaternion.py
+- file: uuvctl/base/quaternion.py
   function: from_axis_angle
   from:
   - angle = np.asarray(angle, dtype=float)
   to:
   - angle = np.asarray(angle, dtype=None)
   reason: 'cast: the values are then combined in float arithmetic or stored into a float array; the callers'' own casts make them floats already'
-- file: uuvctl/core/quaternion.py
+- file: uuvctl/base/quaternion.py
   function: from_axis_angle
   from:
   - angle = np.asarray(angle, dtype=float)
   to:
   - angle = np.asarray(angle, )
   reason: 'cast: the values are then combined in float arithmetic or stored into a float array; the callers'' own casts make them floats already'
-- file: uuvctl/core/quaternion.py
+- file: uuvctl/base/quaternion.py
   function: error_angle
   from:
   - return 2.0 * np.arccos(np.clip(eta, 0.0, 1.0))
   to:
   - return 2.0 * np.arccos(np.clip(eta, None, 1.0))
   reason: 'eta is |eta~| >= 0: the lower clip never acts'
-- file: uuvctl/core/quaternion.py
+- file: uuvctl/base/quaternion.py
   function: rotation_vector
   from:
   - q = np.asarray(q, dtype=float)
   to:
   - q = np.asarray(q, dtype=None)
   reason: 'cast: the values are then combined in float arithmetic or stored into a float array; the callers'' own casts make them floats already'
-- file: uuvctl/core/quaternion.py
+- file: uuvctl/base/quaternion.py
   function: rotation_vector
   from:
   - q = np.asarray(q, dtype=float)
   to:
   - q = np.asarray(q, )
   reason: 'cast: the values are then combined in float arithmetic or stored into a float array; the callers'' own casts make them floats already'
-- file: uuvctl/core/quaternion.py
+- file: uuvctl/base/quaternion.py
   function: rotation_vector
   from:
   - q = q * sgn(q[..., 0])[..., None]
   to:
   - q = q / sgn(q[..., 0])[..., None]
   reason: 'unit divisor: dividing by sgn = +-1 is multiplying by it'
-- file: uuvctl/core/quaternion.py
+- file: uuvctl/base/quaternion.py
   function: rotation_vector
   from:
   - scale = np.where(s > 1e-12, angle / np.where(s > 1e-12, s, 1.0), 2.0)
   to:
   - scale = np.where(s > 1e-12, angle / np.where(s >= 1e-12, s, 1.0), 2.0)
   reason: 'placeholder: where the inner guard differs (s = 1e-12) the outer where takes the limit 2.0'
-- file: uuvctl/core/quaternion.py
+- file: uuvctl/base/quaternion.py
   function: rotation_vector
   from:
   - scale = np.where(s > 1e-12, angle / np.where(s > 1e-12, s, 1.0), 2.0)
@@ -920,12 +920,12 @@
   to:
   - thrusters=thrusters, thruster_voltage=voltage,
   reason: 'the model is validated to be one of THRUSTER_MODELS, which holds only T200, the dataclass default'
-- file: uuvctl/core/thruster_model.py
+- file: uuvctl/model/thruster_model.py
   function: T200.thrust_to_pwm_floats
   from: ["elif x <= lo:"]
   to: ["elif x < lo:"]
   reason: "x == lo then takes the table branch, where bisect finds j = 0 and xp[0] == x gives fp[0], as the clamp does"
-- file: uuvctl/core/thruster_model.py
+- file: uuvctl/model/thruster_model.py
   function: T200.thrust_to_pwm_floats
   from: ["elif x >= hi:"]
   to: ["elif x > hi:"]

@@ -51,8 +51,9 @@ def _layer(module: str) -> str:
 def test_the_layers_are_the_packages_and_design_md_lists_them_in_order():
     packages = {p.name for p in PACKAGE.iterdir() if (p / "__init__.py").exists()}
     assert packages == set(LAYERS) - {"cli"}, "a package is missing from LAYERS, or LAYERS names one that is gone"
-    table = (ROOT / "docs" / "design.md").read_text()
-    listed = re.findall(r"^\| `(\w+)/?(?:\.py)?` \|", table, re.M)
+    page = (ROOT / "docs" / "design.md").read_text()
+    section = page.split("## The packages, bottom to top", 1)[1].split("\n## ", 1)[0]
+    listed = re.findall(r"^\| `(\w+)/?(?:\.py)?` \|", section, re.M)
     assert tuple(listed) == LAYERS, f"docs/design.md lists {listed}"
 
 

@@ -37,7 +37,7 @@ APP_VERBS = ("step", "tune", "plot", "compare", "vehicles", "thrusters", "alloca
 
 #: Verbs that start ROS 2 nodes; their arguments go to rclpy (``--ros-args ...``).
 ROS_VERBS = {
-    "controller": ("uuvctl.ros.controller_node", "the controller node (topics and parameters: README)"),
+    "controller": ("uuvctl.ros.controller_node", "the controller node (topics and parameters: docs/reference.md)"),
     "simulator": ("uuvctl.ros.simulator_node", "the simulated vehicle node (odometry, /clock)"),
     "ardusub": ("uuvctl.ros.ardusub_node", "the ArduSub (BlueROV2) MAVLink bridge node (--install-guard: put "
                                            "the guard on the autopilot; --restore: put back the parameters "

@@ -84,7 +84,7 @@ PARAMETERS: dict[str, tuple[Any, str]] = {
 #: outside them is a typo or garbage, never a vehicle: a gain of 1e308
 #: overflows the simulator, and an odometry timeout of 1e9 s switches the
 #: stale-state failsafe off. Vector parameters are bounded per component.
-#: The README's "Parameter bounds" table is this one.
+#: The "Parameter bounds" table of docs/reference.md is generated from this one.
 BOUNDS: dict[str, tuple[float, float, bool]] = {
     "weight": (0.0, 1e6, True),  # N: a 100 t vehicle
     "buoyancy": (0.0, 1e6, True),
@@ -113,7 +113,7 @@ BOUNDS: dict[str, tuple[float, float, bool]] = {
 
 
 def bound_text(name: str) -> str:
-    """'0 < x <= 5' for the README and the refusals."""
+    """'0 < x <= 5' for the docs' bounds table and the refusals."""
     lo, hi, lo_open = BOUNDS[name]
     return f"{lo:g} {'<' if lo_open else '<='} x <= {hi:g}"
 

@@ -866,7 +866,7 @@ PARAMETERS: dict[str, tuple] = {
     "vehicle": ("bluerov2_heavy", "vehicle profile name or YAML path (thrusters, attainable wrench)"),
     "output": ("thrusters", "thrusters (direct control through the guard on the autopilot: "
                             "uuvctl ardusub --install-guard), passthrough (the fallback without Lua "
-                            "scripting: RCIN pass-through, see the README's Safety table) or manual_control "
+                            "scripting: RCIN pass-through, see the safety table in docs/safety.md) or manual_control "
                             "(ArduSub's own mixer, MANUAL_CONTROL)"),
     "wrench_timeout": (0.5, "no desired_wrench for this long [s]: neutral on every thruster"),
     "heartbeat_timeout": (2.0, "no vehicle heartbeat for this long [s]: odometry stops"),

@@ -134,7 +134,7 @@ def scripting_off_hint(scr_enable: float | None) -> str:
     if scr_enable == 0:
         return ("scripting is off on the autopilot (SCR_ENABLE 0): set SCR_ENABLE 1 (QGroundControl, "
                 "Parameters), reboot the autopilot, then run uuvctl ardusub --install-guard; or fly "
-                "with output:=passthrough (see the README's Safety table)")
+                "with output:=passthrough (see the safety table in docs/safety.md)")
     return "scripting is on but the guard does not run: uuvctl ardusub --install-guard"
 
 
