@@ -51,6 +51,7 @@ def vehicle_arg(args, parser):
 
 
 
-def fmt(value, spec: str) -> str:
+def fmt(value, spec: str = ".2f") -> str:
+    """A figure as text, 'n/a' where there is none."""
     return "n/a" if value is None else format(value, spec)
 

@@ -14,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
+from uuvctl.app.args import fmt
 from uuvctl.base import quaternion as quat
 from uuvctl.sim import metrics as met
 from uuvctl.sim.scenarios import PATH_GAINS, STEP_GAINS
@@ -58,10 +59,6 @@ def _width(rows) -> int:
     return len(rows[0][1]) if rows else 0
 
 
-def _f(v, spec=".2f") -> str:
-    return "n/a" if v is None else format(v, spec)
-
-
 def summary_markdown(analyses: list[dict], rtf: float) -> str:
     lines = ["# uuvctl demo", "",
              f"Simulated BlueROV2 Heavy (`bluerov2_heavy`), simulator and controller as separate ROS 2 "
@@ -72,9 +69,9 @@ def summary_markdown(analyses: list[dict], rtf: float) -> str:
              "|---|---|---|---|---|---|---|"]
     for a in analyses:
         for name, m in a["steps"].items():
-            lines.append(f"| {a['vehicle']} | {name} | {_f(m['rise_time_s'])} | {_f(m['overshoot_pct'])} | "
-                         f"{_f(m['settling_time_s'])} | {_f(m['steady_state_error_deg'], '.3f')} | "
-                         f"{_f(m['final_error_deg'], '.3f')} |")
+            lines.append(f"| {a['vehicle']} | {name} | {fmt(m['rise_time_s'])} | {fmt(m['overshoot_pct'])} | "
+                         f"{fmt(m['settling_time_s'])} | {fmt(m['steady_state_error_deg'], '.3f')} | "
+                         f"{fmt(m['final_error_deg'], '.3f')} |")
     lines += ["", f"## Path following (thesis 4.2): dive to {PATH_DEPTH} m, then surge {PATH_LENGTH} m", "",
               f"Linear XY and Z control on; Kx = {PATH_GAINS['gains.position']} N/m, c = "
               f"{PATH_GAINS['gains.attitude']} N m, Kd = {PATH_GAINS['gains.damping']}; the setpoint moves at "
@@ -118,8 +115,8 @@ def thrusters_markdown(analyses: list[dict]) -> list[str]:
     for a in analyses:
         t = a["thrusters"]
         seg = t.get("time_saturated_by_segment_s", {})
-        lines.append(f"| {a['vehicle']} | {_f(t.get('time_saturated_s'), '.3f')} | {_f(seg.get('steps'), '.3f')} | "
-                     f"{_f(seg.get('path'), '.3f')} | {_f(seg.get('joystick'), '.3f')} |")
+        lines.append(f"| {a['vehicle']} | {fmt(t.get('time_saturated_s'), '.3f')} | {fmt(seg.get('steps'), '.3f')} | "
+                     f"{fmt(seg.get('path'), '.3f')} | {fmt(seg.get('joystick'), '.3f')} |")
     lines += ["", "Desired (the controller's `desired_wrench`) against delivered (what the simulator applied, "
               "`simulator/wrench`), every tick of the run [N, N m]:", "",
               "| vehicle | axis | RMS desired | RMS delivered | peak desired | peak delivered |",
@@ -266,8 +263,8 @@ class Report:
                       "|---|---|---|---|---|---|"]
             for ns, steps in flown.items():
                 for name, m in steps.items():
-                    lines.append(f"| {ns} | {name} | {_f(m.get('rise_time_s'))} | {_f(m.get('overshoot_pct'), '.1f')} | "
-                                 f"{_f(m.get('settling_time_s'))} | {m['final_error_deg']:.2f} |")
+                    lines.append(f"| {ns} | {name} | {fmt(m.get('rise_time_s'))} | {fmt(m.get('overshoot_pct'), '.1f')} | "
+                                 f"{fmt(m.get('settling_time_s'))} | {m['final_error_deg']:.2f} |")
         (self.out / "summary.md").write_text("\n".join(lines) + "\n")
         return (f"kept {self.out}: the topic logs, the controllers' session workbooks and a summary of "
                 f"{len(names)} of {len(STEPS)} steps")

@@ -9,7 +9,7 @@ import numpy as np
 
 from uuvctl.app import plots
 from uuvctl.base import quaternion as quat
-from uuvctl.log.load import STEP_MIN_DEG, Log
+from uuvctl.log.load import STEP_MIN_DEG, Log, load_log
 from uuvctl.sim import metrics as met
 
 
@@ -30,9 +30,8 @@ def add_parser(sub) -> None:
     log_arguments(sub, "plot", "thesis-style figures of a log", run)
 
 
-def load_log_arg(args, parser):
-    from uuvctl.log.load import load_log
-
+def load_log_arg(args, parser) -> Log:
+    """The log of the verb's LOG argument, or the parser's error."""
     try:
         return load_log(args.log, args.frames, args.ns)
     except (OSError, ValueError) as exc:
@@ -40,6 +39,7 @@ def load_log_arg(args, parser):
 
 
 def out_for(args, suffix: str) -> Path:
+    """--out, or a folder beside the log named after it and the verb."""
     if args.out:
         return args.out
     base = args.log if args.log.is_dir() else args.log.parent

@@ -24,6 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
+from uuvctl.app.args import fmt
 from uuvctl.app.demo import STEPS, DemoError
 from uuvctl.base import quaternion as quat
 from uuvctl.ros.supervisor import Supervisor, run_on_ros
@@ -207,10 +208,6 @@ def builtin(vehicle_name: str = "bluerov2_heavy") -> dict:
     return out
 
 
-def _f(v, spec=".2f"):
-    return "n/a" if v is None else format(v, spec)
-
-
 def summary_markdown(sitl: dict, sim: dict, speedup: float) -> str:
     lines = [
         "# uuvctl demo on ArduSub SITL",
@@ -225,12 +222,12 @@ def summary_markdown(sitl: dict, sim: dict, speedup: float) -> str:
     ]
     for name in sitl["steps"]:
         for plant, doc in (("ArduSub SITL", sitl["steps"][name]), ("built-in", sim["steps"][name])):
-            lines.append(f"| {name} | {plant} | {_f(doc['rise_time_s'])} | {_f(doc['overshoot_pct'], '.1f')} | "
-                         f"{_f(doc['settling_time_s'])} | {_f(doc['final_error_deg'])} deg |")
+            lines.append(f"| {name} | {plant} | {fmt(doc['rise_time_s'])} | {fmt(doc['overshoot_pct'], '.1f')} | "
+                         f"{fmt(doc['settling_time_s'])} | {fmt(doc['final_error_deg'])} deg |")
     for plant, doc in (("ArduSub SITL", sitl["depth"]), ("built-in", sim["depth"])):
-        lines.append(f"| depth +{DEPTH_STEP:g} m | {plant} | {_f(doc['rise_time_s'])} | "
-                     f"{_f(doc['overshoot_pct'], '.1f')} | {_f(doc['settling_time_s'])} | "
-                     f"{_f(doc['final_error_m'], '+.3f')} m |")
+        lines.append(f"| depth +{DEPTH_STEP:g} m | {plant} | {fmt(doc['rise_time_s'])} | "
+                     f"{fmt(doc['overshoot_pct'], '.1f')} | {fmt(doc['settling_time_s'])} | "
+                     f"{fmt(doc['final_error_m'], '+.3f')} m |")
     return "\n".join(lines) + "\n"
 
 
