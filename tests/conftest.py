@@ -73,6 +73,9 @@ def ros_node():
 
     rclpy.init()
     node = rclpy.create_node("uuvctl_test_harness")
+    # In the global executor for good: rclpy.spin_once would add and remove
+    # it on every call, at more than a callback's cost.
+    rclpy.get_global_executor().add_node(node)
     yield node
     node.destroy_node()
     rclpy.shutdown()

@@ -136,7 +136,14 @@ class Demo:
 
         self.node = rclpy.create_node(
             "uuvctl_demo", parameter_overrides=[Parameter("use_sim_time", value=not self.wall_clock)])
-        qos = QoSProfile(depth=100)
+        # In the executor for good: rclpy.spin_once would otherwise add and
+        # remove the node on every call, which costs more than the callback
+        # and let this client fall behind the nodes it records.
+        rclpy.get_global_executor().add_node(self.node)
+        # Deep: this client records every message and, on a busy machine, can
+        # fall behind the nodes; a message dropped from one topic's history
+        # would leave a hole in that topic's log.
+        qos = QoSProfile(depth=1000)
         self.pubs = {}
         for v in self.vehicles:
             def on_odom(m, v=v):
@@ -262,6 +269,7 @@ class Demo:
         while True:
             t = self.now()
             if t >= t0 + seconds:
+                self._catch_up(t)
                 return t0, t
             if each is not None and t >= next_call:
                 each(t)
@@ -274,6 +282,16 @@ class Demo:
                     raise DemoError(f"no odometry on {v.ns}/odometry for {WATCHDOG:.0f} s")
                 if wall - v.last_wrench_wall > WATCHDOG:
                     raise DemoError(f"no wrench from {v.ns}/controller for {WATCHDOG:.0f} s")
+
+    def _catch_up(self, t_end: float, timeout: float = 5.0) -> None:
+        """Take what the nodes sent up to ``t_end`` (simulated time) before
+        the segment ends: on a busy machine this client falls behind them,
+        and a segment's logs must hold all of it."""
+        import rclpy
+
+        end = time.monotonic() + timeout
+        while time.monotonic() < end and any(not v.odom or v.odom[-1][0] < t_end - 1e-6 for v in self.vehicles):
+            rclpy.spin_once(self.node, timeout_sec=0.005)
 
     # -- the scenario -----------------------------------------------------------
     def hold(self, x_d, q_d, seconds):
