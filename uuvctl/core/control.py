@@ -109,11 +109,16 @@ def error_vector(x, q, x_d, q_d, sign=None) -> np.ndarray:
     return z
 
 
-def pd_law(x, q, nu, x_d, q_d, gains: Gains, g_q, mode: Mode = ATTITUDE, sign=None):
+def pd_law(x, q, nu, x_d, q_d, gains: Gains, g_q, mode: Mode = ATTITUDE, sign=None, nu_d=None, tau_ff=None):
     """Eq. 2.11 with the mode masks of 3.1.3. Returns ``(tau, z)``.
 
     ``x`` is the NED position (m), ``q`` the unit attitude, ``nu`` the body
     velocity, ``g_q`` the restoring vector g(q) of the controller's model.
+
+    Tracking a reference (:mod:`uuvctl.core.guidance`): with its body
+    velocity ``nu_d`` and ``tau_ff`` = M nu_dot_d, the law is
+    tau = -Kd (nu - nu_d) - Kp z + g + M nu_dot_d; a linear DOF the mode
+    leaves open takes neither. Without them (None) it is eq. 2.11 itself.
 
     Written per component so that one vehicle runs on Python floats (this is
     the controller's hot path, run on every odometry message) and a batch on
@@ -130,11 +135,17 @@ def pd_law(x, q, nu, x_d, q_d, gains: Gains, g_q, mode: Mode = ATTITUDE, sign=No
     Kx, c, Kd = gains.components
     k = [Kx[i] * z_lin[i] for i in range(3)]
     nu, g = C(np.asarray(nu, dtype=float)), C(np.asarray(g_q, dtype=float))
+    if nu_d is not None:  # the velocity error nu - nu_d in place of nu
+        nu_d = C(np.asarray(nu_d, dtype=float))
+        nu = [nu[i] - nu_d[i] for i in range(6)]
     tau = [
         # -Kd nu - R^T Kx x~ + g (linear), with nu masked like x~
         -Kd[i] * m[i] * nu[i] - (r[i] * k[0] + r[3 + i] * k[1] + r[6 + i] * k[2]) + g[i]
         for i in range(3)
     ] + [-Kd[3 + i] * nu[3 + i] - c[i] * z[3 + i] + g[3 + i] for i in range(3)]
+    if tau_ff is not None:  # + M nu_dot_d, masked like the rest of the linear part
+        ff = C(np.asarray(tau_ff, dtype=float))
+        tau = [tau[i] + (m[i] if i < 3 else 1.0) * ff[i] for i in range(6)]
     return quat.assemble(tau), quat.assemble(z)
 
 
