@@ -43,6 +43,34 @@ def test_each_mode_matches_the_core_law(controller, flags):
     np.testing.assert_allclose(tau, expected, atol=1e-6)
 
 
+def test_a_reference_on_its_topic_is_tracked_with_its_velocity(controller, ros_node):
+    """`reference` (nav_msgs/Odometry): its pose is the setpoint and its
+    twist (the reference's body velocity) enters the damping term,
+    tau = -Kd (nu - nu_d) - Kp z + g, nu_d turned into the vehicle's body."""
+    from nav_msgs.msg import Odometry
+
+    Kx, c, Kd = 7.0, 20.0, 5.0
+    params = dict(BASE, enable_controller=True, setpoint_from_topic=True, linear_control_z=True,
+                  linear_control_xy=True, **{"gains.position": Kx, "gains.attitude": c, "gains.damping": Kd})
+    proc, h = controller(params)
+    pub = ros_node.create_publisher(Odometry, f"{h.ns}/reference", 10)
+    try:
+        x_d, q_d, nu_ref = np.array([1.0, -2.0, 3.0]), euler_q(0, 0, 100), np.array([0.4, 0.1, 0.0, 0, 0, 0.05])
+        x, q, nu = np.array([0.5, 0.3, 2.0]), euler_q(5, 15, 40), np.array([0.2, -0.1, 0.05, 0.1, -0.2, 0.3])
+        ref = h.odometry_msg(x_d, q_d, nu_ref)
+        R = quat.R(q).T @ quat.R(q_d)
+        nu_d = np.concatenate([R @ nu_ref[:3], R @ nu_ref[3:]])
+        expected, _ = reference_tau(x, q, nu - nu_d, x_d, q_d, Kx, c, Kd, ROV.g(q), True, True)
+
+        def answer():
+            pub.publish(ref)
+            return h.wrench_after(h.odometry_msg(x, q, nu))
+
+        assert h.wait_for(lambda: np.allclose(answer(), expected, atol=1e-6), 10), (answer(), expected)
+    finally:
+        ros_node.destroy_publisher(pub)
+
+
 def test_pure_teleoperation_is_stick_times_scale(controller):
     proc, h = controller(dict(BASE, rate=40.0))
     h.send_joy(axes={1: 0.5, 3: -1.0, 2: 1.0, 5: -1.0})  # half surge, full yaw right, RT fully pressed

@@ -341,10 +341,12 @@ class PDController:
             self.sign.h = old.sign.h
         return self
 
-    def compute(self, x, q, nu, x_d, q_d, dt: float = 0.0, sign=None) -> ControlOutput:
+    def compute(self, x, q, nu, x_d, q_d, dt: float = 0.0, sign=None, nu_d=None, tau_ff=None) -> ControlOutput:
+        """The law's output for one state; ``nu_d`` and ``tau_ff`` (= M
+        nu_dot_d) track a reference (:func:`pd_law`)."""
         if sign is None and self.sign.width > 0.0:
             sign = self.sign(quat.error(q_d, q)[0])
-        tau, z = pd_law(x, q, nu, x_d, q_d, self.gains, self.g(q), self.mode, sign)
+        tau, z = pd_law(x, q, nu, x_d, q_d, self.gains, self.g(q), self.mode, sign, nu_d, tau_ff)
         if self.integrator is None:
             out, sat = self.output(tau)
             return ControlOutput(tau=out, z=z, saturated=sat)

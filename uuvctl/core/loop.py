@@ -24,6 +24,7 @@ from typing import Callable
 
 import numpy as np
 
+from uuvctl.base import quaternion as quat
 from uuvctl.base.validate import all_finite
 from uuvctl.core.allocation import Allocation
 from uuvctl.core.config import ConfigError, ControllerConfig
@@ -36,6 +37,19 @@ STALE_REFUSAL = "refused: the controller is enabled and the odometry is stale"
 #: A forward step of the ROS clock longer than this between two ticks [s] is
 #: a jump, not elapsed time: the law's dt is 0 for that tick.
 MAX_DT = 1.0
+
+
+@dataclasses.dataclass(frozen=True)
+class _Reference:
+    """The last reference taken, its rates in the world frame."""
+
+    seq: int  # the topic setpoint it gave
+    stamp: int  # ns
+    mono: float  # s, when it came
+    v: np.ndarray  # m/s, world
+    w: np.ndarray  # rad/s, world
+    a: np.ndarray  # m/s^2, world: from the previous reference's velocity
+    alpha: np.ndarray  # rad/s^2, world
 
 
 @dataclasses.dataclass
@@ -74,6 +88,7 @@ class ControlLoop:
         self.joy_time: float | None = None  # mono
         self.edges: set = set()
         self.topic_setpoint = None  # (seq, x_d, q_d)
+        self._reference: _Reference | None = None
         self.last_tick: float | None = None  # mono
         self._last_ros: int | None = None  # ns, the ROS clock at the last call
         self._ros_dt = 0.0  # s of ROS time since the last tick (0 across a jump)
@@ -185,6 +200,38 @@ class ControlLoop:
         seq = self.topic_setpoint[0] + 1 if self.topic_setpoint else 0
         self.topic_setpoint = (seq, np.asarray(x_d, dtype=float), np.asarray(q_d, dtype=float))
 
+    def reference(self, x_d, q_d, nu_d, stamp: int, mono: float) -> None:
+        """Take a checked reference: the pose (x_d, q_d) and its body
+        velocity ``nu_d`` (in the reference's own body frame), stamped
+        ``stamp`` [ns]. Its pose is the topic's setpoint; its velocity, and
+        the acceleration from the previous reference's velocity over their
+        stamps, are the law's feed-forward while it is fresh (within
+        odometry_timeout) and the latest setpoint on the topic."""
+        R_d = quat.R(np.asarray(q_d, dtype=float))
+        nu_d = np.asarray(nu_d, dtype=float)
+        v, w = R_d @ nu_d[:3], R_d @ nu_d[3:]  # the world frame: the difference between two needs one frame
+        a = alpha = np.zeros(3)
+        prev = self._reference
+        if prev is not None and stamp > prev.stamp > 0 and (stamp - prev.stamp) * 1e-9 <= MAX_DT:
+            dt = (stamp - prev.stamp) * 1e-9
+            a, alpha = (v - prev.v) / dt, (w - prev.w) / dt
+        self.setpoint(x_d, q_d)
+        self._reference = _Reference(self.topic_setpoint[0], stamp, mono, v, w, a, alpha)
+
+    def feedforward(self, mono: float):
+        """(nu_d, M nu_dot_d) in the vehicle's body frame for the law, from
+        a fresh reference that is the topic's latest setpoint; else None.
+        The acceleration's Coriolis and damping terms are left to the PD, as
+        in eq. 2.11."""
+        ref = self._reference
+        if (ref is None or self.state is None or self.topic_setpoint is None or ref.seq != self.topic_setpoint[0]
+                or mono - ref.mono > self.config.odometry_timeout):
+            return None
+        Rt = quat.R(self.state[1]).T
+        nu_d = np.concatenate([Rt @ ref.v, Rt @ ref.w])
+        nu_dot_d = np.concatenate([Rt @ ref.a, Rt @ ref.alpha])
+        return nu_d, self.config.vehicle.M @ nu_dot_d
+
     # -- arming and parameters -------------------------------------------------------
     def arm(self, want: bool, mono: float) -> tuple[bool, str]:
         """Disarming is immediate and always allowed. Arming is refused while
@@ -254,6 +301,7 @@ class ControlLoop:
         res = self.operator.tick(
             operator if self.armed else cfg.operator_off, controller,
             self.state if state_fresh else None, action, edges, self.topic_setpoint, dt,
+            self.feedforward(mono) if state_fresh else None,
         )
         tau = res.tau if self.armed else np.zeros(6)
         if not all_finite(tau.tolist()):  # the last line of defence: never command garbage thrust

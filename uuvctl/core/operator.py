@@ -148,6 +148,7 @@ class Operator:
         edges: set = frozenset(),
         topic_setpoint=None,  # (seq, x_d, q_d) or None
         dt: float = 0.0,
+        feedforward=None,  # (nu_d, M nu_dot_d) of a reference on the topic, body frame, or None
     ) -> TickResult:
         action = np.asarray(action, dtype=float)
         moving = any(action.tolist())
@@ -236,7 +237,9 @@ class Operator:
         # x_d = x there), in topic mode too, so what is shown is what is held.
         self.x_d = np.where(closed_axes, self.x_d, x)
 
-        out = controller.compute(x, q, nu, self.x_d, self.q_d, dt)
+        # A reference's feed-forward tracks the topic's setpoint only.
+        nu_d, tau_ff = feedforward if feedforward is not None and settings.setpoint_from_topic else (None, None)
+        out = controller.compute(x, q, nu, self.x_d, self.q_d, dt, nu_d=nu_d, tau_ff=tau_ff)
         tau = np.where(override, tau_joy, out.tau) if moving else out.tau
         if moving and settings.limits.active:
             tau, _ = saturate(tau, settings.limits)

@@ -1,7 +1,9 @@
 """The ROS 2 node ``controller``: message handling around the core.
 
-Subscribes ``odometry`` (nav_msgs/Odometry), ``joy`` (sensor_msgs/Joy) and
-``setpoint`` (geometry_msgs/Pose); publishes ``desired_wrench``
+Subscribes ``odometry`` (nav_msgs/Odometry), ``joy`` (sensor_msgs/Joy),
+``setpoint`` (geometry_msgs/Pose) and ``reference`` (nav_msgs/Odometry: a
+pose to track with its body velocity, whose feed-forward the law adds;
+both topics need ``setpoint_from_topic``); publishes ``desired_wrench``
 (geometry_msgs/Wrench) on every odometry message, and from a timer at ``rate``
 Hz while no odometry arrives. With thrusters in the vehicle profile each
 wrench is also allocated: ``thrusters/thrust`` (N) and ``thrusters/pwm`` (us),
@@ -103,6 +105,7 @@ class ControllerNode(CheckedNode):
         self.create_subscription(Odometry, "odometry", self._on_odometry, qos, event_callbacks=sub_ev, raw=True)
         self.create_subscription(Joy, "joy", self._on_joy, qos_profile_sensor_data, event_callbacks=sub_ev)
         self.create_subscription(Pose, "setpoint", self._on_setpoint, qos, event_callbacks=sub_ev)
+        self.create_subscription(Odometry, "reference", self._on_reference, qos, event_callbacks=sub_ev)
         self.recorder = None
         self._sync_recorder(None)
         self.create_service(SetBool, "arm", self._on_arm)
@@ -330,6 +333,17 @@ class ControllerNode(CheckedNode):
             self._warn("setpoint-bad", f"rejected setpoint: {exc}; keeping the last good one")
             return
         self.loop.setpoint(x_d, q_d)
+
+    def _on_reference(self, msg: Odometry) -> None:
+        """pose_d and nu_d (the twist, in the reference's body frame), as an
+        estimator's odometry gives a state, and checked the same way."""
+        try:
+            x_d, q_d, nu_d = convert.odometry_to_state(msg, self.config.frame_convention)
+        except InputError as exc:
+            self._warn("reference-bad", f"rejected reference: {exc}; keeping the last good one")
+            return
+        stamp = msg.header.stamp
+        self.loop.reference(x_d, q_d, nu_d, stamp.sec * 1_000_000_000 + stamp.nanosec, time.monotonic())
 
     def _on_timer(self) -> None:
         mono = time.monotonic()
