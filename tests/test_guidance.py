@@ -101,7 +101,9 @@ def test_bad_input_is_refused():
         model.step(np.zeros(3), LEVEL, 0.0)
     with pytest.raises(ValueError):
         ReferenceLimits(v_max=-1.0)
-    assert np.all(model.reference.x_d == 0.0)  # nothing moved
+    assert np.all(np.asarray(model.reference.x_d) == 0.0)  # nothing moved
+    with pytest.raises(ValueError):
+        model.step(np.zeros(3), [0.0, 0.0, 0.0, 0.0], DT)  # a zero quaternion is no attitude
 
 
 def test_body_feedforward_rotates_into_the_vehicles_frame():
@@ -113,7 +115,8 @@ def test_body_feedforward_rotates_into_the_vehicles_frame():
     # North in the world is -y (port) in a body that faces east.
     assert nu_d[1] == pytest.approx(-ref.v_d[0]) and abs(nu_d[0]) < 1e-12
     assert nu_dot_d[1] == pytest.approx(-ref.a_d[0])
-    np.testing.assert_allclose(quat.R(q) @ nu_d[3:], quat.R(ref.q_d) @ ref.w_d, atol=1e-12)  # same world rate
+    np.testing.assert_allclose(quat.R(q) @ nu_d[3:], quat.R(np.array(ref.q_d)) @ np.array(ref.w_d),
+                               atol=1e-12)  # the same rate in the world
 
 
 # -- the law's feed-forward ----------------------------------------------------------

@@ -65,41 +65,60 @@ class ReferenceLimits:
 @dataclasses.dataclass(frozen=True)
 class Reference:
     """One instant of the reference: pose, and velocity and acceleration
-    (linear in the world frame, angular in the reference's body frame)."""
+    (linear in the world frame, angular in the reference's body frame), as
+    tuples of floats (``np.asarray`` them for array math)."""
 
-    x_d: np.ndarray  # m, NED
-    q_d: np.ndarray  # unit quaternion, body -> world
-    v_d: np.ndarray  # m/s, NED
-    a_d: np.ndarray  # m/s^2, NED
-    w_d: np.ndarray  # rad/s, body of q_d
-    w_dot_d: np.ndarray  # rad/s^2, body of q_d
+    x_d: tuple  # m, NED
+    q_d: tuple  # unit quaternion, body -> world
+    v_d: tuple  # m/s, NED
+    a_d: tuple  # m/s^2, NED
+    w_d: tuple  # rad/s, body of q_d
+    w_dot_d: tuple  # rad/s^2, body of q_d
 
 
-def _clip_norm(v: np.ndarray, bound: float) -> np.ndarray:
-    n = float(np.linalg.norm(v))
-    return v * (bound / n) if n > bound else v
+def _clip_norm(v: list, bound: float) -> list:
+    """``v`` scaled down to the norm ``bound`` if longer (its direction kept)."""
+    n = math.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
+    return [c * (bound / n) for c in v] if n > bound else v
+
+
+def _finite_pose(x, q, what: str) -> tuple[list, list]:
+    """(x, q) as floats, q normalised; ValueError for anything else."""
+    try:
+        x, q = [float(c) for c in x], [float(c) for c in q]
+    except (TypeError, ValueError):
+        raise ValueError(f"reference: {what} must be 3 + 4 numbers") from None
+    if len(x) != 3 or len(q) != 4 or not all(map(math.isfinite, x + q)):
+        raise ValueError(f"reference: {what} must be 3 + 4 finite values")
+    n = math.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
+    if n < 0.5:  # as validate.check_quaternion: garbage, not an attitude to guess at
+        raise ValueError(f"reference: {what} has no attitude (quaternion norm {n:.3g})")
+    return x, [c / n for c in q]
 
 
 class ReferenceModel:
-    """The reference model of one vehicle, started at rest at a pose."""
+    """The reference model of one vehicle, started at rest at a pose.
+
+    It runs at the control rate, so its state is plain Python floats (for
+    3-vectors numpy's per-call cost is most of the time)."""
 
     def __init__(self, x0, q0, limits: ReferenceLimits = ReferenceLimits()):
         self.limits = limits
+        w, k = limits.omega_n, 2.0 * limits.zeta + 1.0
+        self._gains = (w ** 3, k * w ** 2, k * w)  # of a_d' = w^3 (r - x_d) - k w^2 v_d - k w a_d
+        self._reach = self._stopping_reach()
+        self._att = (limits.omega_n_att ** 2, 2.0 * limits.zeta_att * limits.omega_n_att)
         self.reset(x0, q0)
 
     def reset(self, x0, q0) -> None:
         """At rest at (x0, q0): a new setpoint capture starts here."""
-        x0, q0 = np.asarray(x0, dtype=float), np.asarray(q0, dtype=float)
-        if x0.shape != (3,) or q0.shape != (4,) or not (np.all(np.isfinite(x0)) and np.all(np.isfinite(q0))):
-            raise ValueError("reference: the start pose must be 3 + 4 finite values")
-        self.x_d, self.q_d = x0.copy(), quat.normalize(q0)
-        self.v_d, self.a_d = np.zeros(3), np.zeros(3)
-        self.w_d, self.w_dot_d = np.zeros(3), np.zeros(3)
+        self._x, self._q = _finite_pose(x0, q0, "the start pose")
+        self._v, self._a, self._w, self._w_dot = [0.0] * 3, [0.0] * 3, [0.0] * 3, [0.0] * 3
 
     @property
     def reference(self) -> Reference:
-        return Reference(self.x_d.copy(), self.q_d.copy(), self.v_d.copy(), self.a_d.copy(), self.w_d.copy(),
-                         self.w_dot_d.copy())
+        return Reference(tuple(self._x), tuple(self._q), tuple(self._v), tuple(self._a), tuple(self._w),
+                         tuple(self._w_dot))
 
     def _stopping_reach(self) -> float:
         """How far ahead of x_d the filter may see the target: the distance
@@ -109,33 +128,39 @@ class ReferenceModel:
 
     def step(self, x_t, q_t, dt: float) -> Reference:
         """Advance ``dt`` seconds towards the target pose (x_t, q_t)."""
-        lim = self.limits
-        x_t, q_t = np.asarray(x_t, dtype=float), np.asarray(q_t, dtype=float)
         if not (math.isfinite(dt) and dt > 0):
             raise ValueError(f"reference: dt must be positive, got {dt!r}")
-        if x_t.shape != (3,) or q_t.shape != (4,) or not (np.all(np.isfinite(x_t)) and np.all(np.isfinite(q_t))):
-            raise ValueError("reference: the target pose must be 3 + 4 finite values")
-        q_t = quat.normalize(q_t)
+        x_t, q_t = _finite_pose(x_t, q_t, "the target pose")
+        lim = self.limits
         # Position: the third-order filter, its velocity and acceleration saturated.
-        w, z = lim.omega_n, lim.zeta
-        r = self.x_d + _clip_norm(x_t - self.x_d, self._stopping_reach())
-        jerk = w ** 3 * (r - self.x_d) - (2 * z + 1) * w ** 2 * self.v_d - (2 * z + 1) * w * self.a_d
-        self.a_d = _clip_norm(self.a_d + dt * jerk, lim.a_max)
-        v_new = _clip_norm(self.v_d + dt * self.a_d, lim.v_max)
-        self.a_d = (v_new - self.v_d) / dt  # the acceleration the saturated velocity really had
-        self.v_d = v_new
-        self.x_d = self.x_d + dt * self.v_d
-        # Attitude: a second-order filter on the rotation still to go.
-        wa, za = lim.omega_n_att, lim.zeta_att
-        phi = quat.rotation_vector(quat.error(self.q_d, q_t))  # the short way: q~ with eta~ >= 0
-        w_dot = _clip_norm(wa ** 2 * phi - 2 * za * wa * self.w_d, lim.alpha_max)
-        w_new = _clip_norm(self.w_d + dt * w_dot, lim.w_max)
-        self.w_dot_d = (w_new - self.w_d) / dt
-        self.w_d = w_new
-        angle = float(np.linalg.norm(self.w_d)) * dt
-        if angle > 0.0:
-            turn = quat.from_axis_angle(self.w_d / np.linalg.norm(self.w_d), angle)
-            self.q_d = quat.normalize(quat.multiply(self.q_d, turn))  # body-frame rate: q_d (x) dq
+        g3, g2, g1 = self._gains
+        x, v, a = self._x, self._v, self._a
+        r = _clip_norm([x_t[0] - x[0], x_t[1] - x[1], x_t[2] - x[2]], self._reach)  # r - x_d
+        a = _clip_norm([a[i] + dt * (g3 * r[i] - g2 * v[i] - g1 * a[i]) for i in range(3)], lim.a_max)
+        v_new = _clip_norm([v[i] + dt * a[i] for i in range(3)], lim.v_max)
+        self._a = [(v_new[i] - v[i]) / dt for i in range(3)]  # the acceleration the saturated velocity had
+        self._v = v_new
+        self._x = [x[i] + dt * v_new[i] for i in range(3)]
+        # Attitude: a second-order filter on the rotation still to go,
+        # q~ = conj(q_d) q_t taken the short way (eta~ >= 0).
+        e = quat._product((self._q[0], -self._q[1], -self._q[2], -self._q[3]), q_t)
+        if e[0] < 0.0:
+            e = [-c for c in e]
+        s = math.sqrt(e[1] * e[1] + e[2] * e[2] + e[3] * e[3])
+        scale = 2.0 * math.atan2(s, e[0]) / s if s > 1e-12 else 2.0
+        phi = [scale * e[i] for i in range(1, 4)]  # rotation vector, rad
+        kp, kd = self._att
+        w_dot = _clip_norm([kp * phi[i] - kd * self._w[i] for i in range(3)], lim.alpha_max)
+        w_new = _clip_norm([self._w[i] + dt * w_dot[i] for i in range(3)], lim.w_max)
+        self._w_dot = [(w_new[i] - self._w[i]) / dt for i in range(3)]
+        self._w = w_new
+        rate = math.sqrt(w_new[0] ** 2 + w_new[1] ** 2 + w_new[2] ** 2)
+        if rate > 0.0:  # q_d <- q_d (x) exp(w_d dt / 2): turned about the body axis (eq. 2.4)
+            half = 0.5 * rate * dt
+            sh = math.sin(half) / rate
+            q = quat._product(self._q, (math.cos(half), w_new[0] * sh, w_new[1] * sh, w_new[2] * sh))
+            n = math.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
+            self._q = [c / n for c in q]
         return self.reference
 
 
@@ -145,7 +170,7 @@ def body_feedforward(ref: Reference, q) -> tuple[np.ndarray, np.ndarray]:
     world by R(q)^T (eq. 2.4), and its angular rates from the reference's
     body to the vehicle's by R(q)^T R(q_d)."""
     Rt = quat.R(q).T
-    to_body = Rt @ quat.R(ref.q_d)
-    nu_d = np.concatenate([Rt @ ref.v_d, to_body @ ref.w_d])
-    nu_dot_d = np.concatenate([Rt @ ref.a_d, to_body @ ref.w_dot_d])
+    to_body = Rt @ quat.R(np.asarray(ref.q_d))
+    nu_d = np.concatenate([Rt @ np.asarray(ref.v_d), to_body @ np.asarray(ref.w_d)])
+    nu_dot_d = np.concatenate([Rt @ np.asarray(ref.a_d), to_body @ np.asarray(ref.w_dot_d)])
     return nu_d, nu_dot_d
