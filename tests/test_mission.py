@@ -1,0 +1,132 @@
+"""Mission files (uuvctl.core.mission): the shipped examples, the patterns'
+geometry checked against what they describe, the frames, and a clear error
+naming the field for every kind of bad input."""
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from uuvctl.core.mission import MissionError, load_mission, parse_mission, path_points
+
+EXAMPLES = Path(__file__).resolve().parents[1] / "uuvctl" / "core" / "missions"
+
+
+def _positions(mission):
+    return np.array([w.position for w in mission.waypoints])
+
+
+def test_the_shipped_examples_load():
+    names = sorted(p.stem for p in EXAMPLES.glob("*.yaml"))
+    assert names == ["circle", "lawnmower", "thesis_path"]
+    for name in names:
+        assert load_mission(EXAMPLES / f"{name}.yaml").waypoints
+
+
+def test_the_thesis_path_dives_then_surges_10_m():
+    m = load_mission(EXAMPLES / "thesis_path.yaml")
+    np.testing.assert_allclose(_positions(m), [[0, 0, 0.4], [10, 0, 0.4]])
+    assert m.waypoints[0].hold == 2.0 and m.waypoints[0].speed == 0.1 and m.waypoints[1].speed == 0.5
+    assert all(w.yaw == 0.0 for w in m.waypoints)  # heading fixed north
+
+
+def test_the_lawnmower_covers_its_area_in_lanes_of_its_spacing():
+    m = load_mission(EXAMPLES / "lawnmower.yaml")
+    p = _positions(m)[1:]  # after the go-to the start
+    assert len(p) == 12  # 10 m / 2 m: six lanes, two ends each
+    assert np.all(p[:, 2] == 2.0)
+    np.testing.assert_allclose(p[0::2, 1], [0, 2, 4, 6, 8, 10])  # each lane 2 m to starboard (east)
+    np.testing.assert_allclose(p[:, 0], [0, 20, 20, 0] * 3)  # along north and back
+    legs = np.linalg.norm(np.diff(p, axis=0), axis=1)
+    assert legs.sum() == pytest.approx(6 * 20 + 5 * 2)
+
+
+def test_the_circle_is_on_its_radius_clockwise_seen_from_above():
+    m = load_mission(EXAMPLES / "circle.yaml")
+    p = _positions(m)[1:]
+    np.testing.assert_allclose(np.hypot(p[:, 0] - 5.0, p[:, 1]), 5.0)
+    np.testing.assert_allclose(p[0], p[-1], atol=1e-12)  # one whole turn
+    assert p[1, 1] > 0  # from north of the centre towards the east: clockwise with north up
+    chord = 2 * 5 * math.sin(math.radians(10) / 2)
+    np.testing.assert_allclose(np.linalg.norm(np.diff(p, axis=0), axis=1), chord)
+
+
+def test_a_spiral_changes_depth_evenly_over_its_turns():
+    m = parse_mission({"legs": [{"spiral": {"center": [0, 0], "radius": 2, "depth": [1, 3], "turns": 2,
+                                            "direction": "ccw"}}]})
+    p = _positions(m)
+    assert p[0, 2] == 1.0 and p[-1, 2] == 3.0 and len(p) == 73
+    np.testing.assert_allclose(np.diff(p[:, 2]), 2.0 / 72)
+    assert p[1, 1] < 0  # counter-clockwise: towards the west first
+
+
+def test_enu_missions_are_the_same_places_in_ned():
+    ned = parse_mission({"frame": "ned", "heading": 0, "legs": [
+        {"goto": [2, 1, 3]}, {"lawnmower": {"origin": [2, 1], "length": 6, "width": 4, "spacing": 2, "depth": 3,
+                                            "yaw": 0}}]})
+    enu = parse_mission({"frame": "enu", "heading": 90, "legs": [
+        {"goto": [1, 2, -3]}, {"lawnmower": {"origin": [1, 2], "length": 6, "width": 4, "spacing": 2, "depth": 3,
+                                             "yaw": 90}}]})
+    np.testing.assert_allclose(_positions(enu), _positions(ned), atol=1e-12)
+    assert all(abs(w.yaw) < 1e-12 for w in enu.waypoints)  # 90 deg from east, counter-clockwise: north
+
+
+def test_poses_with_times_keep_them():
+    m = parse_mission({"legs": [{"poses": [{"t": 0, "position": [0, 0, 1], "yaw": 0},
+                                           {"t": 20, "position": [5, 0, 1], "yaw": 90}]}]})
+    assert [w.time for w in m.waypoints] == [0.0, 20.0]
+    assert m.waypoints[1].yaw == pytest.approx(math.pi / 2)
+
+
+def test_the_planned_path_starts_where_the_vehicle_is():
+    m = load_mission(EXAMPLES / "thesis_path.yaml")
+    np.testing.assert_allclose(path_points(m, (0, 0, 0)), [[0, 0, 0], [0, 0, 0.4], [10, 0, 0.4]])
+
+
+GOOD_LEG = {"goto": [1, 2, 3]}
+
+
+@pytest.mark.parametrize("doc, field", [
+    ({}, "missing field 'legs'"),
+    ({"legs": []}, "legs: must be a non-empty list"),
+    ({"legs": [GOOD_LEG], "sped": 1}, "unknown field 'sped'"),
+    ({"legs": [GOOD_LEG], "frame": "xyz"}, "frame: must be one of ned, enu"),
+    ({"legs": [GOOD_LEG], "speed": -1}, "speed: must be positive"),
+    ({"legs": [GOOD_LEG], "speed": 50}, "speed: must be within"),
+    ({"legs": [GOOD_LEG], "end": "fly away"}, "end: must be one of hold, surface"),
+    ({"legs": [{"hover": [1, 2, 3]}]}, "legs[0]: must be one of goto"),
+    ({"legs": [{"goto": [1, 2]}]}, "legs[0].goto.position: must be a list of 3 numbers"),
+    ({"legs": [{"goto": [1, float("nan"), 3]}]}, "legs[0].goto.position[1]: must be a number"),
+    ({"legs": [{"goto": [1, 2, 1e9]}]}, "legs[0].goto.position[2]: must be within"),
+    ({"legs": [GOOD_LEG, {"lawnmower": {"origin": [0, 0], "length": 20, "width": 10, "spacing": -2,
+                                        "depth": 2}}]}, "legs[1].lawnmower.spacing: must be positive"),
+    ({"legs": [{"lawnmower": {"origin": [0, 0], "length": 20, "width": 10, "depth": 2}}]},
+     "legs[0].lawnmower: missing field 'spacing'"),
+    ({"legs": [{"circle": {"center": [0, 0], "radius": 3, "depth": 2, "direction": "up"}}]},
+     "legs[0].circle.direction: must be cw or ccw"),
+    ({"legs": [{"spiral": {"center": [0, 0], "radius": 3, "depth": 2}}]},
+     "legs[0].spiral.depth: must be a list of 2 numbers"),
+    ({"legs": [{"poses": [{"t": 5, "position": [0, 0, 1]}, {"t": 5, "position": [1, 0, 1]}]}]},
+     "legs[0].poses[1].t: the times must increase"),
+    ({"legs": [{"goto": {"position": [1, 2, 3], "speed": True}}]}, "legs[0].goto.speed: must be a number"),
+    ("legs", "mission: must be a mapping"),
+])
+def test_a_bad_mission_is_refused_with_its_field_and_reason(doc, field):
+    with pytest.raises(MissionError) as err:
+        parse_mission(doc)
+    assert field in str(err.value), str(err.value)
+
+
+def test_a_missing_or_broken_file_is_refused_with_its_name(tmp_path):
+    with pytest.raises(MissionError, match="cannot read it"):
+        load_mission(tmp_path / "nothing.yaml")
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("legs: [goto: [1, 2\n")
+    with pytest.raises(MissionError, match="bad.yaml: not YAML"):
+        load_mission(bad)
+    wrong = tmp_path / "wrong.yaml"
+    wrong.write_text(yaml.safe_dump({"legs": [{"goto": [1, 2]}]}))
+    with pytest.raises(MissionError, match=r"wrong.yaml: legs\[0\].goto.position"):
+        load_mission(wrong)
