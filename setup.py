@@ -23,7 +23,8 @@ setup(
     license="BSD-3-Clause",
     python_requires=">=3.10",
     packages=find_packages(include=[PACKAGE, f"{PACKAGE}.*"]),
-    package_data={f"{PACKAGE}.model": ["profiles/*.yaml", "data/*.csv"], f"{PACKAGE}.core": ["pads/*.yaml", "missions/*.yaml"],
+    package_data={f"{PACKAGE}.model": ["profiles/*.yaml", "data/*.csv"],
+                  f"{PACKAGE}.core": ["pads/*.yaml", "missions/*.yaml"],
                   f"{PACKAGE}.mavlink": ["data/*.lua"]},
     data_files=[
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
