@@ -36,6 +36,7 @@ nav:
   - The pilot station: pilot-station.md
   - Tuning: tuning.md
   - Run on your vehicle: vehicle.md
+  - Guidance and missions: guidance.md
   - Thrusters and allocation: thrusters.md
   - Run on a BlueROV2: bluerov2.md
   - In a ROS 2 workspace: ros-workspace.md

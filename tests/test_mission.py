@@ -130,3 +130,41 @@ def test_a_missing_or_broken_file_is_refused_with_its_name(tmp_path):
     wrong.write_text(yaml.safe_dump({"legs": [{"goto": [1, 2]}]}))
     with pytest.raises(MissionError, match=r"wrong.yaml: legs\[0\].goto.position"):
         load_mission(wrong)
+
+
+def test_uuvctl_mission_flies_the_thesis_path_and_writes_its_files(tmp_path, capsys):
+    import csv
+    import json
+
+    from uuvctl.cli import main
+
+    out = tmp_path / "run"
+    assert main(["mission", "thesis_path", "--out", str(out)]) == 0
+    doc = json.loads((out / "metrics.json").read_text())
+    assert doc["finished"] and doc["mission_time_s"] > 10.0 / 0.5  # the surge alone takes 20 s at 0.5 m/s
+    with open(out / "mission.csv") as fh:
+        rows = list(csv.DictReader(fh))
+    assert list(rows[0])[:4] == ["t", "x", "y", "z"]
+    end = np.array([float(rows[-1][k]) for k in "xyz"])
+    np.testing.assert_allclose(end, [10.0, 0.0, 0.4], atol=0.1)  # where the mission ends, held
+    depth = np.array([float(r["z"]) for r in rows])
+    assert depth.max() < 0.4 + 0.05  # the dive does not overshoot the path's depth by more than 5 cm
+    assert doc["overall"]["cross_track_max_m"] < 0.05  # a straight line in still water
+    assert (out / "track.png").stat().st_size > 10_000
+    assert "finished in" in capsys.readouterr().out
+
+
+def test_uuvctl_mission_refuses_a_bad_file_with_exit_code_2(tmp_path, capsys):
+    from uuvctl.cli import main
+
+    bad = tmp_path / "bad.yaml"
+    bad.write_text(yaml.safe_dump({"legs": [{"lawnmower": {"origin": [0, 0], "length": 5, "width": 2,
+                                                           "spacing": 0, "depth": 1}}]}))
+    with pytest.raises(SystemExit) as err:
+        main(["mission", str(bad), "--out", str(tmp_path / "run")])
+    assert err.value.code == 2
+    assert "legs[0].lawnmower.spacing: must be positive" in capsys.readouterr().err
+    assert not (tmp_path / "run").exists()  # nothing written
+    with pytest.raises(SystemExit) as err:
+        main(["mission", str(tmp_path / "none.yaml")])
+    assert err.value.code == 2 and "cannot read it" in capsys.readouterr().err

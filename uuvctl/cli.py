@@ -33,7 +33,7 @@ import json
 import sys
 
 #: The offline verbs, one module each in uuvctl.app (``add_parser``, ``run``).
-APP_VERBS = ("step", "tune", "plot", "compare", "vehicles", "thrusters", "allocate")
+APP_VERBS = ("step", "tune", "plot", "compare", "vehicles", "thrusters", "allocate", "mission")
 
 #: Verbs that start ROS 2 nodes; their arguments go to rclpy (``--ros-args ...``).
 ROS_VERBS = {

@@ -139,6 +139,33 @@ def _start_end(ax, *coords) -> None:
                 label="end")
 
 
+def save_track(path: Path, t: np.ndarray, x: np.ndarray, planned: np.ndarray, title: str) -> None:
+    """A mission's track: the top view (north up) with the planned path
+    dashed, and the depth against time with the planned depths' range."""
+    fig, (top, side) = plt.subplots(1, 2, figsize=(12, 4.8), gridspec_kw={"width_ratios": [1.2, 1]})
+    top.plot(planned[:, 1], planned[:, 0], "--", color="0.5", label="planned", zorder=3)
+    top.plot(x[:, 1], x[:, 0], label="vehicle")
+    _start_end(top, x[:, 1], x[:, 0])
+    top.set_xlabel("east [m]")
+    top.set_ylabel("north [m]")
+    top.axis("equal")
+    top.grid(True, alpha=0.3)
+    top.legend(fontsize=8)
+    side.plot(t, x[:, 2], label="vehicle")
+    for depth in sorted(set(np.round(planned[1:, 2], 6))):
+        side.axhline(depth, ls="--", color="0.5", lw=0.8)
+    side.invert_yaxis()
+    side.set_xlabel("t [s]")
+    side.set_ylabel("depth [m]")
+    side.grid(True, alpha=0.3)
+    fig.suptitle(title, fontsize=10)
+    fig.tight_layout()
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
 def save_path(path: Path, x: np.ndarray, x_d: np.ndarray | None, title: str) -> None:
     """Trajectory in 2D (north-east, and depth) and 3D, as thesis fig. 4.7.
     ``x`` (K, 3) NED positions; ``x_d`` the setpoints (K, 3) or None. The

@@ -104,11 +104,16 @@ class ReferenceModel:
 
     def __init__(self, x0, q0, limits: ReferenceLimits = ReferenceLimits()):
         self.limits = limits
-        w, k = limits.omega_n, 2.0 * limits.zeta + 1.0
+        self.retune()
+        self.reset(x0, q0)
+
+    def retune(self) -> None:
+        """Take a new ``limits`` (a leg's speed) without a jump: the state stays."""
+        lim = self.limits
+        w, k = lim.omega_n, 2.0 * lim.zeta + 1.0
         self._gains = (w ** 3, k * w ** 2, k * w)  # of a_d' = w^3 (r - x_d) - k w^2 v_d - k w a_d
         self._reach = self._stopping_reach()
-        self._att = (limits.omega_n_att ** 2, 2.0 * limits.zeta_att * limits.omega_n_att)
-        self.reset(x0, q0)
+        self._att = (lim.omega_n_att ** 2, 2.0 * lim.zeta_att * lim.omega_n_att)
 
     def reset(self, x0, q0) -> None:
         """At rest at (x0, q0): a new setpoint capture starts here."""
@@ -138,7 +143,10 @@ class ReferenceModel:
         r = _clip_norm([x_t[0] - x[0], x_t[1] - x[1], x_t[2] - x[2]], self._reach)  # r - x_d
         a = _clip_norm([a[i] + dt * (g3 * r[i] - g2 * v[i] - g1 * a[i]) for i in range(3)], lim.a_max)
         v_new = _clip_norm([v[i] + dt * a[i] for i in range(3)], lim.v_max)
-        self._a = [(v_new[i] - v[i]) / dt for i in range(3)]  # the acceleration the saturated velocity had
+        # A lower speed limit (the next leg's) is reached at a_max, not in one step.
+        dv = _clip_norm([v_new[i] - v[i] for i in range(3)], lim.a_max * dt)
+        v_new = [v[i] + dv[i] for i in range(3)]
+        self._a = [dv[i] / dt for i in range(3)]  # the acceleration the saturated velocity had
         self._v = v_new
         self._x = [x[i] + dt * v_new[i] for i in range(3)]
         # Attitude: a second-order filter on the rotation still to go,
@@ -174,3 +182,72 @@ def body_feedforward(ref: Reference, q) -> tuple[np.ndarray, np.ndarray]:
     nu_d = np.concatenate([Rt @ np.asarray(ref.v_d), to_body @ np.asarray(ref.w_d)])
     nu_dot_d = np.concatenate([Rt @ np.asarray(ref.a_d), to_body @ np.asarray(ref.w_dot_d)])
     return nu_d, nu_dot_d
+
+
+class WaypointFollower:
+    """A mission's waypoints (:class:`uuvctl.core.mission.Mission`) flown in
+    turn through a :class:`ReferenceModel`.
+
+    - Each waypoint is the reference's target; the leg's speed is its speed
+      limit. A timed pose sets the speed that arrives on time.
+    - A waypoint is reached when the vehicle is within the acceptance radius
+      (and the reference is there too, so that no corner is cut short of
+      the path); it is then held for its ``hold`` time.
+    - The heading is along the leg (the direction from the last waypoint)
+      or the waypoint's fixed yaw.
+    - At the end the last pose is held, or with ``end: surface`` its
+      horizontal position at depth 0.
+    """
+
+    def __init__(self, mission, x0, q0, limits: ReferenceLimits = ReferenceLimits()):
+        self.mission = mission
+        self.limits = limits
+        self.index = 0  # the waypoint flown to
+        self.done = False
+        self._held = 0.0  # s spent within the radius of the current waypoint
+        self._from = np.asarray(x0, dtype=float)
+        q0 = quat.normalize(np.asarray(q0, dtype=float))
+        self._yaw = float(quat.to_euler(q0)[2])
+        self.model = ReferenceModel(x0, q0, self._limits_for(0))
+
+    def _limits_for(self, k: int) -> ReferenceLimits:
+        w = self.mission.waypoints[k]
+        speed = w.speed
+        if w.time is not None and k > 0 and self.mission.waypoints[k - 1].time is not None:
+            gap = w.time - self.mission.waypoints[k - 1].time
+            distance = float(np.linalg.norm(np.subtract(w.position, self.mission.waypoints[k - 1].position)))
+            speed = min(max(distance / gap, 1e-3), 5.0)  # arrive on time (within the speed bound)
+        return dataclasses.replace(self.limits, v_max=speed)
+
+    def _target(self) -> tuple[np.ndarray, np.ndarray]:
+        if self.done:
+            last = np.asarray(self.mission.waypoints[-1].position, dtype=float)
+            x_t = np.array([last[0], last[1], 0.0]) if self.mission.end == "surface" else last
+        else:
+            x_t = np.asarray(self.mission.waypoints[self.index].position, dtype=float)
+        w = self.mission.waypoints[min(self.index, len(self.mission.waypoints) - 1)]
+        leg = x_t - self._from
+        if w.yaw is not None:
+            self._yaw = w.yaw
+        elif math.hypot(leg[0], leg[1]) > self.mission.acceptance_radius:
+            self._yaw = math.atan2(leg[1], leg[0])  # along the leg; a vertical leg keeps the last heading
+        return x_t, quat.from_euler(0.0, 0.0, self._yaw)
+
+    def step(self, x, dt: float) -> Reference:
+        """The reference for the next ``dt`` s, with the vehicle at ``x`` (NED)."""
+        x_t, q_t = self._target()
+        ref = self.model.step(x_t, q_t, dt)
+        if not self.done:
+            radius = self.mission.acceptance_radius
+            here = (np.linalg.norm(np.asarray(x, dtype=float) - x_t) <= radius
+                    and np.linalg.norm(np.asarray(ref.x_d) - x_t) <= radius)
+            self._held = self._held + dt if here else 0.0
+            if here and self._held >= self.mission.waypoints[self.index].hold:
+                self._from, self._held = x_t, 0.0
+                if self.index + 1 < len(self.mission.waypoints):
+                    self.index += 1
+                    self.model.limits = self._limits_for(self.index)
+                    self.model.retune()
+                else:
+                    self.done = True
+        return ref

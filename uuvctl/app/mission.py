@@ -1,0 +1,213 @@
+"""``uuvctl mission``: a mission file flown offline on the built-in
+simulator, through the reference model and the law's feed-forward, written
+as mission.csv, metrics.json and track.png.
+
+    uuvctl mission lawnmower [--actuation thrusters] [--current 0.2 0 0] [--vehicle V] [--out DIR]
+
+The vehicle starts at rest, floating at the surface above the origin (as a
+pool test starts), with the path-following gains of thesis 4.2
+(``PATH_GAINS``). The metrics, per leg of the file and for the whole
+mission: the cross-track error (the horizontal distance from the planned
+segment being flown), the depth error against that segment, the
+along-track lag behind the reference, the heading error, the time, the
+thrusters' peak command and the time saturated (on thrusters).
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from uuvctl.app.args import finite_float, vehicle_arg
+from uuvctl.base import quaternion as quat
+from uuvctl.core.control import FULL, Gains, PDController
+from uuvctl.core.guidance import ReferenceLimits, WaypointFollower, body_feedforward
+from uuvctl.core.mission import MissionError, load_mission, path_points
+from uuvctl.sim.dynamics import NU, Q, X, pack
+from uuvctl.sim.scenarios import PATH_GAINS
+from uuvctl.sim.simulator import Simulator
+
+EXAMPLES = Path(__file__).resolve().parents[1] / "core" / "missions"
+RATE = 40.0  # Hz, the controller's
+SETTLE = 5.0  # s flown after the last waypoint, holding it
+
+
+def mission_path(name: str) -> Path:
+    """A mission file, or the name of a shipped example."""
+    path = Path(name)
+    if not path.exists() and (EXAMPLES / f"{name}.yaml").exists():
+        return EXAMPLES / f"{name}.yaml"
+    return path
+
+
+def _duration_bound(mission, start) -> float:
+    """Time enough for the mission: each segment at its speed, its holds,
+    and the speeding up and slowing down at each waypoint."""
+    p = path_points(mission, start)
+    total = SETTLE + 30.0
+    for w, a, b in zip(mission.waypoints, p[:-1], p[1:]):
+        total += float(np.linalg.norm(b - a)) / w.speed + w.hold + w.speed / ReferenceLimits().a_max + 5.0
+    return min(total, 4 * 3600.0)
+
+
+def fly(mission, vehicle, thrusters=None, current=None) -> dict:
+    """Fly ``mission`` on the simulated ``vehicle``; returns the record per
+    control tick: t, x (NED), q, the reference's x_d and q_d, the waypoint
+    flown to, and on thrusters the thrusts and the saturation."""
+    gains = Gains(Kx=PATH_GAINS["gains.position"], c=PATH_GAINS["gains.attitude"], Kd=PATH_GAINS["gains.damping"])
+    ctl = PDController(vehicle.g, gains, FULL, drive=None if thrusters is None else thrusters.drive)
+    x0 = np.array([0.0, 0.0, vehicle.floating_depth() or 0.0])
+    follower = WaypointFollower(mission, x0, [1.0, 0.0, 0.0, 0.0])
+    log = []
+    period = 1.0 / RATE
+
+    def control(t, s):
+        x, q, nu = s[X], s[Q], s[NU]
+        ref = follower.step(x, period)
+        nu_d, nu_dot_d = body_feedforward(ref, q)
+        log.append((ref.x_d, ref.q_d, follower.index, follower.done))
+        return ctl.compute(x, q, nu, np.asarray(ref.x_d), np.asarray(ref.q_d), period, nu_d=nu_d,
+                           tau_ff=vehicle.M @ nu_dot_d).tau
+
+    sim = Simulator(vehicle, control_rate=RATE, thrusters=thrusters, current=current)
+    traj = sim.run(control, pack(x0, [1.0, 0.0, 0.0, 0.0], np.zeros(6)), _duration_bound(mission, x0),
+                   record_every_step=False)
+    done = [k for k, entry in enumerate(log) if entry[3]]
+    end = min(len(log), (done[0] if done else len(log)) + int(SETTLE * RATE))
+    out = {"t": traj.t[:end], "x": traj.x[:end], "q": traj.q[:end],
+           "x_d": np.array([e[0] for e in log[:end]]), "q_d": np.array([e[1] for e in log[:end]]),
+           "waypoint": np.array([e[2] for e in log[:end]]), "done": bool(done),
+           "done_s": float(traj.t[done[0]]) if done else None, "start": x0}
+    if thrusters is not None:
+        f = traj.thrust[:end]
+        out["use"] = np.where(f >= 0, f / thrusters.drive.f_max, f / thrusters.drive.f_min)
+        out["saturated"] = traj.saturated[:end]
+    return out
+
+
+def _project(x, a, b):
+    """The point of segment [a, b] nearest to each x (k x 3), and how far
+    along it that is (0..1)."""
+    d = b - a
+    length2 = float(d @ d)
+    s = np.zeros(len(x)) if length2 == 0.0 else np.clip((x - a) @ d / length2, 0.0, 1.0)
+    return a + s[:, None] * d, s
+
+
+def metrics(mission, flight) -> dict:
+    """The flight's errors against the planned path (see the module's doc)."""
+    p = path_points(mission, flight["start"])
+    x, x_d, k = flight["x"], flight["x_d"], flight["waypoint"]
+    cross = np.zeros(len(x))
+    depth = np.zeros(len(x))
+    lag = np.zeros(len(x))
+    for i in range(len(mission.waypoints)):
+        sel = k == i
+        if not sel.any():
+            continue
+        a, b = p[i], p[i + 1]
+        near, _ = _project(x[sel], a, b)
+        e = x[sel] - near
+        cross[sel], depth[sel] = np.hypot(e[:, 0], e[:, 1]), e[:, 2]
+        d = b - a
+        unit = d / np.linalg.norm(d) if np.linalg.norm(d) > 0 else d
+        lag[sel] = (_project(x_d[sel], a, b)[0] - near) @ unit
+    yaw, yaw_d = quat.to_euler(flight["q"])[:, 2], quat.to_euler(flight["q_d"])[:, 2]
+    heading = np.degrees(np.angle(np.exp(1j * (yaw - yaw_d))))
+
+    def figures(sel) -> dict:
+        if not sel.any():
+            return {}
+        return {"cross_track_rms_m": float(np.sqrt(np.mean(cross[sel] ** 2))),
+                "cross_track_max_m": float(cross[sel].max()),
+                "depth_error_rms_m": float(np.sqrt(np.mean(depth[sel] ** 2))),
+                "depth_error_max_m": float(np.abs(depth[sel]).max()),
+                "along_track_lag_rms_m": float(np.sqrt(np.mean(lag[sel] ** 2))),
+                "heading_error_rms_deg": float(np.sqrt(np.mean(heading[sel] ** 2))),
+                "time_s": float(np.count_nonzero(sel) / RATE)}
+
+    legs = np.array([mission.waypoints[min(i, len(mission.waypoints) - 1)].leg for i in k])
+    flying = k < len(mission.waypoints)
+    doc = {"finished": flight["done"], "mission_time_s": flight["done_s"],
+           "overall": figures(flying & ~np.isnan(cross)),
+           "legs": [{"leg": int(leg), **figures(legs == leg)} for leg in sorted(set(legs.tolist()))]}
+    if "use" in flight:
+        doc["peak_thruster_command_pct"] = float(flight["use"].max() * 100)
+        doc["time_saturated_s"] = float(np.count_nonzero(flight["saturated"]) / RATE)
+    flight["cross_track"], flight["depth_error"] = cross, depth
+    return doc
+
+
+def write_csv(path: Path, flight) -> None:
+    yaw = np.degrees(quat.to_euler(flight["q"])[:, 2])
+    with open(path, "w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(["t", "x", "y", "z", "yaw_deg", "x_d", "y_d", "z_d", "waypoint", "cross_track_m",
+                    "depth_error_m"])
+        for row in zip(flight["t"], *flight["x"].T, yaw, *flight["x_d"].T, flight["waypoint"],
+                       flight["cross_track"], flight["depth_error"]):
+            w.writerow([round(float(v), 6) for v in row])
+
+
+def add_parser(sub) -> None:
+    cmd = sub.add_parser("mission", help="fly a mission file on the built-in simulator",
+                         description=__doc__.split("\n\n")[0].replace("``", ""))
+    cmd.add_argument("file", help="mission YAML, or a shipped example: "
+                                  + ", ".join(sorted(p.stem for p in EXAMPLES.glob("*.yaml"))))
+    cmd.add_argument("--vehicle", default="bluerov2_heavy", help="profile name or YAML path [%(default)s]")
+    cmd.add_argument("--actuation", choices=("wrench", "thrusters"), default="wrench",
+                     help="wrench: the plant gets the law's wrench exactly; thrusters: allocated, sent as PWM, "
+                          "turned back into thrust by the T200 model [%(default)s]")
+    cmd.add_argument("--thruster-lag", type=finite_float, default=0.1,
+                     help="with thrusters: first-order time constant, s [%(default)s]")
+    cmd.add_argument("--current", type=finite_float, nargs=3, metavar=("VX", "VY", "VZ"),
+                     help="constant water current, NED m/s [none]")
+    cmd.add_argument("--out", type=Path, help="output directory [runs/mission-<timestamp>]")
+    cmd.set_defaults(func=run, parser=cmd)
+
+
+def run(args, parser) -> int:
+    from uuvctl.app import plots
+    from uuvctl.sim.thruster_plant import thrusters
+
+    vehicle = vehicle_arg(args, parser)
+    try:
+        mission = load_mission(mission_path(args.file))
+    except MissionError as exc:
+        parser.error(str(exc))
+    if args.current is not None and max(abs(c) for c in args.current) > 10.0:
+        parser.error("--current: each component must be within -10..10 m/s")
+    if not 0.0 <= args.thruster_lag <= 10.0:
+        parser.error("--thruster-lag: must be within 0..10 s")
+    thr = None
+    if args.actuation == "thrusters":
+        try:
+            thr = thrusters(vehicle, time_constant=args.thruster_lag)
+        except ValueError as exc:
+            parser.error(f"thrusters: {exc}")
+    flight = fly(mission, vehicle, thr, args.current)
+    doc = {"mission": str(args.file), "vehicle": vehicle.name, "actuation": args.actuation,
+           "current_m_s": args.current, **metrics(mission, flight)}
+    out = args.out or Path("runs") / time.strftime("mission-%Y%m%d-%H%M%S")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        write_csv(out / "mission.csv", flight)
+        (out / "metrics.json").write_text(json.dumps(doc, indent=2) + "\n")
+        plots.save_track(out / "track.png", flight["t"], flight["x"], path_points(mission, flight["start"]),
+                         f"{Path(str(args.file)).stem} on {vehicle.name} ({args.actuation})")
+    except OSError as exc:
+        print(f"uuvctl mission: cannot write to {out}: {exc}", file=sys.stderr)
+        return 1
+    o = doc["overall"]
+    state = (f"finished in {doc['mission_time_s']:.1f} s" if doc["finished"]
+             else "did not finish in the time allowed")
+    print(f"{state}: cross-track RMS {o['cross_track_rms_m'] * 100:.1f} cm (max {o['cross_track_max_m'] * 100:.1f}), "
+          f"depth error RMS {o['depth_error_rms_m'] * 100:.1f} cm"
+          + (f", thrusters saturated {doc['time_saturated_s']:.2f} s" if thr is not None else ""))
+    print(f"wrote {out}")
+    return 0 if doc["finished"] else 1
