@@ -78,6 +78,7 @@ setup(
             f"controller = {PACKAGE}.ros.entry:controller",
             f"simulator = {PACKAGE}.ros.entry:simulator",
             f"ardusub = {PACKAGE}.ros.entry:ardusub",
+            f"guidance = {PACKAGE}.ros.entry:guidance",
         ]
     },
 )

@@ -42,6 +42,7 @@ ROS_VERBS = {
     "ardusub": ("uuvctl.ros.ardusub_node", "the ArduSub (BlueROV2) MAVLink bridge node (--install-guard: put "
                                            "the guard on the autopilot; --restore: put back the parameters "
                                            "a crashed pass-through bridge changed)"),
+    "guidance": ("uuvctl.ros.guidance_node", "the guidance node: a mission file flown on the controller's reference"),
 }
 
 #: The few options of its own a node verb takes besides --ros-args.

@@ -205,7 +205,8 @@ class WaypointFollower:
         self.index = 0  # the waypoint flown to
         self.done = False
         self._held = 0.0  # s spent within the radius of the current waypoint
-        self._from = np.asarray(x0, dtype=float)
+        self.start = np.asarray(x0, dtype=float)  # where the planned path begins
+        self._from = self.start
         q0 = quat.normalize(np.asarray(q0, dtype=float))
         self._yaw = float(quat.to_euler(q0)[2])
         self.model = ReferenceModel(x0, q0, self._limits_for(0))

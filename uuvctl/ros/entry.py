@@ -25,3 +25,4 @@ def _node(module: str):
 controller = _node("uuvctl.ros.controller_node")
 simulator = _node("uuvctl.ros.simulator_node")
 ardusub = _node("uuvctl.ros.ardusub_node")
+guidance = _node("uuvctl.ros.guidance_node")

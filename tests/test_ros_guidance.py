@@ -1,0 +1,127 @@
+"""The guidance node over real rclpy: the simulator, the controller and
+guidance as three processes fly the thesis' path of 4.2 (dive to 0.4 m,
+surge 10 m); pause holds, resume goes on, a stick pauses the mission and
+its release holds where the pilot left the vehicle; a bad mission file is
+refused at start with its field."""
+
+import json
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+from ros_harness import NodeProcess, unique_ns
+
+RTF = 4.0
+
+
+def _call(node, ns, verb, timeout=10.0):
+    import rclpy
+    from std_srvs.srv import Trigger
+
+    client = node.create_client(Trigger, f"{ns}/mission/{verb}")
+    try:
+        assert client.wait_for_service(timeout_sec=timeout), f"no {ns}/mission/{verb}"
+        future = client.call_async(Trigger.Request())
+        end = time.monotonic() + timeout
+        while not future.done() and time.monotonic() < end:
+            rclpy.spin_once(node, timeout_sec=0.05)
+        assert future.done(), f"{verb}: no answer"
+        return future.result()
+    finally:
+        node.destroy_client(client)
+
+
+@pytest.fixture
+def flight(ros_node, tmp_path):
+    from nav_msgs.msg import Odometry
+    from sensor_msgs.msg import Joy
+    from std_msgs.msg import String
+
+    ns = unique_ns("guide")
+    procs = [
+        NodeProcess("simulator", tmp_path, ns, {"real_time_factor": RTF, "rate": 50.0, "lockstep": True,
+                                                "initial_position": [0.0, 0.0, 0.0]}),
+        NodeProcess("controller", tmp_path, ns, {
+            "enable_controller": True, "setpoint_from_topic": True, "linear_control_xy": True,
+            "linear_control_z": True, "gains.position": 20.0, "gains.damping": [20.0, 20.0, 20.0, 5.0, 5.0, 5.0],
+            "arming.required": False, "odometry_timeout": 2.0}),
+        NodeProcess("guidance", tmp_path, ns, {"mission": "thesis_path", "odometry_timeout": 2.0}),
+    ]
+    seen = {"odom": [], "status": []}
+    subs = [ros_node.create_subscription(Odometry, f"{ns}/odometry", lambda m: seen["odom"].append(m), 50),
+            ros_node.create_subscription(String, f"{ns}/guidance/status",
+                                         lambda m: seen["status"].append(json.loads(m.data)), 50)]
+    joy = ros_node.create_publisher(Joy, f"{ns}/joy", 10)
+    try:
+        yield ns, procs, seen, joy
+    finally:
+        for proc in procs:
+            proc.stop()
+        for sub in subs:
+            ros_node.destroy_subscription(sub)
+        ros_node.destroy_publisher(joy)
+
+
+def _spin_until(node, predicate, timeout, procs):
+    import rclpy
+
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        if predicate():
+            return True
+        for p in procs:
+            assert p.proc.poll() is None, p.log()
+        rclpy.spin_once(node, timeout_sec=0.02)
+    return predicate()
+
+
+def _position(seen):
+    p = seen["odom"][-1].pose.pose.position
+    return np.array([p.x, p.y, p.z])
+
+
+def test_guidance_flies_the_thesis_path_and_pauses_resumes_and_yields_to_the_stick(ros_node, flight):
+    from sensor_msgs.msg import Joy
+
+    ns, procs, seen, joy = flight
+    logs = lambda: "\n".join(p.log() for p in procs)  # noqa: E731
+    assert _spin_until(ros_node, lambda: seen["odom"] and seen["status"], 60, procs), logs()
+    assert seen["status"][-1]["state"] == "idle"
+    assert _call(ros_node, ns, "start").success, logs()
+    # Along the surge: pause, and the vehicle stops near where the reference stopped.
+    assert _spin_until(ros_node, lambda: _position(seen)[0] > 3.0, 60, procs), (_position(seen), logs())
+    assert _call(ros_node, ns, "pause").success
+    at_pause = _position(seen)[0]
+    sim_wait = 6.0 / RTF  # 6 s of simulated time
+    _spin_until(ros_node, lambda: False, sim_wait * 2, procs)
+    held = _position(seen)
+    assert held[0] < at_pause + 1.0 and seen["status"][-1]["state"] == "paused"
+    assert _call(ros_node, ns, "resume").success
+    # A stick pauses it; released, it holds where the vehicle was.
+    assert _spin_until(ros_node, lambda: _position(seen)[0] > held[0] + 1.0, 60, procs)
+    push = Joy(axes=[0.0, 0.5, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0], buttons=[0] * 11)
+    joy.publish(push)
+    assert _spin_until(ros_node, lambda: seen["status"][-1]["state"] == "joystick", 10, procs), seen["status"][-1]
+    joy.publish(Joy(axes=[0.0] * 8, buttons=[0] * 11))
+    assert _spin_until(ros_node, lambda: seen["status"][-1]["state"] == "paused", 10, procs), seen["status"][-1]
+    assert _call(ros_node, ns, "resume").success
+    # To the end: 10 m north at 0.4 m depth.
+    assert _spin_until(ros_node, lambda: seen["status"][-1]["state"] == "done", 120, procs), logs()
+    _spin_until(ros_node, lambda: np.linalg.norm(_position(seen) - [10.0, 0.0, 0.4]) < 0.1, 30, procs)
+    np.testing.assert_allclose(_position(seen), [10.0, 0.0, 0.4], atol=0.1)
+    assert _call(ros_node, ns, "abort").success  # holds the vehicle's position
+    assert not _call(ros_node, ns, "pause").success  # nothing runs
+
+
+def test_a_bad_mission_is_refused_at_start_with_its_field(tmp_path):
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("legs:\n  - goto: [1, 2]\n")
+    res = subprocess.run([sys.executable, "-m", "uuvctl.cli", "guidance", "--ros-args", "-r",
+                          f"__ns:={unique_ns('bad')}", "-p", f"mission:={bad}"],
+                         capture_output=True, text=True, timeout=60)
+    assert res.returncode == 2, res.stdout + res.stderr
+    assert "legs[0].goto.position: must be a list of 3 numbers" in res.stderr
+    assert "Traceback" not in res.stderr
