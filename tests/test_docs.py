@@ -174,8 +174,10 @@ class Started:
         return self.proc.returncode
 
 
+#: The node verbs a block starts, and the line each logs once it is ready.
+NODES = {"controller": "ready", "simulator": "simulating", "guidance": "guidance ready"}
 NODE_BLOCKS = [(page, cmds) for page, cmds, _ in block_commands()
-               if any(c[0] == UUVCTL and _verb(c)[0] in ("controller", "simulator") for c in cmds)]
+               if any(c[0] == UUVCTL and _verb(c)[0] in NODES for c in cmds)]
 
 
 @pytest.mark.parametrize("page, cmds", NODE_BLOCKS,
@@ -189,10 +191,10 @@ def test_node_commands_start_and_answer(page, cmds, tmp_path):
         for i, argv in enumerate(cmds):
             if argv[0] == "cp":
                 subprocess.run(argv, cwd=tmp_path, check=True)
-            elif _verb(argv)[0] in ("controller", "simulator"):
+            elif _verb(argv)[0] in NODES:
                 node = Started(argv, tmp_path, tmp_path / f"node{i}.log")
                 started.append(node)
-                node.wait_for("ready" if _verb(argv)[0] == "controller" else "simulating")
+                node.wait_for(NODES[_verb(argv)[0]])
             elif "--follow" in argv:
                 follow = subprocess.Popen(argv, cwd=tmp_path, stdout=subprocess.PIPE, text=True)
                 try:
