@@ -5,11 +5,17 @@ the thesis' path following, 4.2: Kx = 20, c = 20, Kd = 20/5).
 
     python bench/bench_guidance.py [--json bench/results/guidance.json]
 
+Then the missions, on the same thruster plant: the shipped lawnmower
+(20 x 10 m, 2 m lanes, 0.5 m/s, 2 m depth) in a 0.2 m/s cross current, and
+a 20 m straight leg in that current with and without the cross-track
+integral (ILOS against plain LOS).
+
 Goals (the guidance issue): the reference model <= 20 us per tick; the
 go-to through it overshoots <= 1 %, asks no thruster for more than 60 % of
-its limit, and arrives within 10 % of the time its speed limit allows.
-The mission figures (lawnmower, ILOS against LOS) come with the mission
-runner, which is not built yet.
+its limit, and arrives within 10 % of the time its speed limit allows; the
+lawnmower's cross-track error <= 5 cm RMS on the lanes and <= 20 cm at
+worst, its depth error <= 5 cm RMS, 0 s saturated; ILOS shrinks the steady
+offset of LOS at least tenfold.
 """
 
 from __future__ import annotations
@@ -25,7 +31,9 @@ from pathlib import Path
 import numpy as np
 
 from uuvctl.core.control import FULL, Gains, PDController
+from uuvctl.app.mission import EXAMPLES, fly, metrics
 from uuvctl.core.guidance import ReferenceLimits, ReferenceModel, body_feedforward
+from uuvctl.core.mission import load_mission, parse_mission
 from uuvctl.model.vehicle import load_vehicle
 from uuvctl.sim.dynamics import NU, Q, X, pack
 from uuvctl.sim.scenarios import PATH_GAINS
@@ -79,6 +87,36 @@ def go_to(vehicle, limits: ReferenceLimits | None):
     }
 
 
+def lawnmower(vehicle) -> dict:
+    """The shipped lawnmower on thrusters in the cross current: its lanes'
+    (the long legs') cross-track and depth errors, and the whole mission's."""
+    mission = load_mission(EXAMPLES / "lawnmower.yaml")
+    flight = fly(mission, vehicle, thrusters(vehicle, time_constant=0.1), current=[0.0, 0.2, 0.0])
+    doc = metrics(mission, flight)
+    p = np.array([w.position for w in mission.waypoints])
+    lanes = [k for k in range(1, len(p)) if np.linalg.norm(p[k] - p[k - 1]) > 10.0]
+    on = np.isin(flight["waypoint"], lanes)
+    return {"finished": doc["finished"], "mission_time_s": doc["mission_time_s"],
+            "lanes_cross_track_rms_m": float(np.sqrt(np.mean(flight["cross_track"][on] ** 2))),
+            "cross_track_max_m": doc["overall"]["cross_track_max_m"],
+            "depth_error_rms_m": doc["overall"]["depth_error_rms_m"],
+            "time_saturated_s": doc["time_saturated_s"]}
+
+
+def los_against_ilos(vehicle) -> dict:
+    """The mean cross-track offset over the settled last 8 m of a 20 m leg
+    north in a 0.2 m/s current from the west, without and with the integral."""
+    mission = parse_mission({"acceptance_radius": 0.3, "heading": 0,
+                             "legs": [{"goto": [0, 0, 2]}, {"goto": [20, 0, 2]}]})
+    out = {}
+    for name, kappa in (("los", 0.0), ("ilos", 0.2)):
+        flight = fly(mission, vehicle, thrusters(vehicle, time_constant=0.1), [0.0, 0.2, 0.0], kappa)
+        metrics(mission, flight)
+        lane = (flight["waypoint"] == 1) & (flight["x"][:, 0] > 12.0)
+        out[f"{name}_offset_m"] = float(np.mean(flight["cross_track"][lane]))
+    return out
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--json", type=Path, default=Path(__file__).parent / "results" / "guidance.json")
@@ -88,6 +126,7 @@ def main() -> None:
     limits = ReferenceLimits()
     cost = reference_cost_us()
     raw, guided = go_to(vehicle, None), go_to(vehicle, limits)
+    survey, offsets = lawnmower(vehicle), los_against_ilos(vehicle)
     allowed = DISTANCE / limits.v_max + limits.v_max / limits.a_max
     goals = {
         "reference_model_us_per_tick <= 20": cost <= 20.0,
@@ -95,6 +134,11 @@ def main() -> None:
         "go_to peak thruster command <= 60 %": guided["peak_thruster_command_pct"] <= 60.0,
         "go_to arrival within 10 % of the speed limit's time": guided["arrival_s"] is not None
         and guided["arrival_s"] <= 1.1 * allowed,
+        "lawnmower lanes cross-track <= 5 cm RMS": survey["lanes_cross_track_rms_m"] <= 0.05,
+        "lawnmower cross-track <= 20 cm at worst": survey["cross_track_max_m"] <= 0.20,
+        "lawnmower depth error <= 5 cm RMS": survey["depth_error_rms_m"] <= 0.05,
+        "lawnmower 0 s saturated": survey["time_saturated_s"] == 0.0,
+        "ILOS shrinks the LOS offset >= 10x": offsets["ilos_offset_m"] <= offsets["los_offset_m"] / 10,
     }
     print(f"reference model: {cost:.1f} us per tick (CPU time, best of 7)")
     print(f"10 m go-to on thrusters (0.1 s lag), v_max {limits.v_max:g} m/s, a_max {limits.a_max:g} m/s^2; "
@@ -103,6 +147,12 @@ def main() -> None:
         arrival = "never" if doc["arrival_s"] is None else f"{doc['arrival_s']:.2f} s"
         print(f"  {name:>9}: overshoot {doc['overshoot_pct']:.2f} %, arrival {arrival}, peak thruster "
               f"{doc['peak_thruster_command_pct']:.0f} % of its limit, saturated {doc['time_saturated_s']:.2f} s")
+    print(f"lawnmower in a 0.2 m/s cross current: {'finished' if survey['finished'] else 'NOT finished'} in "
+          f"{survey['mission_time_s'] or float('nan'):.0f} s, lanes' cross-track "
+          f"{survey['lanes_cross_track_rms_m'] * 100:.1f} cm RMS, worst {survey['cross_track_max_m'] * 100:.1f} cm, "
+          f"depth {survey['depth_error_rms_m'] * 100:.1f} cm RMS, saturated {survey['time_saturated_s']:.2f} s")
+    print(f"20 m leg in that current: LOS offset {offsets['los_offset_m'] * 100:.1f} cm, ILOS "
+          f"{offsets['ilos_offset_m'] * 100:.2f} cm")
     for name, ok in goals.items():
         print(f"  {'met ' if ok else 'MISSED'} {name}")
     args.json.parent.mkdir(parents=True, exist_ok=True)
@@ -110,7 +160,8 @@ def main() -> None:
         "machine": {"cpus": os.cpu_count(), "python": platform.python_version(), "platform": platform.platform()},
         "reference_model_us_per_tick": cost, "speed_limit_time_s": allowed,
         "limits": {"v_max": limits.v_max, "a_max": limits.a_max, "omega_n": limits.omega_n},
-        "go_to_raw_step": raw, "go_to_reference": guided, "goals_met": goals,
+        "go_to_raw_step": raw, "go_to_reference": guided, "lawnmower": survey, "los_against_ilos": offsets,
+        "goals_met": goals,
     }, indent=2) + "\n")
     print(f"wrote {args.json}")
 

@@ -168,3 +168,23 @@ def test_uuvctl_mission_refuses_a_bad_file_with_exit_code_2(tmp_path, capsys):
     with pytest.raises(SystemExit) as err:
         main(["mission", str(tmp_path / "none.yaml")])
     assert err.value.code == 2 and "cannot read it" in capsys.readouterr().err
+
+
+def test_ilos_removes_the_cross_track_offset_a_current_leaves():
+    """A 20 m leg north in a 0.2 m/s current from the west: the position law
+    alone (plain LOS) settles beside the path by the current's drag over Kx;
+    the cross-track integral (ILOS) shrinks that offset at least tenfold."""
+    from uuvctl.app.mission import fly, metrics
+    from uuvctl.model.vehicle import load_vehicle
+
+    rov = load_vehicle("bluerov2_heavy")
+    mission = parse_mission({"acceptance_radius": 0.3, "heading": 0, "legs": [{"goto": [0, 0, 2]},
+                                                                               {"goto": [20, 0, 2]}]})
+    offsets = {}
+    for kappa in (0.0, 0.2):
+        flight = fly(mission, rov, current=[0.0, 0.2, 0.0], kappa=kappa)
+        metrics(mission, flight)
+        lane = (flight["waypoint"] == 1) & (flight["x"][:, 0] > 12.0)  # the leg's last 8 m: settled
+        offsets[kappa] = float(np.mean(flight["cross_track"][lane]))
+    assert offsets[0.0] > 0.05  # the current's offset is there without the integral
+    assert offsets[0.2] < offsets[0.0] / 10, offsets

@@ -55,14 +55,15 @@ def _duration_bound(mission, start) -> float:
     return min(total, 4 * 3600.0)
 
 
-def fly(mission, vehicle, thrusters=None, current=None) -> dict:
+def fly(mission, vehicle, thrusters=None, current=None, kappa: float = 0.2) -> dict:
     """Fly ``mission`` on the simulated ``vehicle``; returns the record per
     control tick: t, x (NED), q, the reference's x_d and q_d, the waypoint
-    flown to, and on thrusters the thrusts and the saturation."""
+    flown to, and on thrusters the thrusts and the saturation. ``kappa``
+    is the cross-track integral's gain (ILOS; 0: plain LOS)."""
     gains = Gains(Kx=PATH_GAINS["gains.position"], c=PATH_GAINS["gains.attitude"], Kd=PATH_GAINS["gains.damping"])
     ctl = PDController(vehicle.g, gains, FULL, drive=None if thrusters is None else thrusters.drive)
     x0 = np.array([0.0, 0.0, vehicle.floating_depth() or 0.0])
-    follower = WaypointFollower(mission, x0, [1.0, 0.0, 0.0, 0.0])
+    follower = WaypointFollower(mission, x0, [1.0, 0.0, 0.0, 0.0], kappa=kappa)
     log = []
     period = 1.0 / RATE
 
@@ -167,6 +168,9 @@ def add_parser(sub) -> None:
                      help="with thrusters: first-order time constant, s [%(default)s]")
     cmd.add_argument("--current", type=finite_float, nargs=3, metavar=("VX", "VY", "VZ"),
                      help="constant water current, NED m/s [none]")
+    cmd.add_argument("--ilos-gain", type=finite_float, default=0.2, metavar="KAPPA",
+                     help="gain of the cross-track integral that compensates a current, 1/s (0: plain LOS) "
+                          "[%(default)s]")
     cmd.add_argument("--out", type=Path, help="output directory [runs/mission-<timestamp>]")
     cmd.set_defaults(func=run, parser=cmd)
 
@@ -184,15 +188,17 @@ def run(args, parser) -> int:
         parser.error("--current: each component must be within -10..10 m/s")
     if not 0.0 <= args.thruster_lag <= 10.0:
         parser.error("--thruster-lag: must be within 0..10 s")
+    if not 0.0 <= args.ilos_gain <= 5.0:
+        parser.error("--ilos-gain: must be within 0..5 1/s")
     thr = None
     if args.actuation == "thrusters":
         try:
             thr = thrusters(vehicle, time_constant=args.thruster_lag)
         except ValueError as exc:
             parser.error(f"thrusters: {exc}")
-    flight = fly(mission, vehicle, thr, args.current)
+    flight = fly(mission, vehicle, thr, args.current, args.ilos_gain)
     doc = {"mission": str(args.file), "vehicle": vehicle.name, "actuation": args.actuation,
-           "current_m_s": args.current, **metrics(mission, flight)}
+           "current_m_s": args.current, "ilos_gain": args.ilos_gain, **metrics(mission, flight)}
     out = args.out or Path("runs") / time.strftime("mission-%Y%m%d-%H%M%S")
     try:
         out.mkdir(parents=True, exist_ok=True)

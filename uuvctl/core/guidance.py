@@ -197,11 +197,25 @@ class WaypointFollower:
       or the waypoint's fixed yaw.
     - At the end the last pose is held, or with ``end: surface`` its
       horizontal position at depth 0.
+    - Current compensation, the integral of integral line-of-sight guidance
+      (ILOS, Fossen 2021, 12.4): the reference runs on the path, so the
+      vehicle's position law does the line of sight's convergence; what a
+      steady current leaves, a cross-track offset (the current's drag over
+      Kx), is integrated, y_int' = -e (e the cross-track error, the
+      horizontal part of the vehicle's offset across the leg), and the
+      reference is moved by kappa times y_int's part across the leg, at most
+      ``max_shift``. y_int is a world vector, so a lawnmower's next lane,
+      flown the other way, keeps it. ``kappa`` 0 is plain LOS.
     """
 
-    def __init__(self, mission, x0, q0, limits: ReferenceLimits = ReferenceLimits()):
+    def __init__(self, mission, x0, q0, limits: ReferenceLimits = ReferenceLimits(), kappa: float = 0.2,
+                 max_shift: float = 1.0):
+        if not (math.isfinite(kappa) and kappa >= 0 and math.isfinite(max_shift) and max_shift >= 0):
+            raise ValueError(f"guidance: kappa and max_shift must be >= 0, got {kappa!r}, {max_shift!r}")
         self.mission = mission
         self.limits = limits
+        self.kappa, self.max_shift = kappa, max_shift
+        self.y_int = np.zeros(3)  # m s, world: the integral of the cross-track error
         self.index = 0  # the waypoint flown to
         self.done = False
         self._held = 0.0  # s spent within the radius of the current waypoint
@@ -238,6 +252,7 @@ class WaypointFollower:
         """The reference for the next ``dt`` s, with the vehicle at ``x`` (NED)."""
         x_t, q_t = self._target()
         ref = self.model.step(x_t, q_t, dt)
+        out = self._compensated(ref, x, x_t, dt)
         if not self.done:
             radius = self.mission.acceptance_radius
             here = (np.linalg.norm(np.asarray(x, dtype=float) - x_t) <= radius
@@ -251,4 +266,27 @@ class WaypointFollower:
                     self.model.retune()
                 else:
                     self.done = True
-        return ref
+        return out
+
+    def _compensated(self, ref: Reference, x, x_t, dt: float) -> Reference:
+        """``ref`` moved across the leg by the cross-track integral (ILOS).
+        On a vertical leg, and holding at the end, every horizontal
+        direction is across."""
+        if self.kappa == 0.0:
+            return ref
+        x_t = np.asarray(x_t, dtype=float)
+        origin = x_t if self.done else self._from
+        leg = x_t - origin
+        h = math.hypot(leg[0], leg[1])
+        P = np.diag([1.0, 1.0, 0.0])  # the horizontal plane
+        if h > 1e-9:
+            t = np.array([leg[0] / h, leg[1] / h, 0.0])
+            P -= np.outer(t, t)  # across the leg only
+        e = P @ (np.asarray(x, dtype=float) - origin)  # the cross-track error, a horizontal vector
+        self.y_int = self.y_int - dt * e
+        across = P @ self.y_int
+        size = float(np.linalg.norm(across))
+        if self.kappa * size > self.max_shift:  # anti-windup: the integral stops at the shift's bound
+            self.y_int = self.y_int - across * (1.0 - self.max_shift / (self.kappa * size))
+            across = P @ self.y_int
+        return dataclasses.replace(ref, x_d=tuple(np.asarray(ref.x_d) + self.kappa * across))

@@ -56,6 +56,7 @@ PARAMETERS = {
     "joy_release": ("hold", "after a stick paused the mission: hold where it was released, or resume"),
     "joy_deadzone": (0.05, "a stick beyond this (of full deflection) pauses the mission"),
     "odometry_timeout": (0.5, "s: an older estimate stops the mission's progress (the reference holds)"),
+    "ilos_gain": (0.2, "gain of the cross-track integral that compensates a current, 1/s (0: plain LOS)"),
 }
 STATUS_PERIOD = 1.0  # s between status messages without a change
 
@@ -85,6 +86,7 @@ class GuidanceNode(CheckedNode):
         self.rate = self._number(v, "rate", 1.0, 1000.0)
         self.deadzone = self._number(v, "joy_deadzone", 0.0, 1.0)
         self.odometry_timeout = self._number(v, "odometry_timeout", 0.01, 60.0)
+        self.kappa = self._number(v, "ilos_gain", 0.0, 5.0)
         self.autostart = bool(v["autostart"])
         self.world_frame, self.body_frame = str(v["world_frame"]), str(v["body_frame"])
         refuse_twin(self, created)
@@ -146,7 +148,7 @@ class GuidanceNode(CheckedNode):
             return False, (f"no fresh odometry on {self.resolve_topic_name('odometry')}: the mission starts "
                            "where the vehicle is")
         x, q = self.vehicle
-        self.follower = WaypointFollower(self.mission, x, q)
+        self.follower = WaypointFollower(self.mission, x, q, kappa=self.kappa)
         self.state = "running"
         self._publish_path(x)
         return True, f"mission {self.mission_name} started"

@@ -2,7 +2,7 @@
 # starting at the origin and turning to starboard (east) first.
 frame: ned
 speed: 0.5
-acceptance_radius: 0.3
+acceptance_radius: 0.1
 heading: path
 end: hold
 legs:
