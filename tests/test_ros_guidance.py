@@ -15,6 +15,7 @@ import pytest
 from ros_harness import NodeProcess, unique_ns
 
 RTF = 4.0
+LAWNMOWER_RTF = 12.0
 
 
 def _call(node, ns, verb, timeout=10.0):
@@ -34,6 +35,21 @@ def _call(node, ns, verb, timeout=10.0):
         node.destroy_client(client)
 
 
+def _nodes(tmp_path, ns, mission, rtf, **guidance):
+    """Simulator (lock step, /clock), controller and guidance (both on the
+    simulated clock) in ``ns``."""
+    return [
+        NodeProcess("simulator", tmp_path, ns, {"real_time_factor": rtf, "rate": 50.0, "lockstep": True,
+                                                "initial_position": [0.0, 0.0, 0.0]}),
+        NodeProcess("controller", tmp_path, ns, {
+            "enable_controller": True, "setpoint_from_topic": True, "linear_control_xy": True,
+            "linear_control_z": True, "gains.position": 20.0, "gains.damping": [20.0, 20.0, 20.0, 5.0, 5.0, 5.0],
+            "arming.required": False, "odometry_timeout": 2.0, "use_sim_time": True}),
+        NodeProcess("guidance", tmp_path, ns, {"mission": mission, "odometry_timeout": 2.0, "use_sim_time": True,
+                                               **guidance}),
+    ]
+
+
 @pytest.fixture
 def flight(ros_node, tmp_path):
     from nav_msgs.msg import Odometry
@@ -41,15 +57,7 @@ def flight(ros_node, tmp_path):
     from std_msgs.msg import String
 
     ns = unique_ns("guide")
-    procs = [
-        NodeProcess("simulator", tmp_path, ns, {"real_time_factor": RTF, "rate": 50.0, "lockstep": True,
-                                                "initial_position": [0.0, 0.0, 0.0]}),
-        NodeProcess("controller", tmp_path, ns, {
-            "enable_controller": True, "setpoint_from_topic": True, "linear_control_xy": True,
-            "linear_control_z": True, "gains.position": 20.0, "gains.damping": [20.0, 20.0, 20.0, 5.0, 5.0, 5.0],
-            "arming.required": False, "odometry_timeout": 2.0}),
-        NodeProcess("guidance", tmp_path, ns, {"mission": "thesis_path", "odometry_timeout": 2.0}),
-    ]
+    procs = _nodes(tmp_path, ns, "thesis_path", RTF)
     seen = {"odom": [], "status": []}
     subs = [ros_node.create_subscription(Odometry, f"{ns}/odometry", lambda m: seen["odom"].append(m), 50),
             ros_node.create_subscription(String, f"{ns}/guidance/status",
@@ -114,6 +122,48 @@ def test_guidance_flies_the_thesis_path_and_pauses_resumes_and_yields_to_the_sti
     np.testing.assert_allclose(_position(seen), [10.0, 0.0, 0.4], atol=0.1)
     assert _call(ros_node, ns, "abort").success  # holds the vehicle's position
     assert not _call(ros_node, ns, "pause").success  # nothing runs
+
+
+def test_guidance_and_the_controller_fly_the_lawnmower_on_the_simulator(ros_node, tmp_path):
+    """The shipped lawnmower (autostart): every lane end is visited, and the
+    vehicle never strays from the planned path by more than 0.3 m."""
+    from nav_msgs.msg import Odometry
+    from std_msgs.msg import String
+
+    from uuvctl.app.mission import EXAMPLES
+    from uuvctl.core.mission import load_mission
+
+    mission = load_mission(EXAMPLES / "lawnmower.yaml")
+    ns = unique_ns("survey")
+    track, status = [], []
+    subs = [ros_node.create_subscription(Odometry, f"{ns}/odometry", lambda m: track.append(
+                (m.pose.pose.position.x, m.pose.pose.position.y, m.pose.pose.position.z)), 100),
+            ros_node.create_subscription(String, f"{ns}/guidance/status",
+                                         lambda m: status.append(json.loads(m.data)), 50)]
+    procs = _nodes(tmp_path, ns, "lawnmower", LAWNMOWER_RTF, autostart=True)
+    try:
+        done = _spin_until(ros_node, lambda: status and status[-1]["state"] == "done", 240, procs)
+        assert done, (status[-1:], "\n".join(p.log() for p in procs))
+    finally:
+        for proc in procs:
+            proc.stop()
+        for sub in subs:
+            ros_node.destroy_subscription(sub)
+    x = np.array(track)
+    planned = np.array([w.position for w in mission.waypoints])
+    for corner in planned[1:]:  # the lawnmower's lane ends
+        assert np.min(np.linalg.norm(x - corner, axis=1)) < 0.3, corner
+
+    def distance_to_path(p):
+        best = np.inf
+        for a, b in zip(planned[:-1], planned[1:]):
+            d = b - a
+            s = np.clip((p - a) @ d / (d @ d), 0.0, 1.0) if d.any() else 0.0
+            best = min(best, float(np.linalg.norm(p - (a + s * d))))
+        return best
+
+    on_survey = x[np.linalg.norm(x - planned[1], axis=1).argmin():]  # from the first lane's start
+    assert max(distance_to_path(p) for p in on_survey[::10]) < 0.3
 
 
 def test_a_bad_mission_is_refused_at_start_with_its_field(tmp_path):
