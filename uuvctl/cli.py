@@ -20,6 +20,8 @@
 ``uuvctl vehicles``    list the shipped vehicle profiles
 ``uuvctl thrusters``   a profile's thruster matrix and attainable wrench
 ``uuvctl allocate``    allocate wrenches from a CSV file to thrusts and PWM
+``uuvctl mission``     fly a mission file on the built-in simulator
+``uuvctl guidance``    the ROS 2 guidance node: a mission on the controller's reference
 
 Exit codes: 0 done, 1 failed or refused, 2 bad arguments or input (with a
 one-line reason), 3 nothing answered (no node, no message).

@@ -39,7 +39,6 @@ def positive(text: str) -> float:
     return value
 
 
-
 def vehicle_arg(args, parser):
     """The profile of ``--vehicle``, or the parser's error."""
     from uuvctl.model.vehicle import ProfileError, load_vehicle
@@ -48,7 +47,6 @@ def vehicle_arg(args, parser):
         return load_vehicle(args.vehicle)
     except ProfileError as exc:
         parser.error(f"--vehicle: {exc}")
-
 
 
 def fmt(value, spec: str = ".2f") -> str:

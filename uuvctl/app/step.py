@@ -20,7 +20,6 @@ CSV_COLUMNS = (
 )
 
 
-
 def step_arguments(cmd, gains: bool) -> None:
     """The vehicle, the step's target and the simulation (step and tune)."""
     cmd.add_argument("--vehicle", default="bluerov2_heavy", help="profile name or YAML path [%(default)s]")
@@ -181,7 +180,6 @@ def flight_thrusters(args, parser, vehicle, always: bool = False):
                          failed=failed, time_constant=args.thruster_lag or 0.0)
     except ValueError as exc:
         parser.error(f"thrusters: {exc}")
-
 
 
 def run(args, parser) -> int:

@@ -48,7 +48,6 @@ def peak_text(peak: float, limit: float | None, what: str, unit: str) -> str:
     return f"peak {what} {peak:.1f} {unit}"
 
 
-
 def run(args, parser) -> int:
     from uuvctl.app import plots
     from uuvctl.core.control import Limits

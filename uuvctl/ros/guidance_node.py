@@ -40,6 +40,7 @@ from std_srvs.srv import Trigger
 from uuvctl.app.mission import mission_path
 from uuvctl.base import quaternion as quat
 from uuvctl.base.validate import InputError
+from uuvctl.core.config import boolean, choice, number
 from uuvctl.core.guidance import WaypointFollower
 from uuvctl.core.mission import MissionError, load_mission, path_points
 from uuvctl.ros import convert
@@ -77,17 +78,13 @@ class GuidanceNode(CheckedNode):
         except MissionError as exc:
             raise ValueError(f"mission: {exc}") from None
         self.mission_name = str(v["mission"])
-        self.convention = v["frame_convention"]
-        if self.convention not in ("ned", "enu"):
-            raise ValueError(f"frame_convention: must be ned or enu, got {self.convention!r}")
-        self.joy_release = v["joy_release"]
-        if self.joy_release not in ("hold", "resume"):
-            raise ValueError(f"joy_release: must be hold or resume, got {self.joy_release!r}")
-        self.rate = self._number(v, "rate", 1.0, 1000.0)
-        self.deadzone = self._number(v, "joy_deadzone", 0.0, 1.0)
-        self.odometry_timeout = self._number(v, "odometry_timeout", 0.01, 60.0)
-        self.kappa = self._number(v, "ilos_gain", 0.0, 5.0)
-        self.autostart = bool(v["autostart"])
+        self.convention = choice(v, "frame_convention", ("ned", "enu"))
+        self.joy_release = choice(v, "joy_release", ("hold", "resume"))
+        self.rate = number(v, "rate", 1.0, 1000.0)
+        self.deadzone = number(v, "joy_deadzone", 0.0, 1.0)
+        self.odometry_timeout = number(v, "odometry_timeout", 0.01, 60.0)
+        self.kappa = number(v, "ilos_gain", 0.0, 5.0)
+        self.autostart = boolean(v, "autostart")
         self.world_frame, self.body_frame = str(v["world_frame"]), str(v["body_frame"])
         refuse_twin(self, created)
 
@@ -110,13 +107,6 @@ class GuidanceNode(CheckedNode):
         self.timer = self.create_timer(1.0 / self.rate, self._tick)
         self.get_logger().info(f"guidance ready: mission {self.mission_name} ({len(self.mission.waypoints)} "
                                f"waypoints); {'starts at the first odometry' if self.autostart else 'call mission/start'}")
-
-    @staticmethod
-    def _number(v, name, lo, hi) -> float:
-        value = v[name]
-        if isinstance(value, bool) or not isinstance(value, (int, float)) or not lo <= value <= hi:
-            raise ValueError(f"{name}: must be a number within {lo:g}..{hi:g}, got {value!r}")
-        return float(value)
 
     # -- inputs -----------------------------------------------------------------------
     def _on_odometry(self, msg: Odometry) -> None:
@@ -192,19 +182,15 @@ class GuidanceNode(CheckedNode):
     def _tick(self) -> None:
         now = time.monotonic()
         fresh = self.vehicle is not None and now - self.vehicle_time <= self.odometry_timeout
-        if self.state == "running" and fresh:
+        if self.state in ("running", "done") and fresh:  # done: the end's hold, or the way up
             ref = self.follower.step(self.vehicle[0], 1.0 / self.rate)
-            if self.follower.done:
+            if self.state == "running" and self.follower.done:
                 self.state = "done"
                 self._say(f"mission {self.mission_name} done: {self.mission.end}")
-            R_d = quat.R(np.asarray(ref.q_d)).T
-            nu_d = np.concatenate([R_d @ np.asarray(ref.v_d), np.asarray(ref.w_d)])
-            self._publish_reference(np.asarray(ref.x_d), np.asarray(ref.q_d), nu_d)
-        elif self.state == "done" and fresh:
-            ref = self.follower.step(self.vehicle[0], 1.0 / self.rate)  # the end: hold, or surface
-            R_d = quat.R(np.asarray(ref.q_d)).T
-            self._publish_reference(np.asarray(ref.x_d), np.asarray(ref.q_d),
-                                    np.concatenate([R_d @ np.asarray(ref.v_d), np.asarray(ref.w_d)]))
+            q_d = np.asarray(ref.q_d)
+            # The twist in the reference's own body frame, as an estimator gives a vehicle's.
+            nu_d = np.concatenate([quat.R(q_d).T @ np.asarray(ref.v_d), np.asarray(ref.w_d)])
+            self._publish_reference(np.asarray(ref.x_d), q_d, nu_d)
         elif self.state == "joystick" and fresh:
             self._publish_reference(*self.vehicle, np.zeros(6))  # follow the pilot: release holds here
         elif self.state in ("paused", "aborted") and self.hold is not None:
