@@ -15,7 +15,7 @@ import pytest
 from ros_harness import NodeProcess, unique_ns
 
 RTF = 4.0
-LAWNMOWER_RTF = 12.0
+LAWNMOWER_RTF = 8.0
 
 
 def _call(node, ns, verb, timeout=10.0):
@@ -124,25 +124,32 @@ def test_guidance_flies_the_thesis_path_and_pauses_resumes_and_yields_to_the_sti
     assert not _call(ros_node, ns, "pause").success  # nothing runs
 
 
-def test_guidance_and_the_controller_fly_the_lawnmower_on_the_simulator(ros_node, tmp_path):
-    """The shipped lawnmower (autostart): every lane end is visited, and the
-    vehicle never strays from the planned path by more than 0.3 m."""
+def test_guidance_and_the_controller_fly_a_lawnmower_on_the_simulator(ros_node, tmp_path):
+    """A lawnmower like the shipped one, smaller (8 x 4 m, three lanes, so
+    that the suite stays short; the shipped one is flown offline by
+    bench_guidance): every lane end is visited, and the vehicle never
+    strays from the planned path by more than 0.3 m."""
+    import yaml
     from nav_msgs.msg import Odometry
     from std_msgs.msg import String
 
-    from uuvctl.app.mission import EXAMPLES
     from uuvctl.core.mission import load_mission
 
-    mission = load_mission(EXAMPLES / "lawnmower.yaml")
+    survey = tmp_path / "survey.yaml"
+    survey.write_text(yaml.safe_dump({"speed": 0.5, "acceptance_radius": 0.1, "legs": [
+        {"goto": [0, 0, 1]}, {"lawnmower": {"origin": [0, 0], "length": 8, "width": 4, "spacing": 2, "depth": 1}}]}))
+    mission = load_mission(survey)
     ns = unique_ns("survey")
     track, status = [], []
     subs = [ros_node.create_subscription(Odometry, f"{ns}/odometry", lambda m: track.append(
                 (m.pose.pose.position.x, m.pose.pose.position.y, m.pose.pose.position.z)), 100),
             ros_node.create_subscription(String, f"{ns}/guidance/status",
                                          lambda m: status.append(json.loads(m.data)), 50)]
-    procs = _nodes(tmp_path, ns, "lawnmower", LAWNMOWER_RTF, autostart=True)
+    procs = _nodes(tmp_path, ns, str(survey), LAWNMOWER_RTF)
     try:
-        done = _spin_until(ros_node, lambda: status and status[-1]["state"] == "done", 240, procs)
+        assert _spin_until(ros_node, lambda: track and status, 60, procs), "\n".join(p.log() for p in procs)
+        assert _call(ros_node, ns, "start").success  # once this test hears the whole flight
+        done = _spin_until(ros_node, lambda: status and status[-1]["state"] == "done", 120, procs)
         assert done, (status[-1:], "\n".join(p.log() for p in procs))
     finally:
         for proc in procs:
