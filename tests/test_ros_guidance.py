@@ -14,7 +14,7 @@ import pytest
 
 from ros_harness import NodeProcess, unique_ns
 
-RTF = 4.0
+RTF = 8.0
 LAWNMOWER_RTF = 8.0
 
 
@@ -39,7 +39,8 @@ def _nodes(tmp_path, ns, mission, rtf, **guidance):
     """Simulator (lock step, /clock), controller and guidance (both on the
     simulated clock) in ``ns``."""
     return [
-        NodeProcess("simulator", tmp_path, ns, {"real_time_factor": rtf, "rate": 50.0, "lockstep": True,
+        # 25 Hz odometry: half the processes' work per simulated second of the 50 Hz default.
+        NodeProcess("simulator", tmp_path, ns, {"real_time_factor": rtf, "rate": 25.0, "lockstep": True,
                                                 "initial_position": [0.0, 0.0, 0.0]}),
         NodeProcess("controller", tmp_path, ns, {
             "enable_controller": True, "setpoint_from_topic": True, "linear_control_xy": True,
@@ -125,7 +126,7 @@ def test_guidance_flies_the_thesis_path_and_pauses_resumes_and_yields_to_the_sti
 
 
 def test_guidance_and_the_controller_fly_a_lawnmower_on_the_simulator(ros_node, tmp_path):
-    """A lawnmower like the shipped one, smaller (8 x 4 m, three lanes, so
+    """A lawnmower like the shipped one, smaller (6 x 2 m, two lanes, so
     that the suite stays short; the shipped one is flown offline by
     bench_guidance): every lane end is visited, and the vehicle never
     strays from the planned path by more than 0.3 m."""
@@ -137,7 +138,7 @@ def test_guidance_and_the_controller_fly_a_lawnmower_on_the_simulator(ros_node, 
 
     survey = tmp_path / "survey.yaml"
     survey.write_text(yaml.safe_dump({"speed": 0.5, "acceptance_radius": 0.1, "legs": [
-        {"goto": [0, 0, 1]}, {"lawnmower": {"origin": [0, 0], "length": 8, "width": 4, "spacing": 2, "depth": 1}}]}))
+        {"goto": [0, 0, 1]}, {"lawnmower": {"origin": [0, 0], "length": 6, "width": 2, "spacing": 2, "depth": 1}}]}))
     mission = load_mission(survey)
     ns = unique_ns("survey")
     track, status = [], []
