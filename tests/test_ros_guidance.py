@@ -109,8 +109,13 @@ def test_guidance_flies_the_thesis_path_and_pauses_resumes_and_yields_to_the_sti
     held = _position(seen)
     assert held[0] < at_pause + 1.0 and seen["status"][-1]["state"] == "paused"
     assert _call(ros_node, ns, "resume").success
-    # A stick pauses it; released, it holds where the vehicle was.
+    # A pad at rest (its triggers read +1.0 in the joy layout once touched) is no input.
     assert _spin_until(ros_node, lambda: _position(seen)[0] > held[0] + 1.0, 60, procs)
+    for _ in range(3):
+        joy.publish(Joy(axes=[0.0, 0.0, 1.0, 0.0, 0.0, 1.0, 0.0, 0.0], buttons=[0] * 11))
+        _spin_until(ros_node, lambda: False, 0.2, procs)
+    assert seen["status"][-1]["state"] == "running", seen["status"][-1]
+    # A stick pauses it; released, it holds where the vehicle was.
     push = Joy(axes=[0.0, 0.5, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0], buttons=[0] * 11)
     joy.publish(push)
     assert _spin_until(ros_node, lambda: seen["status"][-1]["state"] == "joystick", 10, procs), seen["status"][-1]

@@ -43,6 +43,7 @@ from uuvctl.base.validate import InputError
 from uuvctl.core.config import boolean, choice, number
 from uuvctl.core.guidance import WaypointFollower
 from uuvctl.core.mission import MissionError, load_mission, path_points
+from uuvctl.core.teleop import JoyDecoder, PadError, load_pad
 from uuvctl.ros import convert
 from uuvctl.ros.runtime import CheckedNode, Throttle, refuse_twin, refuse_unknown, run
 
@@ -55,7 +56,8 @@ PARAMETERS = {
     "world_frame": ("world", "header.frame_id of the reference and the path"),
     "body_frame": ("base_link", "child_frame_id of the reference"),
     "joy_release": ("hold", "after a stick paused the mission: hold where it was released, or resume"),
-    "joy_deadzone": (0.05, "a stick beyond this (of full deflection) pauses the mission"),
+    "teleop.mapping": ("xbox", "pad layout, as the controller's: xbox, dualshock4 or a YAML path"),
+    "teleop.deadzone": (0.05, "a stick beyond this (of full deflection) pauses the mission, as the controller's"),
     "odometry_timeout": (0.5, "s: an older estimate stops the mission's progress (the reference holds)"),
     "ilos_gain": (0.2, "gain of the cross-track integral that compensates a current, 1/s (0: plain LOS)"),
 }
@@ -81,7 +83,10 @@ class GuidanceNode(CheckedNode):
         self.convention = choice(v, "frame_convention", ("ned", "enu"))
         self.joy_release = choice(v, "joy_release", ("hold", "resume"))
         self.rate = number(v, "rate", 1.0, 1000.0)
-        self.deadzone = number(v, "joy_deadzone", 0.0, 1.0)
+        try:  # the controller's decoding: a trigger at rest (+1.0 in the joy layout) is no input
+            self.decoder = JoyDecoder(load_pad(v["teleop.mapping"]), number(v, "teleop.deadzone", 0.0, 0.9))
+        except PadError as exc:
+            raise ValueError(f"teleop.mapping: {exc}") from None
         self.odometry_timeout = number(v, "odometry_timeout", 0.01, 60.0)
         self.kappa = number(v, "ilos_gain", 0.0, 5.0)
         self.autostart = boolean(v, "autostart")
@@ -120,7 +125,11 @@ class GuidanceNode(CheckedNode):
             self._start()
 
     def _on_joy(self, msg: Joy) -> None:
-        moved = any(abs(a) > self.deadzone for a in msg.axes if math.isfinite(a))
+        try:
+            moved = bool(np.any(self.decoder.action(list(msg.axes), list(msg.buttons))))
+        except ValueError as exc:
+            self._warn("joy-bad", f"rejected joy: {exc}")
+            return
         if moved and self.state == "running":
             self.state = "joystick"
             self._say("paused: a stick moved (teleoperation has the vehicle)")
