@@ -130,7 +130,8 @@ def test_a_disarm_latched_by_the_ardusub_bridge_disarms_the_controller_too(contr
     try:
         assert h.wait_for(lambda: pub.get_subscription_count() > 0, 5)
         nu = [0, 0, 0, 0.2, -0.1, 0.3]
-        assert np.linalg.norm(h.wrench_after(h.odometry_msg(nu=nu))) > 1.0  # armed
+        # Armed: the law's wrench (the first answer may be a timer tick's, before this odometry arrived).
+        assert h.wait_for(lambda: np.linalg.norm(h.wrench_after(h.odometry_msg(nu=nu))) > 1.0, 10)
         status = {"latches": 0, "latched": None, "armed": True}
         pub.publish(String(data=json.dumps(status)))
         h.spin(0.3)
@@ -143,7 +144,7 @@ def test_a_disarm_latched_by_the_ardusub_bridge_disarms_the_controller_too(contr
         pub.publish(String(data="not json"))  # garbage on the topic changes nothing
         pub.publish(String(data=json.dumps(status | {"latches": 1, "latched": why})))  # the same latch again
         assert h.arm(True)[0]
-        assert np.linalg.norm(h.wrench_after(h.odometry_msg(nu=nu))) > 1.0
+        assert h.wait_for(lambda: np.linalg.norm(h.wrench_after(h.odometry_msg(nu=nu))) > 1.0, 10)
         assert h.wait_for(lambda: h.last_status().get("disarmed_by") is None, 2)
     finally:
         h.node.destroy_publisher(pub)

@@ -250,6 +250,12 @@ class Recorder:
         self.interval = None
         for path, build in list(self.builds.items()):
             res = build.wait(timeout)
+            if res is not None and res["status"] == "died":
+                # Killed before a check saw it (on a busy machine a SIGKILL
+                # can land after the last rows): build the ended journal again.
+                self.report(f"{res['message']}; starting it again")
+                build = self.builds[path] = Build(path)
+                res = build.wait(timeout)
             if res is None:
                 self.report(f"{path}: its workbooks are still being built; they will be finished in the background")
                 continue
