@@ -27,7 +27,7 @@ from uuvctl.app.args import finite_float, vehicle_arg
 from uuvctl.base import quaternion as quat
 from uuvctl.core.control import FULL, Gains, PDController
 from uuvctl.core.guidance import ReferenceLimits, WaypointFollower, body_feedforward
-from uuvctl.core.mission import MissionError, load_mission, path_points
+from uuvctl.core.mission import MissionError, load_mission, nearest_on_segment, path_points
 from uuvctl.sim.dynamics import NU, Q, X, pack
 from uuvctl.sim.scenarios import PATH_GAINS
 from uuvctl.sim.simulator import Simulator
@@ -91,15 +91,6 @@ def fly(mission, vehicle, thrusters=None, current=None, kappa: float = 0.2) -> d
     return out
 
 
-def _project(x, a, b):
-    """The point of segment [a, b] nearest to each x (k x 3), and how far
-    along it that is (0..1)."""
-    d = b - a
-    length2 = float(d @ d)
-    s = np.zeros(len(x)) if length2 == 0.0 else np.clip((x - a) @ d / length2, 0.0, 1.0)
-    return a + s[:, None] * d, s
-
-
 def metrics(mission, flight) -> dict:
     """The flight's errors against the planned path (see the module's doc)."""
     p = path_points(mission, flight["start"])
@@ -112,12 +103,12 @@ def metrics(mission, flight) -> dict:
         if not sel.any():
             continue
         a, b = p[i], p[i + 1]
-        near, _ = _project(x[sel], a, b)
+        near = nearest_on_segment(x[sel], a, b)
         e = x[sel] - near
         cross[sel], depth[sel] = np.hypot(e[:, 0], e[:, 1]), e[:, 2]
         d = b - a
         unit = d / np.linalg.norm(d) if np.linalg.norm(d) > 0 else d
-        lag[sel] = (_project(x_d[sel], a, b)[0] - near) @ unit
+        lag[sel] = (nearest_on_segment(x_d[sel], a, b) - near) @ unit
     yaw, yaw_d = quat.to_euler(flight["q"])[:, 2], quat.to_euler(flight["q_d"])[:, 2]
     heading = np.degrees(np.angle(np.exp(1j * (yaw - yaw_d))))
 

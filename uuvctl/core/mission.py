@@ -243,6 +243,15 @@ def load_mission(path) -> Mission:
         raise MissionError(f"{path}: {exc}") from None
 
 
+def nearest_on_segment(x, a, b) -> np.ndarray:
+    """The point of segment [a, b] nearest to x (3, or k x 3 points)."""
+    x, a, b = (np.asarray(v, dtype=float) for v in (x, a, b))
+    d = b - a
+    length2 = float(d @ d)
+    s = np.zeros(x.shape[:-1]) if length2 == 0.0 else np.clip((x - a) @ d / length2, 0.0, 1.0)
+    return a + np.asarray(s)[..., None] * d
+
+
 def path_points(mission: Mission, start) -> np.ndarray:
     """The planned path, NED: the start, then every waypoint (k + 1 x 3)."""
     return np.array([tuple(start)] + [w.position for w in mission.waypoints], dtype=float)

@@ -42,7 +42,7 @@ from uuvctl.base import quaternion as quat
 from uuvctl.base.validate import InputError
 from uuvctl.core.config import boolean, choice, number
 from uuvctl.core.guidance import WaypointFollower
-from uuvctl.core.mission import MissionError, load_mission, path_points
+from uuvctl.core.mission import MissionError, load_mission, nearest_on_segment, path_points
 from uuvctl.core.teleop import JoyDecoder, PadError, load_pad
 from uuvctl.ros import convert
 from uuvctl.ros.runtime import CheckedNode, Throttle, refuse_twin, refuse_unknown, run
@@ -238,10 +238,8 @@ class GuidanceNode(CheckedNode):
                         "progress": (k + (1 if self.follower.done else 0)) / len(self.mission.waypoints)})
             if self.vehicle is not None:
                 p = path_points(self.mission, self.follower.start)
-                a, b, x = p[k], p[k + 1], self.vehicle[0]
-                d = b - a
-                s = 0.0 if not d.any() else float(np.clip((x - a) @ d / (d @ d), 0.0, 1.0))
-                e = x - (a + s * d)
+                b, x = p[k + 1], self.vehicle[0]
+                e = x - nearest_on_segment(x, p[k], b)
                 doc.update({"distance_to_waypoint_m": round(float(np.linalg.norm(b - x)), 3),
                             "cross_track_m": round(float(math.hypot(e[0], e[1])), 3)})
         self.pub_status.publish(String(data=json.dumps(doc)))
