@@ -41,6 +41,7 @@ import math
 import numpy as np
 
 from uuvctl.base import quaternion as quat
+from uuvctl.base.validate import check_pose
 
 
 @dataclasses.dataclass(frozen=True)
@@ -83,17 +84,15 @@ def _clip_norm(v: list, bound: float) -> list:
 
 
 def _finite_pose(x, q, what: str) -> tuple[list, list]:
-    """(x, q) as floats, q normalised; ValueError for anything else."""
+    """(x, q) as floats, q normalised, checked as every pose is
+    (:func:`uuvctl.base.validate.check_pose`); ValueError otherwise."""
     try:
-        x, q = [float(c) for c in x], [float(c) for c in q]
-    except (TypeError, ValueError):
-        raise ValueError(f"reference: {what} must be 3 + 4 numbers") from None
-    if len(x) != 3 or len(q) != 4 or not all(map(math.isfinite, x + q)):
-        raise ValueError(f"reference: {what} must be 3 + 4 finite values")
-    n = math.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
-    if n < 0.5:  # as validate.check_quaternion: garbage, not an attitude to guess at
-        raise ValueError(f"reference: {what} has no attitude (quaternion norm {n:.3g})")
-    return x, [c / n for c in q]
+        if len(x) != 3 or len(q) != 4:
+            raise ValueError("must be 3 + 4 values")
+        x, q = check_pose(x, q)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"reference: {what}: {exc}") from None
+    return x.tolist(), q.tolist()
 
 
 class ReferenceModel:
