@@ -152,6 +152,18 @@ def test_uuvctl_mission_flies_the_thesis_path_and_writes_its_files(tmp_path, cap
     assert doc["overall"]["cross_track_max_m"] < 0.05  # a straight line in still water
     assert (out / "track.png").stat().st_size > 10_000
     assert "finished in" in capsys.readouterr().out
+    # Energy: at least what holding the profile's net buoyancy (W - B) costs
+    # for the mission's time, shared evenly by the four vertical thrusters
+    # (power grows faster than thrust, so an even share is the cheapest), on
+    # the cheaper of each thruster's two directions.
+    from uuvctl.model.thruster_model import t200
+    from uuvctl.model.vehicle import load_vehicle
+
+    rov, model = load_vehicle("bluerov2_heavy"), t200()
+    share = abs(rov.W - rov.B) / 4
+    watts = model.power(model.thrust_to_pwm([share, -share], rov.thruster_voltage), rov.thruster_voltage).min()
+    hold_wh = 4 * float(watts) * doc["mission_time_s"] / 3600
+    assert hold_wh > 0 and hold_wh <= doc["thruster_energy_Wh"] < 5 * hold_wh
 
 
 def test_uuvctl_mission_refuses_a_bad_file_with_exit_code_2(tmp_path, capsys):

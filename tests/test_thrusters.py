@@ -291,6 +291,29 @@ def test_t200_thrust_grows_with_voltage():
     assert np.all(np.diff(f) < 0)
 
 
+def test_t200_power_is_the_published_power_column():
+    MODEL = T200()  # (as above)
+    # The Power (W) column of the 16 V sheet (Blue Robotics' own V * I), and zero in the dead band.
+    for pwm, watts in ((1100, 388.77), (1300, 70.40), (1500, 0.0), (1700, 73.28), (1900, 381.28)):
+        assert MODEL.power(pwm, 16) == pytest.approx(watts, abs=0.05)
+    # The 14 V sheet is not in the data: interpolated from 12 and 16 V, within 7 % of its Power column.
+    for pwm, watts in ((1100, 289.89), (1300, 54.60), (1700, 54.60), (1900, 284.99)):
+        assert MODEL.power(pwm, 14) == pytest.approx(watts, rel=0.07)
+    with pytest.raises(ValueError, match="voltage"):
+        MODEL.power(1700, 25)
+    with pytest.raises(ValueError, match="finite"):
+        MODEL.power([1700, float("nan")], 16)
+
+
+def test_a_failed_thruster_draws_no_power():
+    from uuvctl.model.vehicle import load_vehicle
+    from uuvctl.sim.thruster_plant import ThrusterPlant
+
+    plant = ThrusterPlant(load_vehicle("bluerov2_heavy"), voltage=16.0, failed=[5])
+    p = plant.power(np.full(8, 1900.0))
+    assert p[4] == 0.0 and p[0] == pytest.approx(381.28, abs=0.05)
+
+
 volts = st.floats(10.0, 20.0)
 
 

@@ -10,7 +10,9 @@ pool test starts), with the path-following gains of thesis 4.2
 mission: the cross-track error (the horizontal distance from the planned
 segment being flown), the depth error against that segment, the
 along-track lag behind the reference, the heading error, the time, the
-thrusters' peak command and the time saturated (on thrusters).
+thrusters' peak command and the time saturated (on thrusters), and the
+thrusters' electrical energy from the T200's measured supply current (on
+the wrench plant, for the profile's thrusters giving the applied wrench).
 """
 
 from __future__ import annotations
@@ -26,6 +28,7 @@ import numpy as np
 from uuvctl.app.args import finite_float, vehicle_arg
 from uuvctl.base import quaternion as quat
 from uuvctl.core.control import FULL, Gains, PDController
+from uuvctl.core.drive import Drive
 from uuvctl.core.guidance import ReferenceLimits, WaypointFollower, body_feedforward
 from uuvctl.core.mission import MissionError, load_mission, nearest_on_segment, path_points
 from uuvctl.sim.dynamics import NU, Q, X, pack
@@ -88,6 +91,13 @@ def fly(mission, vehicle, thrusters=None, current=None, kappa: float = 0.2) -> d
         f = traj.thrust[:end]
         out["use"] = np.where(f >= 0, f / thrusters.drive.f_max, f / thrusters.drive.f_min)
         out["saturated"] = traj.saturated[:end]
+        out["power"] = thrusters.plant.power(traj.pwm[:end]).sum(axis=-1)  # W, all thrusters
+    elif vehicle.thrusters:
+        # Wrench actuation: the power the profile's thrusters would draw to
+        # give the applied wrench (allocated as the controller's drive would).
+        drive = Drive(vehicle)
+        _, pwm, _, _ = drive.command_many(traj.tau[:end])
+        out["power"] = drive.model.power(pwm, drive.voltage).sum(axis=-1)
     return out
 
 
@@ -131,6 +141,10 @@ def metrics(mission, flight) -> dict:
     if "use" in flight:
         doc["peak_thruster_command_pct"] = float(flight["use"].max() * 100)
         doc["time_saturated_s"] = float(np.count_nonzero(flight["saturated"]) / RATE)
+    if "power" in flight:
+        # Each tick's PWM is held for one control period (zero-order hold).
+        doc["thruster_energy_Wh"] = float(flight["power"].sum() / RATE / 3600.0)
+        doc["thruster_power_mean_W"] = float(flight["power"].mean())
     flight["cross_track"], flight["depth_error"] = cross, depth
     return doc
 
@@ -205,6 +219,7 @@ def run(args, parser) -> int:
              else "did not finish in the time allowed")
     print(f"{state}: cross-track RMS {o['cross_track_rms_m'] * 100:.1f} cm (max {o['cross_track_max_m'] * 100:.1f}), "
           f"depth error RMS {o['depth_error_rms_m'] * 100:.1f} cm"
-          + (f", thrusters saturated {doc['time_saturated_s']:.2f} s" if thr is not None else ""))
+          + (f", thrusters saturated {doc['time_saturated_s']:.2f} s" if thr is not None else "")
+          + (f", thruster energy {doc['thruster_energy_Wh']:.2f} Wh" if "thruster_energy_Wh" in doc else ""))
     print(f"wrote {out}")
     return 0 if doc["finished"] else 1

@@ -1,7 +1,8 @@
 """Blue Robotics T200 thruster: thrust <-> ESC PWM at a battery voltage, and its lag.
 
 The curve is Blue Robotics' public bollard-thrust data (``data/t200.csv``, kgf
-against PWM at 10-20 V). Between the published voltages the thrust at each PWM
+against PWM at 10-20 V); the supply current of the same tests
+(``data/t200_current.csv``) gives the electrical power. Between the published voltages the thrust at each PWM
 is interpolated linearly in voltage. The measured thrust dips by up to 0.02 kgf
 in three places; the model uses its monotone envelope (from 1500 us outward,
 the largest thrust reached so far), so that thrust -> PWM is a function and
@@ -54,14 +55,11 @@ class T200:
     a scalar. Curves are computed once per voltage and kept on the instance.
     """
 
-    def __init__(self, table: str = "t200.csv"):
-        text = resources.files(__package__).joinpath("data", table).read_text()
-        lines = [ln for ln in text.splitlines() if ln and not ln.startswith("#")]
-        header = lines[0].split(",")
-        data = np.array([[float(x) for x in ln.split(",")] for ln in lines[1:]])
-        self.pwm = data[:, 0]
-        self.voltages = np.array([float(h.rstrip("V")) for h in header[1:]])
-        kgf = data[:, 1:].T  # one row per voltage
+    def __init__(self, table: str = "t200.csv", current_table: str = "t200_current.csv"):
+        self.pwm, self.voltages, kgf = _read_table(table)
+        pwm, voltages, self._current = _read_table(current_table)  # A, one row per voltage
+        if not (np.array_equal(pwm, self.pwm) and np.array_equal(voltages, self.voltages)):
+            raise ValueError(f"{current_table}: not the rows and voltages of {table}")
         self._thrust = np.array([_envelope(self.pwm, G0 * row) for row in kgf])
         self.pwm_min, self.pwm_max = float(self.pwm[0]), float(self.pwm[-1])
         self._v_range = (float(self.voltages[0]), float(self.voltages[-1]))
@@ -75,10 +73,14 @@ class T200:
             curve = self._curves[v] = self._build(v)
         return curve
 
-    def _build(self, v: float) -> _Curve:
+    def _bracket(self, v: float) -> tuple[int, float]:
+        """The published voltages around v: index of the lower one, weight of the upper."""
         i = int(np.clip(np.searchsorted(self.voltages, v) - 1, 0, len(self.voltages) - 2))
         v0, v1 = self.voltages[i], self.voltages[i + 1]
-        w = (v - v0) / (v1 - v0)
+        return i, float((v - v0) / (v1 - v0))
+
+    def _build(self, v: float) -> _Curve:
+        i, w = self._bracket(v)
         thrust = (1 - w) * self._thrust[i] + w * self._thrust[i + 1]
         zero = np.flatnonzero(thrust == 0.0)
         lo, hi = int(zero[0]), int(zero[-1])
@@ -107,6 +109,15 @@ class T200:
         c = self.curve(voltage)
         pwm = _finite(pwm, "pwm")
         return np.interp(pwm, c.pwm, c.thrust)
+
+    def power(self, pwm, voltage: float) -> np.ndarray:
+        """Electrical power (W) drawn at ESC PWM (us): the voltage times the
+        measured supply current, interpolated in PWM and then in voltage."""
+        v = _check_voltage(voltage, self._v_range)
+        pwm = _finite(pwm, "pwm")
+        i, w = self._bracket(v)
+        amps = (1 - w) * np.interp(pwm, self.pwm, self._current[i]) + w * np.interp(pwm, self.pwm, self._current[i + 1])
+        return v * amps
 
     def thrust_to_pwm(self, f, voltage: float) -> np.ndarray:
         """Inverse model: the PWM (us) that gives thrust f (N).
@@ -201,6 +212,14 @@ class ThrusterLag:
             delta = np.clip(delta, -self.slew_rate * dt, self.slew_rate * dt)
         self.f = self.f + delta
         return self.f.copy()
+
+
+def _read_table(name: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(PWM column, the voltages of the header, one row of values per voltage)."""
+    text = resources.files(__package__).joinpath("data", name).read_text()
+    lines = [ln for ln in text.splitlines() if ln and not ln.startswith("#")]
+    data = np.array([[float(x) for x in ln.split(",")] for ln in lines[1:]])
+    return data[:, 0], np.array([float(h.rstrip("V")) for h in lines[0].split(",")[1:]]), data[:, 1:].T
 
 
 def _envelope(pwm: np.ndarray, thrust: np.ndarray) -> np.ndarray:

@@ -64,6 +64,11 @@ class ThrusterPlant:
             self.reset(f_cmd.shape[:-1])
         return self.lag.step(f_cmd, dt)
 
+    def power(self, pwm) -> np.ndarray:
+        """Electrical power (W) each thruster draws at ESC ``pwm`` (us) (..., n),
+        from the T200's measured supply current; a failed one draws none."""
+        return np.where(self.working, self.model.power(pwm, self.voltage), 0.0)
+
     def wrench(self, f) -> np.ndarray:
         """tau = T f (body FRD), for thrusts f (..., n)."""
         return np.asarray(f, dtype=float) @ self.T.T
