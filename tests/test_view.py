@@ -169,6 +169,61 @@ def test_live_view_bridges_the_simulator(ros_node, tmp_path):
         sim.stop()
 
 
+def test_live_view_draws_the_guidance_nodes_planned_path(ros_node, tmp_path):
+    """The path is latched: published once, before the view starts, it is
+    still drawn, point for point, in the path's own frame."""
+    from nav_msgs.msg import Path
+    from rclpy.qos import DurabilityPolicy, QoSProfile
+    from ros_harness import NodeProcess, unique_ns
+
+    ns = unique_ns("viewpath")
+    nodes = [NodeProcess("simulator", tmp_path, ns, {"wait_for_controller": False, "rate": 50.0}),
+             NodeProcess("guidance", tmp_path, ns, {"mission": "lawnmower", "autostart": True})]
+    view = client = None
+    try:
+        paths = []
+        ros_node.create_subscription(Path, f"{ns}/guidance/path", paths.append,
+                                     QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL))
+
+        def spin(seconds):
+            import rclpy
+
+            end = time.monotonic() + seconds
+            while time.monotonic() < end:
+                rclpy.spin_once(ros_node, timeout_sec=0.01)
+
+        end = time.monotonic() + 60.0
+        while not paths and time.monotonic() < end:
+            spin(0.1)
+        assert paths, "the guidance node published no path"
+        sent = [(p.pose.position.x, p.pose.position.y, p.pose.position.z) for p in paths[-1].poses]
+        assert len(sent) > 10  # the 20 x 10 m lawnmower's lanes
+
+        view = ViewProcess(tmp_path, ["--ros-args", "-r", f"__ns:={ns}"])
+        client = Client(view.url(), (f"{ns}/scene",))
+        scenes = client.received[f"{ns}/scene"]
+
+        def planned():
+            for _, update in reversed(list(scenes)):
+                ent = next((e for e in update.entities if e.id == "planned"), None)
+                if ent is not None:
+                    return ent
+            return None
+
+        assert client.wait(lambda: planned() is not None, 30, spin), "no planned path drawn"
+        ent = planned()
+        assert ent.frame_id == paths[-1].header.frame_id
+        drawn = [(p.x, p.y, p.z) for p in ent.lines[0].points]
+        np.testing.assert_allclose(drawn, sent, rtol=0, atol=1e-12)
+    finally:
+        if client is not None:
+            client.close()
+        if view is not None:
+            view.stop()
+        for node in reversed(nodes):
+            node.stop()
+
+
 def test_bag_is_played_back(tmp_path):
     """A bag written here (known poses, 10 Hz for 2 s) comes out of the view
     with the same poses, in order, at the bag's times."""
@@ -279,6 +334,21 @@ def test_bad_messages_are_bridged_but_never_drawn():
         bridge.log("odometry", bad, 2)
         assert bridge.vehicle == ((1.0, 2.0, 3.0), (1.0, 0.0, 0.0, 0.0))
     bridge.log("controller/status", b"\x00\x01\x00\x00\x05\x00\x00\x00[1,2", 3)  # not a JSON object: no row
+    # A planned path with a NaN point is not drawn; a good one replaces nothing else.
+    T = store.types
+
+    def path(points):
+        header = T["std_msgs/msg/Header"](stamp=T["builtin_interfaces/msg/Time"](sec=1, nanosec=0), frame_id="world")
+        poses = [T["geometry_msgs/msg/PoseStamped"](header=header, pose=T["geometry_msgs/msg/Pose"](
+            position=T["geometry_msgs/msg/Point"](x=p[0], y=p[1], z=p[2]),
+            orientation=T["geometry_msgs/msg/Quaternion"](x=0.0, y=0.0, z=0.0, w=1.0))) for p in points]
+        return store.serialize_cdr(T["nav_msgs/msg/Path"](header=header, poses=poses), "nav_msgs/msg/Path")
+
+    bridge.log("guidance/path", path([(0.0, 0.0, 1.0), (math.nan, 0.0, 1.0)]), 4)
+    assert bridge.planned is None
+    bridge.log("guidance/path", path([(0.0, 0.0, 1.0), (5.0, 0.0, 1.0)]), 5)
+    assert bridge.planned == ("world", [(0.0, 0.0, 1.0), (5.0, 0.0, 1.0)])
+    assert bridge.vehicle == ((1.0, 2.0, 3.0), (1.0, 0.0, 0.0, 0.0))
 
 
 def test_a_flood_of_sdk_warnings_is_throttled_to_a_line_per_kind_and_a_count():

@@ -36,6 +36,9 @@ KNOWN_TYPES = {
     "thrusters/thrust": "std_msgs/msg/Float64MultiArray",
     "thrusters/pwm": "std_msgs/msg/Float64MultiArray",
     "simulator/thrust": "std_msgs/msg/Float64MultiArray",
+    "reference": "nav_msgs/msg/Odometry",
+    "guidance/path": "nav_msgs/msg/Path",
+    "guidance/status": "std_msgs/msg/String",
     "simulator/wrench": "geometry_msgs/msg/WrenchStamped",
     "/clock": "rosgraph_msgs/msg/Clock",
 }
@@ -103,12 +106,17 @@ class BagRecorder:
 
     def _qos_for(self, topic: str, reliable):
         """Best effort where a publisher offers only that (as `joy` does), so
-        that no publisher is incompatible; reliable otherwise."""
-        from rclpy.qos import QoSProfile, ReliabilityPolicy
+        that no publisher is incompatible; reliable otherwise. Transient
+        local where every publisher latches (``guidance/path``), so that
+        what was sent before the recording began is in the bag too."""
+        from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
         infos = self.node.get_publishers_info_by_topic(topic)
         if topic.endswith("/joy") or any(i.qos_profile.reliability == ReliabilityPolicy.BEST_EFFORT for i in infos):
             return QoSProfile(depth=reliable.depth, reliability=ReliabilityPolicy.BEST_EFFORT)
+        if infos and all(i.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL for i in infos):
+            return QoSProfile(depth=reliable.depth, reliability=ReliabilityPolicy.RELIABLE,
+                              durability=DurabilityPolicy.TRANSIENT_LOCAL)
         return reliable
 
     def _write(self, conn, topic: str, data: bytes) -> None:

@@ -145,7 +145,7 @@ def play(args) -> int:
 def live(args, ros_args) -> int:
     import rclpy
     from rclpy.node import Node
-    from rclpy.qos import qos_profile_sensor_data
+    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 
     from uuvctl.ros import runtime
     from uuvctl.ros.record import message_class
@@ -155,11 +155,15 @@ def live(args, ros_args) -> int:
         node = Node("view")
         bridge = fv.VehicleChannels(node.get_namespace(), args.dimensions, args.frames)
         server = _start_server(args)
+        # Best effort matches reliable and best-effort publishers alike; a
+        # latched topic needs reliable, transient-local to get what was sent
+        # before the view started.
+        latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
         for rel, type_name in fv.TOPICS.items():
-            # Best effort matches reliable and best-effort publishers alike.
             node.create_subscription(message_class(type_name), rel,
                                      lambda data, rel=rel: bridge.log(rel, data, time.time_ns()),
-                                     qos_profile_sensor_data, raw=True)
+                                     latched if rel in fv.LATCHED else qos_profile_sensor_data, raw=True)
         runtime.spin(node)
         server.stop()
         node.destroy_node()

@@ -6,7 +6,8 @@ setpoint:
 
 - ``<ns>/scene``: the vehicle as a box of its profile's ``dimensions`` with
   a heading arrow along body x, the setpoint as a translucent ghost of the
-  same box, and the path as a line trail;
+  same box, the path flown as a line trail, and the guidance node's planned
+  path (``guidance/path``) as a line of its own;
 - ``/tf`` (foxglove.FrameTransforms): ``map`` (z up, the 3D panel's display
   frame) to the odometry's world frame (NED: a half turn about the
   north-east diagonal; ENU: identity), and the world frame to ``<ns>/base_link``;
@@ -39,7 +40,12 @@ TOPICS = {
     "controller/setpoint": "geometry_msgs/msg/PoseStamped",
     "controller/error": "std_msgs/msg/Float64MultiArray",
     "controller/status": "std_msgs/msg/String",
+    "reference": "nav_msgs/msg/Odometry",
+    "guidance/path": "nav_msgs/msg/Path",
+    "guidance/status": "std_msgs/msg/String",
 }
+#: Topics published latched (transient local): a late subscriber gets the last one.
+LATCHED = frozenset({"guidance/path"})
 TRAIL_SPACING = 0.02  # m between trail points
 TRAIL_POINTS = 5000  # the trail keeps the last this many points (100 m at the spacing)
 SCENE_PERIOD = 0.05  # s: the scene is redrawn at most at 20 Hz
@@ -116,6 +122,7 @@ class VehicleChannels:
         self.world = "world"
         self.vehicle = None  # (position, q) from the last odometry
         self.setpoint = None  # (position, q) held by the controller
+        self.planned = None  # (frame, [positions]) of the guidance node's path
         self._last_scene = -math.inf
         self.lock = threading.Lock()
 
@@ -123,7 +130,7 @@ class VehicleChannels:
         """Forget the path and the poses (a seek in a bag)."""
         with self.lock:
             self.trail.clear()
-            self.vehicle = self.setpoint = None
+            self.vehicle = self.setpoint = self.planned = None
             self._last_scene = -math.inf
 
     def log(self, rel: str, data: bytes, t_ns: int) -> None:
@@ -153,6 +160,13 @@ class VehicleChannels:
                 if 0.5 <= norm <= 2.0:
                     with self.lock:
                         self.setpoint = (x, tuple(v / norm for v in q))
+            elif rel == "guidance/path":
+                m = self.store.deserialize_cdr(bytes(data), TOPICS[rel])
+                points = [(p.pose.position.x, p.pose.position.y, p.pose.position.z) for p in m.poses]
+                if all(math.isfinite(v) for p in points for v in p):  # a path with a NaN is not drawn
+                    with self.lock:
+                        self.planned = (m.header.frame_id or "world", points)
+                    self.scene(t_ns, force=True)
             elif rel == "controller/status":
                 status = json.loads(self.store.deserialize_cdr(bytes(data), TOPICS[rel]).data)
                 if isinstance(status, dict):
@@ -187,6 +201,7 @@ class VehicleChannels:
                 return
             self._last_scene = t_ns * 1e-9
             (x, q), setpoint, trail = self.vehicle, self.setpoint, list(self.trail.points)
+            planned = self.planned
         stamp, world = _stamp(t_ns), self.world
         vehicle = self._body(x, q, (0.1, 0.35, 0.9, 0.9), (1.0, 0.6, 0.0, 1.0))
         entities = [fm.SceneEntity(timestamp=stamp, frame_id=world, id="vehicle", **vehicle)]
@@ -198,6 +213,11 @@ class VehicleChannels:
                                     points=[fm.Point3(x=a, y=b, z=c) for a, b, c in trail],
                                     color=fm.Color(r=1.0, g=1.0, b=1.0, a=0.8), pose=_pose((0, 0, 0), (1, 0, 0, 0)))
             entities.append(fm.SceneEntity(timestamp=stamp, frame_id=world, id="trail", lines=[line]))
+        if planned is not None and len(planned[1]) >= 2:
+            line = fm.LinePrimitive(type=fm.LinePrimitiveLineType.LineStrip, thickness=0.03,
+                                    points=[fm.Point3(x=a, y=b, z=c) for a, b, c in planned[1]],
+                                    color=fm.Color(r=1.0, g=0.85, b=0.1, a=0.9), pose=_pose((0, 0, 0), (1, 0, 0, 0)))
+            entities.append(fm.SceneEntity(timestamp=stamp, frame_id=planned[0], id="planned", lines=[line]))
         self.scene_channel.log(fm.SceneUpdate(entities=entities), log_time=t_ns)
         ned = self.frames == "ned"
         self.tf_channel.log(fm.FrameTransforms(transforms=[
