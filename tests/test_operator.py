@@ -449,3 +449,16 @@ def test_an_arm_combination_beyond_the_pad_does_not_silence_the_sticks():
     np.testing.assert_allclose(decoder.action(xbox_axes(ly=1.0, lt=1.0, rt=1.0), buttons)[0], 1.0)
     decoder.edges([0] * 11)
     assert decoder.edges(buttons) == {"reset_attitude"}
+
+
+@pytest.mark.parametrize("flags, kx, unheld", [
+    ({"linear_control_xy": True, "linear_control_z": True}, 0.0, ("x", "y", "z")),  # the shipped Kx = 0
+    ({"linear_control_z": True}, [20.0, 20.0, 0.0], ("z",)),
+    ({"linear_control_xy": True}, [20.0, 0.0, 0.0], ("y",)),  # z is not position-controlled: not reported
+    ({"linear_control_xy": True, "linear_control_z": True}, 20.0, ()),
+    ({}, 0.0, ()),  # attitude control: no position to hold
+    ({"linear_control_xy": True, "enable_controller": False}, 0.0, ()),  # pure teleoperation
+])
+def test_position_control_with_a_zero_kx_is_reported_per_axis(flags, kx, unheld):
+    config = build_config(dict(defaults(), **{"enable_controller": True, "gains.position": kx, **flags}))
+    assert config.unheld_axes == unheld

@@ -54,6 +54,8 @@ COMMANDS = {
                 "with_joy:=true",
     "simulation": "ros2 launch uuvctl simulation.launch.py with_joy:=true",
     "arm_rov1": 'ros2 service call /rov1/arm std_srvs/srv/SetBool "{data: true}"',
+    "show_args_mission": "ros2 launch uuvctl mission.launch.py --show-args",
+    "mission": "ros2 launch uuvctl mission.launch.py mission:=lawnmower real_time_factor:=2.0",
     "controller_launch": "ros2 launch uuvctl controller.launch.py odometry:=/CSEI/observer/odom with_joy:=true",
     "run": "ros2 run uuvctl controller --ros-args --params-file "
            "$(ros2 pkg prefix --share uuvctl)/config/controller.yaml -r odometry:=/CSEI/observer/odom",
@@ -65,6 +67,7 @@ COMMANDS = {
 }
 LAUNCH_WITH_JOY = {"controller.launch.py": COMMANDS["controller_launch"],
                    "simulation.launch.py": COMMANDS["simulation"],
+                   "mission.launch.py": COMMANDS["mission"] + " with_joy:=true",
                    "bluerov2.launch.py": COMMANDS["bluerov2"]}
 #: The launch files with the ArduSub bridge, and the argument naming its parameter file.
 BRIDGE_FILE_ARGUMENT = {"ardusub.launch.py": "params_file", "bluerov2.launch.py": "ardusub_params_file"}
@@ -471,6 +474,43 @@ def test_simulation_launch_flies_the_simulated_vehicle_with_the_pad(workspace, s
         assert rc == 0 and "success=True, message='armed'" in out, out
         # Stick half right: yaw torque N > 0 turns the vehicle clockwise seen from above (NED: yaw grows).
         assert spin_until(ros_node, lambda: yaws[-1] > 20.0, 60), (yaws[-5:], launch.output())
+        assert launch.interrupt() == 0, launch.output()
+    finally:
+        for sub in subs:
+            ros_node.destroy_subscription(sub)
+
+
+def test_mission_launch_flies_the_lawnmower_once_armed(workspace, shell, ros_node):
+    """Disarmed, the vehicle stays at the surface whatever the mission asks;
+    armed, it dives to the survey's 2 m and flies its first lane north."""
+    from nav_msgs.msg import Odometry
+    from std_msgs.msg import String
+
+    xs, status = [], []
+    subs = [ros_node.create_subscription(Odometry, "/rov1/odometry", lambda m: xs.append(
+                (m.pose.pose.position.x, m.pose.pose.position.y, m.pose.pose.position.z)), 10),
+            ros_node.create_subscription(String, "/rov1/guidance/status", lambda m: status.append(json.loads(m.data)),
+                                         10)]
+    try:
+        launch = shell("mission")  # no pad: its stick would pause the mission
+        ready = spin_until(ros_node, lambda: len(xs) > 10 and any(s.get("state") == "running" for s in status)
+                           or launch.proc.poll() is not None, START_TIMEOUT)
+        assert ready and launch.proc.poll() is None, launch.output()
+        start = len(xs)
+        spin_until(ros_node, lambda: len(xs) > start + 100, 20)
+        # Disarmed: it bobs at the surface (the heave settling at its floating depth), it does not dive
+        # towards the mission's 2 m or surge.
+        x0 = xs[start]
+        assert all(math.hypot(x[0] - x0[0], x[1] - x0[1]) < 0.1 and x[2] < 0.5 for x in xs[start:]), \
+            (xs[start::20], launch.output())
+
+        rc, out = run(shell, "arm_rov1")
+        assert rc == 0 and "success=True, message='armed'" in out, out
+        # The first lane: 20 m north at 2 m depth, on the line y = 0.
+        assert spin_until(ros_node, lambda: xs[-1][0] > 5.0, 150), (xs[-1], status[-1:], launch.output())
+        lane = [x for x in xs if 2.0 < x[0] < 5.0]
+        assert lane and all(abs(x[1]) < 0.3 and abs(x[2] - 2.0) < 0.3 for x in lane), lane[::20]
+        assert status[-1]["state"] == "running", status[-1]
         assert launch.interrupt() == 0, launch.output()
     finally:
         for sub in subs:

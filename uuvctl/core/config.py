@@ -166,6 +166,16 @@ class ControllerConfig:
     rate: float
     drive: Drive | None = None  # wrench -> thrusters; None for a profile without thrusters
 
+    @property
+    def unheld_axes(self) -> tuple[str, ...]:
+        """World axes whose position the mode closes the loop on, with a zero
+        Kx there: eq. 2.11's position term is then nothing, so the vehicle
+        drifts off a setpoint it seems to hold."""
+        if not self.operator.enabled:
+            return ()
+        on = (self.mode.control_xy, self.mode.control_xy, self.mode.control_z)
+        return tuple(a for a, closed, k in zip("xyz", on, self.gains.Kx) if closed and k == 0.0)
+
     def law_changed(self, old: "ControllerConfig") -> bool:
         """True if a parameter of the law's group differs from ``old``'s."""
         return any(_differs(self.values[k], old.values[k]) for k in LAW_PARAMETERS)

@@ -129,6 +129,7 @@ class ControllerNode(CheckedNode):
                                       "or the pad's arm combination")
         self._check_graph(time.monotonic())
         self._report_rank(None)
+        self._report_unheld(None)
         self._instance = Instance(self)  # a twin a slow discovery hid from refuse_twin
 
     @property
@@ -198,6 +199,7 @@ class ControllerNode(CheckedNode):
             return SetParametersResult(successful=False, reason=str(exc))
         self._sync_recorder(old)
         self._report_rank(old)
+        self._report_unheld(old)
         if config.drive is not None and (old.drive is None or config.drive.n != old.drive.n):
             self._thrust_msgs = _thruster_messages(config.drive)
         if config.rate != old.rate:
@@ -219,6 +221,14 @@ class ControllerNode(CheckedNode):
             f"of 6; these unit wrenches (X Y Z K M N, body FRD) are out of reach: {lost}. Each wrench is given as "
             "its least-squares projection onto what is left"
             + ("" if self.config.values["allow_rank_loss"] else "; arming is refused (allow_rank_loss: false)"))
+
+    def _report_unheld(self, old: ControllerConfig | None) -> None:
+        """Position control on an axis whose Kx is zero holds nothing there: a warning, once per change."""
+        axes = self.config.unheld_axes
+        if axes and (old is None or old.unheld_axes != axes):
+            self.get_logger().warning(
+                f"position control is on for {', '.join(axes)} but gains.position is 0 there: the position is not "
+                "held on those axes (set gains.position, e.g. 20.0 as in thesis 4.2)")
 
     def _sync_recorder(self, old: ControllerConfig | None) -> None:
         """Start, stop or move the recorder to follow logging.enabled/directory."""
