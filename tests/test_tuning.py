@@ -163,3 +163,31 @@ def test_tune_a_position_step_maps_kx_against_kd(tmp_path, capsys):
     pick = doc["pick"]
     assert pick is not None and "steady_state_error_m" in pick and pick["overshoot_pct"] <= 2.0
     assert "ss error" in capsys.readouterr().out and (out / "response.png").exists()
+
+
+def test_an_optimum_at_the_edge_of_the_grid_is_flagged(grid):
+    """Without thrust limits the stiffest c settles soonest (the module's
+    warning), so the pick sits at the grid's top c: flagged. Its Kd is
+    inside the grid: not flagged."""
+    pick = grid.candidates[grid.best]
+    assert pick.c == max(C) and min(KD) < pick.Kd < max(KD)
+    assert grid.at_edge == [f"c = {max(C):g} is the highest value searched ({min(C):g} to {max(C):g})"]
+
+
+def test_an_optimum_inside_the_grid_is_not_flagged():
+    """c fixed; Kd from 1 to 14: the lightest damping overshoots the 1 %
+    bound (zeta < 0.83, second-order physics), heavier damping settles later,
+    so the pick lies inside the range. A single value is never an edge."""
+    kd = (1.0, 2.0, 3.0, 4.0, 6.0, 8.0, 14.0)
+    result = sweep(ROV, YAW90, (20.0,), kd, duration=8.0, max_overshoot_pct=1.0)
+    pick = result.candidates[result.best]
+    assert min(kd) < pick.Kd < max(kd), pick.Kd
+    assert result.at_edge == []
+
+
+def test_tune_says_when_the_pick_is_at_the_edge(tmp_path, capsys):
+    out = tmp_path / "edge"  # the grid of the fixture above
+    assert main(["tune", "--yaw", "90", "--c", "10,20,40", "--kd", "2,5,12", "--duration", "6",
+                 "--max-overshoot", "1", "--out", str(out)]) == 0
+    assert "at the edge: widen the range: c = 40 is the highest value searched" in capsys.readouterr().out
+    assert json.loads((out / "tune.json").read_text())["at_edge"] == ["c = 40 is the highest value searched (10 to 40)"]

@@ -84,7 +84,7 @@ def run(args, parser) -> int:
                "duration_s": args.duration, "max_overshoot_pct": args.max_overshoot,
                "thrust_limits": {"force_N": args.max_force, "torque_Nm": args.max_torque}, **actuation_doc(thr),
                "combinations": len(rows), "meeting_the_bounds": sum(r["meets_bounds"] for r in rows),
-               "pick": None if pick is None else rows[result.best]}
+               "pick": None if pick is None else rows[result.best], "at_edge": result.at_edge}
         (out / "tune.json").write_text(json.dumps(doc, indent=2) + "\n")
         # The map: settling over Kd and c, or over Kd and Kx when only Kx varies
         # (a position step); the other gain at the pick's value.
@@ -128,6 +128,8 @@ def run(args, parser) -> int:
               + "; " + peak_text(pick.peak_force, args.max_force, "force", "N")
               + ", " + peak_text(pick.peak_torque, args.max_torque, "torque", "N m")
               + (f"; thrusters saturated {pick.time_saturated_s:.3f} s" if thr is not None else ""))
+        for line in result.at_edge:
+            print(f"at the edge: widen the range: {line}")
     print(f"wrote {out}")
     return 0
 

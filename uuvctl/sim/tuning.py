@@ -56,6 +56,30 @@ class Sweep:
     best: int | None  # index of the pick; None if no candidate meets the bounds
     trajectories: object  # the batch Trajectory (for plotting the pick)
 
+    @property
+    def at_edge(self) -> list[str]:
+        """The pick's gains at a bound of the grid (see :func:`at_edge`)."""
+        if self.best is None:
+            return []
+        pick = self.candidates[self.best]
+        names = ("Kx", "c", "Kd")
+        searched = {k: sorted({getattr(c, k) for c in self.candidates}) for k in names}
+        return at_edge({k: getattr(pick, k) for k in names}, searched)
+
+
+def at_edge(best: dict, searched: dict) -> list[str]:
+    """One line per gain whose best value is the lowest or highest one
+    searched, when more than one was: the optimum may lie beyond it (as when
+    the thrusters saturate and larger gains stop helping, or stop hurting)."""
+    out = []
+    for name, value in best.items():
+        values = searched[name]
+        lo, hi = min(values), max(values)
+        if len(values) > 1 and value in (lo, hi):
+            side = "highest" if value == hi else "lowest"
+            out.append(f"{name} = {value:g} is the {side} value searched ({lo:g} to {hi:g})")
+    return out
+
 
 def sweep(
     vehicle: Vehicle,
