@@ -45,6 +45,7 @@ setup(
         "PySDL2>=0.9.16",
         "pysdl2-dll>=2.30",
         "foxglove-sdk>=0.30,<0.31",  # uuvctl view: the Foxglove WebSocket server, schemas and layouts
+        "optuna>=4.0",  # tune --robust: the seeded TPE search over the gains (brings tqdm, its progress bar)
     ],
     extras_require={
         # scipy is the tests' independent reference (rotations, solve_ivp).
@@ -59,7 +60,11 @@ setup(
                  "websockets>=13", "protobuf>=4",
                  "colcon-common-extensions>=0.3", "psutil>=5.9",
                  # the docs site (mkdocs.yml) the README links to; tests/test_docs.py builds it strictly
-                 "mkdocs>=1.6", "mkdocs-material>=9.5"],
+                 "mkdocs>=1.6", "mkdocs-material>=9.5",
+                 # tune --robust on a LocalCluster, and a worker killed mid-run (tests/test_robust.py)
+                 "dask[distributed]>=2024.1"],
+        # tune --robust --workers N / --scheduler ADDR: Dask's distributed scheduler.
+        "cluster": ["dask[distributed]>=2024.1"],
         # Mutation testing (./run mutate); pinned because tools/mutate.py reads
         # its results through mutmut's own modules.
         "mutate": ["mutmut==3.8.1"],

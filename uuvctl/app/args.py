@@ -39,6 +39,16 @@ def positive(text: str) -> float:
     return value
 
 
+def positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a whole number, got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be >= 1, got {value}")
+    return value
+
+
 def vehicle_arg(args, parser):
     """The profile of ``--vehicle``, or the parser's error."""
     from uuvctl.model.vehicle import ProfileError, load_vehicle

@@ -246,3 +246,21 @@ def save_gain_map(path: Path, c_values, kd_values, settling: np.ndarray, best: t
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
+
+
+def save_robust(path: Path, nominal_cost, robust_cost, title: str) -> None:
+    """The cost's distribution over the samples for the nominal-best and the
+    robust-best gains, side by side (a box plot over a strip of the samples)."""
+    fig, ax = plt.subplots(figsize=(7, 5))
+    data = [np.asarray(nominal_cost, dtype=float), np.asarray(robust_cost, dtype=float)]
+    ax.boxplot(data, whis=(5, 95), showfliers=False)
+    rng = np.random.default_rng(0)  # the strip's jitter only
+    for i, d in enumerate(data, start=1):
+        ax.plot(i + rng.uniform(-0.15, 0.15, len(d)), d, ".", alpha=0.35, color=COLOURS[i - 1])
+    ax.set_xticks([1, 2], ["nominal-best gains", "robust-best gains"])
+    ax.set_ylabel("cost summed over the scenarios, s (box: 25-75 %, whiskers 5-95 %)")
+    ax.set_title("\n".join(textwrap.wrap(title, 70)), fontsize=10)
+    ax.grid(True, axis="y", alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)

@@ -12,6 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
+from uuvctl.app import robust
 from uuvctl.app.args import finite_float, gain_range, positive, vehicle_arg
 from uuvctl.app.step import actuation_doc, flight_thrusters, mode_of, step_arguments, summary_line, target_step
 
@@ -30,14 +31,15 @@ def add_parser(sub) -> None:
     step_arguments(tune, gains=False)
     tune.add_argument("--c", type=gain_range, default=None,
                       help="c values [5:40:8 for attitude steps, 20 for position steps]")
-    tune.add_argument("--kd", type=gain_range, default=gain_range("1:15:8"), help="Kd values [1:15:8]")
+    tune.add_argument("--kd", type=gain_range, default=None, help="Kd values [1:15:8]")
     tune.add_argument("--kx", type=gain_range, default=None,
                       help="Kx values [0 for attitude steps, 5:40:8 for position steps]")
     tune.add_argument("--max-overshoot", type=finite_float, default=2.0, help="bound, %% of the step [%(default)s]")
     tune.add_argument("--max-force", type=positive, help="thrust limit: largest |(X, Y, Z)|, N")
     tune.add_argument("--max-torque", type=positive, help="thrust limit: largest |(K, M, N)|, N m")
     tune.add_argument("--out", type=Path, help="output directory [runs/tune-<timestamp>]")
-    tune.set_defaults(func=run, parser=tune)
+    robust.add_arguments(tune)
+    tune.set_defaults(func=run, parser=tune, actuation=None)  # None: wrench, or thrusters with --robust
 
 
 def peak_text(peak: float, limit: float | None, what: str, unit: str) -> str:
@@ -49,6 +51,17 @@ def peak_text(peak: float, limit: float | None, what: str, unit: str) -> str:
 
 
 def run(args, parser) -> int:
+    if args.robust:
+        given = [f"--{n}" for n in ("roll", "pitch", "x", "y", "z") if getattr(args, n)] + (
+            ["--yaw"] if args.yaw is not None else [])
+        if given:
+            parser.error(f"--robust flies its own scenario set: drop {', '.join(given)}")
+        return robust.run(args, parser)
+    robust_only = [o for o in ("samples", "uncertainty", "seed", "percentile", "worst", "search", "trials", "kd_angular",
+                              "slew_rate", "validate", "batch", "workers", "scheduler")
+                   if getattr(args, o) != parser.get_default(o)]
+    if robust_only:
+        parser.error(f"--{robust_only[0].replace('_', '-')} is for robust tuning: add --robust")
     from uuvctl.app import plots
     from uuvctl.core.control import Limits
     from uuvctl.sim import tuning
@@ -59,6 +72,7 @@ def run(args, parser) -> int:
     # The gains the step exercises vary by default; the others stay at the thesis' values.
     kx = args.kx if args.kx is not None else ((0.0,) if step.is_attitude else tuning.parse_range("5:40:8"))
     args.c = args.c if args.c is not None else (tuning.parse_range("5:40:8") if step.is_attitude else (20.0,))
+    args.kd = args.kd if args.kd is not None else tuning.parse_range("1:15:8")
     limits = Limits(args.max_force, args.max_torque)
     thr = flight_thrusters(args, parser, vehicle)
     if thr is not None and limits.active:

@@ -143,8 +143,12 @@ class Simulator:
         vehicles = vehicle if isinstance(vehicle, (list, tuple)) else [vehicle]
         P = np.stack([kernel.params(v) for v in vehicles])
         self.P = P if isinstance(vehicle, (list, tuple)) else P[0]
-        if thrusters is not None and (self.thrust_limits is not None or isinstance(vehicle, (list, tuple))):
-            raise ValueError("thrusters: give them or thrust_limits, not both, and one vehicle model")
+        if thrusters is not None and self.thrust_limits is not None:
+            raise ValueError("thrusters: give them or thrust_limits, not both")
+        # A batch of models on thrusters shares the plant's thrusters (the
+        # samples of robust tuning differ in their hydrodynamics only).
+        if thrusters is not None and any(not np.array_equal(v.T, thrusters.plant.T) for v in vehicles):
+            raise ValueError("thrusters: every simulated vehicle must have the thrusters' layout")
         self.thrusters = thrusters
 
     def measure(self, s: np.ndarray) -> np.ndarray:

@@ -1,0 +1,307 @@
+"""Robust gain tuning: every candidate gain set flown on many sampled models
+of the vehicle, over a scenario set, and scored on its bad cases.
+
+The models (:func:`sample_vehicles`) are drawn, seeded, around the profile
+with a relative standard deviation per group of parameters
+(:class:`Uncertainty`), from distributions that keep them physical: the
+masses, inertias, added masses and damping magnitudes are log-normal (always
+positive, so always dissipative), the net buoyancy W - B and the CG-CB
+offset are normal, and every draw is truncated at 3 sigma (bounded).
+
+The controller is the thesis' law (eq. 2.11) with the nominal model's g(q),
+as on the vehicle: it does not know which sample it flies. Each
+candidate-sample-scenario flight gets a cost in seconds (:func:`cost`), and
+a candidate's score is, summed over the scenarios, a percentile (default the
+95th) or the worst of its costs over the samples.
+
+The unit of work (:func:`evaluate`) is one batch-kernel call: some
+candidates times all samples, for one scenario. It is a pure function of
+its :class:`Unit`, so the result is the same, bit for bit, wherever and
+however often it runs; the search (:func:`search`) hands units to any map
+(in this process, or a Dask cluster: :mod:`uuvctl.sim.executor`).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import itertools
+import math
+from typing import Callable, Sequence
+
+import numpy as np
+
+from uuvctl.core.control import ATTITUDE, DEPTH, FULL, Gains, Mode
+from uuvctl.model.vehicle import Vehicle
+from uuvctl.sim import metrics as met
+from uuvctl.sim.dynamics import pack
+from uuvctl.sim.scenarios import TABLE_3_2, Step
+from uuvctl.sim.simulator import Simulator, batch_pd_controller
+
+#: Groups of parameters a relative uncertainty applies to.
+GROUPS = ("mass", "inertia", "added_mass", "linear_damping", "quadratic_damping", "net_buoyancy", "cg_offset")
+ALIASES = {"damping": ("linear_damping", "quadratic_damping")}
+TRUNCATE = 3.0  # sigma: every draw is bounded
+NET_BUOYANCY_FLOOR = 0.01  # of W: the spread of W - B for a vehicle trimmed neutral
+CG_OFFSET_FLOOR = 0.005  # m: the spread of r_g - r_b on an axis where it is nominally 0
+#: The scenario set: thesis Table 3.2, a depth step and a position step.
+SCENARIOS = TABLE_3_2 + (Step("depth 1 m", position=(0.0, 0.0, 1.0)), Step("x 2 m", position=(2.0, 0.0, 0.0)))
+#: The gains a candidate sets: Kx (N/m), c (N m), Kd on the linear and on the angular DOFs.
+NAMES = ("Kx", "c", "Kd_linear", "Kd_angular")
+# Cost terms (s): overshoot above the bound, per %; non-settling and unstable flights.
+OVERSHOOT_S_PER_PCT = 0.1
+UNSETTLED_FACTOR = 2.0  # x duration
+UNSTABLE_FACTOR = 10.0  # x duration
+
+
+@dataclasses.dataclass(frozen=True)
+class Uncertainty:
+    """Relative standard deviation per group of parameters (0.3 = 30 %)."""
+
+    rel: dict
+
+    @classmethod
+    def parse(cls, text: str) -> "Uncertainty":
+        """``30%`` (every group), ``0.3``, or ``damping=30%,mass=10%`` (the
+        groups named; the others 0). Group names: GROUPS, and ``damping``
+        for both damping groups."""
+        text = str(text).strip()
+        if "=" not in text:
+            return cls({g: _fraction(text) for g in GROUPS})
+        rel = dict.fromkeys(GROUPS, 0.0)
+        for part in text.split(","):
+            name, _, value = part.partition("=")
+            name = name.strip()
+            if name not in GROUPS and name not in ALIASES:
+                raise ValueError(f"uncertainty: unknown group {name!r} (one of {', '.join(GROUPS + tuple(ALIASES))})")
+            for group in ALIASES.get(name, (name,)):
+                rel[group] = _fraction(value)
+        return cls(rel)
+
+
+def _fraction(text: str) -> float:
+    t = str(text).strip()
+    try:
+        value = float(t[:-1]) / 100.0 if t.endswith("%") else float(t)
+    except ValueError:
+        raise ValueError(f"uncertainty: not a fraction or a percentage: {text!r}") from None
+    if not (math.isfinite(value) and 0.0 <= value <= 1.0):
+        raise ValueError(f"uncertainty: must be within 0..100 %, got {text!r}")
+    return value
+
+
+def sample_vehicles(vehicle: Vehicle, uncertainty: Uncertainty, n: int, seed: int) -> list[Vehicle]:
+    """``n`` vehicles drawn around ``vehicle`` (module doc), seeded."""
+    if not (isinstance(n, int) and n >= 1):
+        raise ValueError(f"samples: must be a whole number >= 1, got {n!r}")
+    rng = np.random.default_rng(seed)
+    rel = uncertainty.rel
+    base = vehicle.to_dict()
+
+    def z(shape=()):  # standard normal, truncated at TRUNCATE sigma
+        return np.clip(rng.standard_normal(shape), -TRUNCATE, TRUNCATE)
+
+    def lognormal(group: str, shape=()):  # median 1, relative std rel[group]
+        s = math.sqrt(math.log1p(rel[group] ** 2))
+        return np.exp(s * z(shape))
+
+    out = []
+    for k in range(n):
+        d = dict(base)
+        f_m = float(lognormal("mass"))
+        d["mass"], d["weight"] = vehicle.m * f_m, vehicle.W * f_m  # W = m g
+        d["inertia"] = (vehicle.I_b * np.sqrt(np.outer(*(2 * [lognormal("inertia", 3)])))).tolist()
+        d["added_mass"] = ((-vehicle.M_A) * np.sqrt(np.outer(*(2 * [lognormal("added_mass", 6)])))).tolist()
+        d["linear_damping"] = (vehicle.D_lin * lognormal("linear_damping", 6)).tolist()
+        d["quadratic_damping"] = (vehicle.D_quad * lognormal("quadratic_damping", 6)).tolist()
+        net = vehicle.W - vehicle.B
+        net += rel["net_buoyancy"] * max(abs(net), NET_BUOYANCY_FLOOR * vehicle.W) * float(z())
+        d["buoyancy"] = d["weight"] - net
+        offset = vehicle.r_g - vehicle.r_b
+        offset = offset + rel["cg_offset"] * np.maximum(np.abs(offset), CG_OFFSET_FLOOR) * z(3)
+        d["center_of_gravity"] = (vehicle.r_b + offset).tolist()
+        out.append(Vehicle.from_dict(d, name=f"{vehicle.name} sample {k}"))
+    return out
+
+
+def scenario_mode(step: Step) -> Mode:
+    """Attitude steps in attitude control, a depth step in depth control,
+    other position steps in full position control (thesis 2.4)."""
+    if step.is_attitude:
+        return ATTITUDE
+    return DEPTH if not any(step.position[:2]) else FULL
+
+
+@dataclasses.dataclass(frozen=True)
+class Unit:
+    """One batch-kernel call: ``gains`` (k x 4, NAMES) flown on every one of
+    ``plants`` in ``step``; the controller's model is ``nominal``."""
+
+    step: Step
+    gains: np.ndarray
+    plants: tuple
+    nominal: Vehicle
+    duration: float
+    dt: float
+    control_rate: float
+    thrusters: dict | None  # keywords of sim.thruster_plant.thrusters (voltage, mode, failed, time_constant,
+    #                         slew_rate); None: the plant gets the law's wrench
+    max_overshoot_pct: float
+
+
+def _gains(g: np.ndarray) -> Gains:
+    kx, c, kd_lin, kd_ang = g.T
+    return Gains(Kx=np.repeat(kx[:, None], 3, 1), c=np.repeat(c[:, None], 3, 1),
+                 Kd=np.concatenate([np.repeat(kd_lin[:, None], 3, 1), np.repeat(kd_ang[:, None], 3, 1)], 1))
+
+
+def evaluate(unit: Unit) -> dict:
+    """Fly a unit: arrays (k x n_plants) of cost (s), settling time (s, nan:
+    never), overshoot (%) and unstable flags."""
+    from uuvctl.sim.thruster_plant import thrusters
+
+    k, n = len(unit.gains), len(unit.plants)
+    g = np.repeat(np.asarray(unit.gains, dtype=float), n, axis=0)  # candidate-major: row i*n + j
+    plants = list(unit.plants) * k
+    thr = None if unit.thrusters is None else thrusters(unit.nominal, plant_vehicle=unit.plants[0], **unit.thrusters)
+    sim = Simulator(plants, unit.dt, unit.control_rate, thrusters=thr, surface=None)
+    ctl = batch_pd_controller(unit.nominal, _gains(g), unit.step.x_d, unit.step.q_d, scenario_mode(unit.step))
+    s0 = np.tile(pack(np.zeros(3), [1.0, 0.0, 0.0, 0.0], np.zeros(6)), (k * n, 1))
+    with np.errstate(all="ignore"):  # an unstable sample may overflow: it is scored as such
+        traj = sim.run(ctl, s0, unit.duration, record_every_step=False)
+    sat = np.zeros(k * n) if traj.saturated is None else met.held_durations(traj.t) @ traj.saturated
+    out = {key: np.empty(k * n) for key in ("cost", "settling_s", "overshoot_pct")}
+    out["unstable"] = np.zeros(k * n, dtype=bool)
+    for i in range(k * n):
+        if unit.step.is_attitude:
+            e = met.attitude_error(traj.q[:, i], unit.step.q_d)
+        else:
+            e = traj.x[:, i] - unit.step.x_d
+        r = cost(traj.t, e, unit.duration, unit.max_overshoot_pct, sat[i])
+        for key in ("cost", "settling_s", "overshoot_pct", "unstable"):
+            out[key][i] = r[key]
+    return {key: value.reshape(k, n) for key, value in out.items()}
+
+
+def cost(t, e, duration: float, max_overshoot_pct: float, time_saturated_s: float = 0.0) -> dict:
+    """A flight's cost (s): its 2 % settling time, plus its integral of
+    |e| / |e0| (IAE of the normalised error), plus OVERSHOOT_S_PER_PCT per %
+    of overshoot above the bound, plus the time the thrusters saturated. A
+    flight that never settles costs UNSETTLED_FACTOR x duration in place of
+    its settling time; one that diverges (non-finite, or ending further from
+    the setpoint than it started) costs UNSTABLE_FACTOR x duration."""
+    e = np.asarray(e, dtype=float)
+    mag = np.linalg.norm(e, axis=-1)
+    if not np.all(np.isfinite(e)) or mag[-1] > mag[0]:
+        return {"cost": UNSTABLE_FACTOR * duration, "settling_s": math.nan, "overshoot_pct": math.nan,
+                "unstable": True}
+    m = met.step_metrics(t, e)
+    iae = float(met.held_durations(t) @ mag) / m.step_size
+    settle = m.settling_time_s if math.isfinite(m.settling_time_s) else UNSETTLED_FACTOR * duration
+    over = max(0.0, m.overshoot_pct - max_overshoot_pct) * OVERSHOOT_S_PER_PCT
+    return {"cost": settle + iae + over + time_saturated_s, "settling_s": m.settling_time_s,
+            "overshoot_pct": m.overshoot_pct, "unstable": False}
+
+
+def score(costs: np.ndarray, percentile: float | None) -> np.ndarray:
+    """Per candidate, from costs (scenarios x k x samples): the sum over the
+    scenarios of the percentile over the samples (None: the worst)."""
+    per = np.max(costs, axis=-1) if percentile is None else np.percentile(costs, percentile, axis=-1)
+    return per.sum(axis=0)
+
+
+@dataclasses.dataclass(frozen=True)
+class Space:
+    """The search space: for each gain of NAMES, its values (a grid axis)
+    or, for the TPE search, its bounds (the lowest and highest value)."""
+
+    values: dict
+
+    def bounds(self, name: str) -> tuple[float, float]:
+        v = self.values[name]
+        return float(min(v)), float(max(v))
+
+
+@dataclasses.dataclass
+class Result:
+    candidates: np.ndarray  # n x 4 (NAMES), in evaluation order
+    robust_score: np.ndarray  # n: over the samples
+    nominal_score: np.ndarray  # n: on the nominal model alone
+    unstable: np.ndarray  # n: samples x scenarios that diverged
+    robust_best: int
+    nominal_best: int
+    at_edge: list
+
+
+def search(space: Space, flights: Callable[[np.ndarray], dict], *, method: str = "tpe", trials: int = 200,
+           seed: int = 0, batch: int = 16, generation: int = 4, percentile: float | None = 95.0,
+           progress: Callable[[int, int, float], None] | None = None) -> Result:
+    """Search the gain space. ``flights(gains k x 4)`` flies candidates on
+    [nominal] + samples over the scenarios and returns ``{"cost": array
+    (scenarios x k x (1 + samples)), "unstable": same shape}``; it is called
+    with ``generation`` x ``batch`` candidates at a time (fixed numbers, so
+    the result does not depend on how the calls are spread over workers).
+    ``method``: "grid" (every combination of the values) or "tpe" (optuna's
+    TPE sampler, seeded, ``trials`` candidates within the bounds)."""
+    per_call = batch * generation
+    chosen, robust, nominal, unstable = [], [], [], []
+
+    def run(gains: np.ndarray) -> np.ndarray:
+        r = flights(gains)
+        robust.append(score(r["cost"][:, :, 1:], percentile))
+        nominal.append(score(r["cost"][:, :, :1], None))
+        unstable.append(r["unstable"][:, :, 1:].sum(axis=(0, 2)))
+        chosen.append(gains)
+        if progress is not None:
+            progress(len(gains), sum(map(len, chosen)), float(np.min(np.concatenate(robust))))
+        return robust[-1]
+
+    if method == "grid":
+        grid = np.array(list(itertools.product(*(space.values[n] for n in NAMES))), dtype=float)
+        for start in range(0, len(grid), per_call):
+            run(grid[start:start + per_call])
+    elif method == "tpe":
+        import optuna
+
+        optuna.logging.set_verbosity(optuna.logging.WARNING)
+        study = optuna.create_study(sampler=optuna.samplers.TPESampler(seed=seed, n_startup_trials=min(per_call, 32)))
+        dists = {n: optuna.distributions.FloatDistribution(*space.bounds(n)) for n in NAMES}
+        done = 0
+        while done < trials:
+            asked = [study.ask(dists) for _ in range(min(per_call, trials - done))]
+            gains = np.array([[t.params[n] for n in NAMES] for t in asked])
+            for t, value in zip(asked, run(gains)):
+                study.tell(t, float(value))
+            done += len(asked)
+    else:
+        raise ValueError(f"search: method must be grid or tpe, got {method!r}")
+    cands = np.concatenate(chosen)
+    rs, ns = np.concatenate(robust), np.concatenate(nominal)
+    # Ties (equal scores) go to the first evaluated: deterministic.
+    best, nom = int(np.argmin(rs)), int(np.argmin(ns))
+    edge = []
+    if method == "grid":
+        from uuvctl.sim.tuning import at_edge
+
+        edge = at_edge(dict(zip(NAMES, cands[best])), {n: space.values[n] for n in NAMES})
+    else:  # a TPE pick within 2 % of the range's width from a bound is at the edge
+        for name, value in zip(NAMES, cands[best]):
+            lo, hi = space.bounds(name)
+            if hi > lo and min(value - lo, hi - value) <= 0.02 * (hi - lo):
+                edge.append(f"{name} = {value:.4g} is at the {'top' if hi - value < value - lo else 'bottom'} "
+                            f"of its range ({lo:g} to {hi:g})")
+    return Result(cands, rs, ns, np.concatenate(unstable), best, nom, edge)
+
+
+def units(gains: np.ndarray, plants: Sequence[Vehicle], nominal: Vehicle, scenarios: Sequence[Step], batch: int,
+          **settings) -> list[Unit]:
+    """The units that fly ``gains`` on ``plants`` over ``scenarios``:
+    ``batch`` candidates per unit, scenario-major."""
+    return [Unit(step, gains[i:i + batch], tuple(plants), nominal, **settings)
+            for step in scenarios for i in range(0, len(gains), batch)]
+
+
+def gather(results: list[dict], n_scenarios: int) -> dict:
+    """The units' results (in :func:`units`' order) as arrays (scenarios x k x plants)."""
+    per = len(results) // n_scenarios
+    return {key: np.stack([np.concatenate([r[key] for r in results[s * per:(s + 1) * per]])
+                           for s in range(n_scenarios)]) for key in results[0]}
