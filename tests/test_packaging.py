@@ -22,6 +22,7 @@ ROSDEP = {
     "matplotlib": "python3-matplotlib", "xlsxwriter": "python3-xlsxwriter", "openpyxl": "python3-openpyxl",
     "rosbags": "python3-rosbags-pip",  # rosdistro since 2023 (ros/rosdistro#37795)
     "sdl2": None, "foxglove": None, "pymavlink": None,
+    "tqdm": "python3-tqdm", "optuna": None, "dask": None,
 }
 
 
