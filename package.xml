@@ -27,8 +27,8 @@
   <exec_depend>python3-openpyxl</exec_depend>
   <exec_depend>python3-rosbags-pip</exec_depend>
   <exec_depend>python3-tqdm</exec_depend>
-  <!-- optuna (uuvctl tune --robust, its TPE search) has no rosdep key known here: pip install optuna;
-       Dask (tune --robust on a cluster, optional) neither: pip install 'dask[distributed]' -->
+  <!-- optuna (robust tuning, its TPE search) has no rosdep key known here: pip install optuna;
+       Dask (robust tuning on a cluster, optional) neither: pip install 'dask[distributed]' -->
   <!-- pymavlink (uuvctl ardusub, the MAVLink bridge) has no rosdep key known here: pip install pymavlink -->
   <!-- PySDL2 + pysdl2-dll (uuvctl joy) and foxglove-sdk (uuvctl view) are taken from pip, which
        ships the SDL2 library with them: pip install PySDL2 pysdl2-dll foxglove-sdk -->
