@@ -9,28 +9,22 @@ it with Start + Back on the pad (`with_joy:=true` starts the joy driver) or
 node exits the launch ends, with an error if the node failed."""
 
 from launch import LaunchDescription
-from launch.actions import DeclareLaunchArgument
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
-from uuvctl.ros.launching import end_launch, params_file_argument, pilot_arguments, pilot_nodes, start
+from uuvctl.ros.launching import (end_launch, params_file_argument, pilot_arguments, pilot_nodes,
+                                  simulation_arguments, simulator_node, start)
 
 
 def generate_launch_description():
     ns = LaunchConfiguration("namespace")
     return LaunchDescription(
         [
-            DeclareLaunchArgument("namespace", default_value="/rov1",
-                                  description="namespace of the simulated vehicle's nodes and topics"),
-            DeclareLaunchArgument("real_time_factor", default_value="1.0",
-                                  description="simulated seconds per wall-clock second (> 0)"),
+            *simulation_arguments(),
             params_file_argument(),
             *pilot_arguments(),
             *start(
-                Node(package="uuvctl", executable="simulator", name="simulator", namespace=ns,
-                     parameters=[{"real_time_factor": LaunchConfiguration("real_time_factor"),
-                                  "publish_clock": True}],
-                     output="screen", on_exit=end_launch),
+                simulator_node(ns),
                 Node(package="uuvctl", executable="controller", name="controller", namespace=ns,
                      parameters=[LaunchConfiguration("params_file"), {"use_sim_time": True}],
                      output="screen", on_exit=end_launch),

@@ -200,3 +200,14 @@ def test_ilos_removes_the_cross_track_offset_a_current_leaves():
         offsets[kappa] = float(np.mean(flight["cross_track"][lane]))
     assert offsets[0.0] > 0.05  # the current's offset is there without the integral
     assert offsets[0.2] < offsets[0.0] / 10, offsets
+
+
+def test_the_mission_launch_files_gains_are_the_path_gains_of_the_offline_mission():
+    """config/mission.yaml (ROS) and PATH_GAINS (uuvctl mission, the demo) are
+    the same thesis 4.2 gains, and the controller's validation accepts them."""
+    from uuvctl.core.config import build_config, defaults
+    from uuvctl.sim.scenarios import PATH_GAINS
+
+    params = yaml.safe_load((EXAMPLES.parents[2] / "config" / "mission.yaml").read_text())["/**"]["ros__parameters"]
+    assert params == PATH_GAINS
+    build_config(dict(defaults(), **params))

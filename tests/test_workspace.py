@@ -403,7 +403,8 @@ def test_launch_arguments_are_described_with_defaults(launch_file, workspace, sh
         assert args["with_joy"][1] == "false"
     if launch_file != "ardusub.launch.py":  # the controller's parameter file
         # The parameter file by the package's share path, so the launch works from any folder.
-        assert args["params_file"][1] == str(workspace.install / "share" / "uuvctl" / "config" / "controller.yaml")
+        shipped = "mission.yaml" if launch_file == "mission.launch.py" else "controller.yaml"
+        assert args["params_file"][1] == str(workspace.install / "share" / "uuvctl" / "config" / shipped)
         assert Path(args["params_file"][1]).is_file()
     if launch_file in BRIDGE_FILE_ARGUMENT:
         # Every bridge parameter, by the name and with the default `uuvctl ardusub --help` gives.

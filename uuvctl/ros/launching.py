@@ -80,12 +80,33 @@ def start(*nodes) -> list:
     return [OpaqueFunction(function=check), *nodes]
 
 
-def params_file_argument() -> DeclareLaunchArgument:
-    """``params_file``, by default the shipped ``config/controller.yaml`` in
-    the package's share directory (so the launch works from any directory)."""
-    default = f"{get_package_share_directory('uuvctl')}/config/controller.yaml"
+def simulation_arguments() -> list[DeclareLaunchArgument]:
+    """The simulation launch files' ``namespace`` and ``real_time_factor``."""
+    return [
+        DeclareLaunchArgument("namespace", default_value="/rov1",
+                              description="namespace of the simulated vehicle's nodes and topics"),
+        DeclareLaunchArgument("real_time_factor", default_value="1.0",
+                              description="simulated seconds per wall-clock second (> 0)"),
+    ]
+
+
+def simulator_node(namespace) -> Node:
+    """The simulator, owning simulated time (/clock); when it exits the launch ends."""
+    return Node(package="uuvctl", executable="simulator", name="simulator", namespace=namespace,
+                parameters=[{"real_time_factor": LaunchConfiguration("real_time_factor"), "publish_clock": True}],
+                output="screen", on_exit=end_launch)
+
+
+def shipped_config(name: str) -> str:
+    """A shipped parameter file, by its path in the package's share directory
+    (so that a launch works from any directory)."""
+    return f"{get_package_share_directory('uuvctl')}/config/{name}"
+
+
+def params_file_argument(default: str = "controller.yaml") -> DeclareLaunchArgument:
+    """``params_file``, by default a shipped file (``config/controller.yaml``)."""
     return DeclareLaunchArgument(
-        "params_file", default_value=default,
+        "params_file", default_value=shipped_config(default),
         description="the controller's parameter file (every parameter: config/controller.yaml)")
 
 
