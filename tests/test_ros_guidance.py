@@ -179,6 +179,45 @@ def test_guidance_and_the_controller_fly_a_lawnmower_on_the_simulator(ros_node, 
     assert max(distance_to_path(p) for p in on_survey[::10]) < 0.3
 
 
+def test_a_best_effort_pad_pauses_the_mission_as_a_reliable_one_does(ros_node, tmp_path):
+    """A pad published best effort (sensor-data QoS, as the demo's and most
+    drivers' are) is heard: its stick pauses a running mission."""
+    from nav_msgs.msg import Odometry
+    from rclpy.qos import qos_profile_sensor_data
+    from sensor_msgs.msg import Joy
+    from std_msgs.msg import String
+
+    ns = unique_ns("pad")
+    status = []
+    odom = ros_node.create_publisher(Odometry, f"{ns}/odometry", 10)
+    joy = ros_node.create_publisher(Joy, f"{ns}/joy", qos_profile_sensor_data)
+    sub = ros_node.create_subscription(String, f"{ns}/guidance/status", lambda m: status.append(json.loads(m.data)),
+                                       50)
+    proc = NodeProcess("guidance", tmp_path, ns, {"mission": "thesis_path", "autostart": True})
+    stick = Joy(axes=[0.0, 0.5, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0], buttons=[0] * 11)
+
+    def state_after(send) -> str | None:
+        send()
+        _spin_until(ros_node, lambda: False, 0.05, [proc])
+        return status[-1]["state"] if status else None
+
+    try:
+        end = time.monotonic() + 30
+        while state_after(lambda: odom.publish(Odometry())) != "running" and time.monotonic() < end:
+            pass
+        assert status and status[-1]["state"] == "running", (status[-1:], proc.log())
+        end = time.monotonic() + 10
+        while state_after(lambda: (odom.publish(Odometry()), joy.publish(stick))) != "joystick" \
+                and time.monotonic() < end:
+            pass
+        assert status[-1]["state"] == "joystick", (status[-1], proc.log())
+    finally:
+        proc.stop()
+        ros_node.destroy_subscription(sub)
+        ros_node.destroy_publisher(odom)
+        ros_node.destroy_publisher(joy)
+
+
 def test_a_bad_mission_is_refused_at_start_with_its_field(tmp_path):
     bad = tmp_path / "bad.yaml"
     bad.write_text("legs:\n  - goto: [1, 2]\n")

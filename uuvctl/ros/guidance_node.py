@@ -32,7 +32,7 @@ import numpy as np
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Odometry, Path
 from rcl_interfaces.msg import ParameterDescriptor
-from rclpy.qos import DurabilityPolicy, QoSProfile
+from rclpy.qos import DurabilityPolicy, QoSProfile, qos_profile_sensor_data
 from sensor_msgs.msg import Joy
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
@@ -105,7 +105,8 @@ class GuidanceNode(CheckedNode):
         latched = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL)
         self.pub_path = self.create_publisher(Path, "guidance/path", latched)
         self.create_subscription(Odometry, "odometry", self._on_odometry, qos)
-        self.create_subscription(Joy, "joy", self._on_joy, qos)
+        # The controller's QoS: best effort takes a pad's reliable publisher and a best-effort one alike.
+        self.create_subscription(Joy, "joy", self._on_joy, qos_profile_sensor_data)
         for verb in ("start", "pause", "resume", "abort"):
             self.create_service(Trigger, f"mission/{verb}", getattr(self, f"_srv_{verb}"))
         self._last_status, self._said = -math.inf, None
