@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 import yaml
 
-from uuvctl.core.mission import MissionError, load_mission, parse_mission, path_points
+from uuvctl.core.mission import MissionError, load_mission, moved, parse_mission, path_points
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "uuvctl" / "core" / "missions"
 
@@ -20,7 +20,7 @@ def _positions(mission):
 
 def test_the_shipped_examples_load():
     names = sorted(p.stem for p in EXAMPLES.glob("*.yaml"))
-    assert names == ["circle", "lawnmower", "thesis_path"]
+    assert names == ["circle", "lawnmower", "lawnmower_small", "thesis_path"]
     for name in names:
         assert load_mission(EXAMPLES / f"{name}.yaml").waypoints
 
@@ -83,6 +83,25 @@ def test_poses_with_times_keep_them():
 def test_the_planned_path_starts_where_the_vehicle_is():
     m = load_mission(EXAMPLES / "thesis_path.yaml")
     np.testing.assert_allclose(path_points(m, (0, 0, 0)), [[0, 0, 0], [0, 0, 0.4], [10, 0, 0.4]])
+
+
+def test_the_small_lawnmower_is_three_lanes_of_6_m_2_m_apart_at_1_5_m():
+    """The demo's survey: 6 m x 4 m, lanes along north 2 m apart, turning
+    east first, at 1.5 m depth, after a dive above its origin."""
+    m = load_mission(EXAMPLES / "lawnmower_small.yaml")
+    np.testing.assert_allclose(_positions(m), [[0, 0, 1.5], [0, 0, 1.5], [6, 0, 1.5], [6, 2, 1.5], [0, 2, 1.5],
+                                               [0, 4, 1.5], [6, 4, 1.5]])
+
+
+def test_a_moved_mission_is_the_same_shape_about_its_new_origin():
+    m = load_mission(EXAMPLES / "lawnmower_small.yaml")
+    there = moved(m, (10.0, -3.0, 0.5))
+    np.testing.assert_allclose(_positions(there), _positions(m) + [10.0, -3.0, 0.5])
+    assert [(w.speed, w.yaw, w.hold, w.leg) for w in there.waypoints] == \
+        [(w.speed, w.yaw, w.hold, w.leg) for w in m.waypoints]
+    for bad in ((1.0, 2.0), (0.0, float("nan"), 0.0), (2e4, 0.0, 0.0), "north"):
+        with pytest.raises(MissionError, match="origin: must be 3 finite numbers"):
+            moved(m, bad)
 
 
 GOOD_LEG = {"goto": [1, 2, 3]}

@@ -227,3 +227,13 @@ def test_a_bad_mission_is_refused_at_start_with_its_field(tmp_path):
     assert res.returncode == 2, res.stdout + res.stderr
     assert "legs[0].goto.position: must be a list of 3 numbers" in res.stderr
     assert "Traceback" not in res.stderr
+
+
+@pytest.mark.parametrize("origin, reason", [("[1.0, 2.0]", "origin: must be 3 numbers"),
+                                            ("[0.0, 2.0e5, 0.0]", "origin: must be 3 finite numbers within")])
+def test_a_bad_origin_is_refused_at_start_with_its_reason(origin, reason):
+    res = subprocess.run([sys.executable, "-m", "uuvctl.cli", "guidance", "--ros-args", "-r",
+                          f"__ns:={unique_ns('bad')}", "-p", "mission:=lawnmower_small", "-p", f"origin:={origin}"],
+                         capture_output=True, text=True, timeout=60)
+    assert res.returncode == 2, res.stdout + res.stderr
+    assert reason in res.stderr and "Traceback" not in res.stderr, res.stderr

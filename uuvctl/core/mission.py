@@ -255,3 +255,18 @@ def nearest_on_segment(x, a, b) -> np.ndarray:
 def path_points(mission: Mission, start) -> np.ndarray:
     """The planned path, NED: the start, then every waypoint (k + 1 x 3)."""
     return np.array([tuple(start)] + [w.position for w in mission.waypoints], dtype=float)
+
+
+def moved(mission: Mission, origin) -> Mission:
+    """``mission`` about another point: every waypoint moved by ``origin``
+    (NED, m), so that a survey written about its own (0, 0, 0) is flown
+    about, say, where the vehicle is."""
+    try:
+        o = np.asarray(origin, dtype=float)
+    except (TypeError, ValueError):
+        o = np.full(1, np.nan)
+    if o.shape != (3,) or not np.all(np.isfinite(o)) or np.abs(o).max() > MAX_EXTENT:
+        raise MissionError(f"origin: must be 3 finite numbers within +-{MAX_EXTENT:g} m, got "
+                           f"{o.tolist() if o.shape == (3,) else origin!r}")
+    return dataclasses.replace(mission, waypoints=tuple(
+        dataclasses.replace(w, position=tuple(float(p) for p in np.add(w.position, o))) for w in mission.waypoints))

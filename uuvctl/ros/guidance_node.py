@@ -8,9 +8,10 @@ its velocity as the twist in the reference's body frame, which the
 controller adds as feed-forward; it needs ``setpoint_from_topic: true``),
 ``guidance/path`` (nav_msgs/Path, the planned path, latched) and
 ``guidance/status`` (JSON in std_msgs/String: the state, the waypoint, the
-progress, the distance to go and the cross-track error; on every change and
-once a second). Subscribes ``odometry`` (the vehicle's estimate: where the
-mission starts, and whether a waypoint is reached) and ``joy``.
+progress, the distance to go and the cross-track error; on every change, at
+each new waypoint and once a second). Subscribes ``odometry`` (the vehicle's
+estimate: where the mission starts, and whether a waypoint is reached) and
+``joy``.
 
 Services (std_srvs/Trigger): ``mission/start`` (from the first waypoint,
 from where the vehicle is), ``mission/pause`` (the reference stops where it
@@ -40,16 +41,19 @@ from std_srvs.srv import Trigger
 from uuvctl.app.mission import mission_path
 from uuvctl.base import quaternion as quat
 from uuvctl.base.validate import InputError
-from uuvctl.core.config import boolean, choice, number
+from uuvctl.core import frames
+from uuvctl.core.config import boolean, choice, number, vector
 from uuvctl.core.guidance import WaypointFollower
-from uuvctl.core.mission import MissionError, load_mission, nearest_on_segment, path_points
+from uuvctl.core.mission import MissionError, load_mission, moved, nearest_on_segment, path_points
 from uuvctl.core.teleop import JoyDecoder, PadError, load_pad
 from uuvctl.ros import convert
 from uuvctl.ros.runtime import CheckedNode, Throttle, refuse_twin, refuse_unknown, run
 
 #: name: (default, meaning)
 PARAMETERS = {
-    "mission": ("", "mission YAML file, or a shipped example's name (thesis_path, lawnmower, circle)"),
+    "mission": ("", "mission YAML file, or a shipped example's name (thesis_path, lawnmower, lawnmower_small, circle)"),
+    "origin": ([0.0, 0.0, 0.0], "m: the world point (frame_convention) where the mission's (0, 0, 0) is, so that a "
+                                "survey written about its own origin is flown about another"),
     "autostart": (False, "start the mission at the first odometry (else: the mission/start service)"),
     "rate": (40.0, "reference rate [Hz]"),
     "frame_convention": ("ned", "ned or enu: the messages' frames (the mission file has its own)"),
@@ -75,12 +79,16 @@ class GuidanceNode(CheckedNode):
         v = {name: self.get_parameter(name).value for name in PARAMETERS}
         if not v["mission"]:
             raise ValueError("mission: give a mission file or an example's name (-p mission:=lawnmower)")
+        self.convention = choice(v, "frame_convention", ("ned", "enu"))
+        origin = vector(v, "origin", 3, allow_scalar=False, nonneg=False)
+        if self.convention == "enu":
+            origin = frames.world_enu_to_ned(origin)
         try:
-            self.mission = load_mission(mission_path(str(v["mission"])))
+            mission = load_mission(mission_path(str(v["mission"])))
         except MissionError as exc:
             raise ValueError(f"mission: {exc}") from None
+        self.mission = moved(mission, origin)  # MissionError (a ValueError) names the origin
         self.mission_name = str(v["mission"])
-        self.convention = choice(v, "frame_convention", ("ned", "enu"))
         self.joy_release = choice(v, "joy_release", ("hold", "resume"))
         self.rate = number(v, "rate", 1.0, 1000.0)
         try:  # the controller's decoding: a trigger at rest (+1.0 in the joy layout) is no input
@@ -109,7 +117,7 @@ class GuidanceNode(CheckedNode):
         self.create_subscription(Joy, "joy", self._on_joy, qos_profile_sensor_data)
         for verb in ("start", "pause", "resume", "abort"):
             self.create_service(Trigger, f"mission/{verb}", getattr(self, f"_srv_{verb}"))
-        self._last_status, self._said = -math.inf, None
+        self._last_status, self._said, self._waypoint_said = -math.inf, None, None
         self.timer = self.create_timer(1.0 / self.rate, self._tick)
         self.get_logger().info(f"guidance ready: mission {self.mission_name} ({len(self.mission.waypoints)} "
                                f"waypoints); {'starts at the first odometry' if self.autostart else 'call mission/start'}")
@@ -208,7 +216,9 @@ class GuidanceNode(CheckedNode):
         elif self.state == "running" and not fresh and self.follower is not None:
             ref = self.follower.model.reference  # no estimate: no progress, the reference holds
             self._publish_reference(np.asarray(ref.x_d), np.asarray(ref.q_d), np.zeros(6))
-        if now - self._last_status >= STATUS_PERIOD:
+        # Each new waypoint at once: a recording of the status tells which segment each moment flew.
+        waypoint = None if self.follower is None else self.follower.index
+        if now - self._last_status >= STATUS_PERIOD or waypoint != self._waypoint_said:
             self._publish_status(now)
 
     def _publish_reference(self, x_d, q_d, nu_d) -> None:
@@ -232,6 +242,7 @@ class GuidanceNode(CheckedNode):
 
     def _publish_status(self, now: float) -> None:
         self._last_status = now
+        self._waypoint_said = None if self.follower is None else self.follower.index
         doc = {"mission": self.mission_name, "state": self.state, "waypoints": len(self.mission.waypoints)}
         if self.follower is not None:
             k = min(self.follower.index, len(self.mission.waypoints) - 1)
