@@ -104,6 +104,33 @@ def test_a_moved_mission_is_the_same_shape_about_its_new_origin():
             moved(m, bad)
 
 
+def test_a_recorded_flight_beside_its_lane_has_that_cross_track_error():
+    """A flight recorded elsewhere, held 0.1 m east of a lane north and
+    0.05 m below it, sampled at an uneven 20-30 Hz: the metrics give those
+    offsets, and the time each waypoint was flown as recorded."""
+    from uuvctl.app.mission import metrics, recorded_flight
+
+    m = parse_mission({"legs": [{"goto": [0, 0, 1]}, {"goto": [10, 0, 1]}]})
+    rng = np.random.default_rng(1)
+    t = 100.0 + np.cumsum(rng.uniform(1 / 30, 1 / 20, 400))  # about 16 s
+    north = np.clip((t - t[0] - 2.0) * 0.8, 0.0, 10.0)
+    x = np.column_stack([north, np.full_like(t, 0.1), np.full_like(t, 1.05)])
+    q = np.tile([1.0, 0.0, 0.0, 0.0], (len(t), 1))
+    t_switch = t[0] + 2.0  # the guidance said waypoint 1 from here
+    status = [(t[0], {"state": "running", "waypoint": 0}), (t_switch, {"state": "running", "waypoint": 1}),
+              (t[-50], {"state": "done", "waypoint": 1})]
+    reference = [(ti, xi, qi) for ti, xi, qi in zip(t, x, q)]
+    flight = recorded_flight(t, x, q, reference, status, start=(0.0, 0.1, 1.05))
+    doc = metrics(m, flight)
+    lane = doc["legs"][1]
+    assert lane["cross_track_rms_m"] == pytest.approx(0.1) and lane["cross_track_max_m"] == pytest.approx(0.1)
+    assert lane["depth_error_rms_m"] == pytest.approx(0.05)
+    assert lane["time_s"] == pytest.approx(t[-1] - t_switch, abs=0.05)
+    assert doc["finished"] and doc["mission_time_s"] == pytest.approx(t[-50] - t[0])
+    with pytest.raises(ValueError, match="no reference"):
+        recorded_flight(t, x, q, [], status, start=(0.0, 0.0, 0.0))
+
+
 GOOD_LEG = {"goto": [1, 2, 3]}
 
 

@@ -48,7 +48,7 @@ def mission_path(name: str) -> Path:
     return path
 
 
-def _duration_bound(mission, start) -> float:
+def duration_bound(mission, start) -> float:
     """Time enough for the mission: each segment at its speed, its holds,
     and the speeding up and slowing down at each waypoint."""
     p = path_points(mission, start)
@@ -79,7 +79,7 @@ def fly(mission, vehicle, thrusters=None, current=None, kappa: float = 0.2) -> d
                            tau_ff=vehicle.M @ nu_dot_d).tau
 
     sim = Simulator(vehicle, control_rate=RATE, thrusters=thrusters, current=current)
-    traj = sim.run(control, pack(x0, [1.0, 0.0, 0.0, 0.0], np.zeros(6)), _duration_bound(mission, x0),
+    traj = sim.run(control, pack(x0, [1.0, 0.0, 0.0, 0.0], np.zeros(6)), duration_bound(mission, x0),
                    record_every_step=False)
     done = [k for k, entry in enumerate(log) if entry[3]]
     end = min(len(log), (done[0] if done else len(log)) + int(SETTLE * RATE))
@@ -101,10 +101,36 @@ def fly(mission, vehicle, thrusters=None, current=None, kappa: float = 0.2) -> d
     return out
 
 
+def recorded_flight(t, x, q, reference, status, start) -> dict:
+    """A flight recorded on ROS, as :func:`fly` gives one, for :func:`metrics`:
+    the vehicle's samples ``t``, ``x`` (NED), ``q`` from the mission's start,
+    the guidance node's ``reference`` as (stamp, x_d, q_d) and its
+    ``guidance/status`` as (time, doc), and ``start``, where the mission
+    started. Each sample takes the latest reference and waypoint at or
+    before it (the first, before the first); the mission is done at the
+    first status that says so."""
+    t = np.asarray(t, dtype=float)
+    if len(t) == 0 or not reference:
+        raise ValueError("no odometry or no reference recorded during the mission")
+    said = [(ts, doc["waypoint"]) for ts, doc in status if "waypoint" in doc] or [(t[0], 0)]
+    done = [ts for ts, doc in status if doc.get("state") == "done"]
+
+    def held(rows, column):  # zero-order hold of a recorded column at t
+        i = np.searchsorted(np.array([r[0] for r in rows], dtype=float), t, side="right") - 1
+        return np.array([r[column] for r in rows])[np.clip(i, 0, None)]
+
+    return {"t": t - t[0], "x": np.asarray(x, dtype=float), "q": np.asarray(q, dtype=float),
+            "x_d": held(reference, 1), "q_d": held(reference, 2), "waypoint": held(said, 1).astype(int),
+            "done": bool(done), "done_s": float(done[0] - t[0]) if done else None,
+            "start": np.asarray(start, dtype=float)}
+
+
 def metrics(mission, flight) -> dict:
     """The flight's errors against the planned path (see the module's doc)."""
     p = path_points(mission, flight["start"])
     x, x_d, k = flight["x"], flight["x_d"], flight["waypoint"]
+    # Each sample's share of the time: the gap to the next (the last: the one before).
+    dt = np.diff(flight["t"], append=2 * flight["t"][-1] - flight["t"][-2]) if len(x) > 1 else np.zeros(len(x))
     cross = np.zeros(len(x))
     depth = np.zeros(len(x))
     lag = np.zeros(len(x))
@@ -131,7 +157,7 @@ def metrics(mission, flight) -> dict:
                 "depth_error_max_m": float(np.abs(depth[sel]).max()),
                 "along_track_lag_rms_m": float(np.sqrt(np.mean(lag[sel] ** 2))),
                 "heading_error_rms_deg": float(np.sqrt(np.mean(heading[sel] ** 2))),
-                "time_s": float(np.count_nonzero(sel) / RATE)}
+                "time_s": float(dt[sel].sum())}
 
     legs = np.array([mission.waypoints[min(i, len(mission.waypoints) - 1)].leg for i in k])
     flying = k < len(mission.waypoints)
@@ -147,6 +173,29 @@ def metrics(mission, flight) -> dict:
         doc["thruster_power_mean_W"] = float(flight["power"].mean())
     flight["cross_track"], flight["depth_error"] = cross, depth
     return doc
+
+
+def describe(doc: dict) -> str:
+    """:func:`metrics`' doc in a line: done or not, the cross-track and depth errors."""
+    o = doc["overall"]
+    state = (f"finished in {doc['mission_time_s']:.1f} s" if doc["finished"]
+             else "did not finish in the time allowed")
+    return (f"{state}: cross-track RMS {o['cross_track_rms_m'] * 100:.1f} cm "
+            f"(max {o['cross_track_max_m'] * 100:.1f}), depth error RMS {o['depth_error_rms_m'] * 100:.1f} cm")
+
+
+def metrics_table(runs: list[tuple[str, dict]]) -> list[str]:
+    """Markdown lines of :func:`metrics`' docs, one per (label, doc): the
+    whole mission, then each leg of the file."""
+    lines = ["| run | part | time [s] | cross-track RMS [cm] | cross-track max [cm] | depth error RMS [cm] | "
+             "depth error max [cm] | heading error RMS [deg] |", "|---|---|---|---|---|---|---|---|"]
+    for label, doc in runs:
+        done = f"all ({'finished' if doc['finished'] else 'NOT finished'})"
+        for part, f in [(done, doc["overall"])] + [(f"leg {leg['leg']}", leg) for leg in doc["legs"]]:
+            lines.append(f"| {label} | {part} | {f['time_s']:.1f} | {f['cross_track_rms_m'] * 100:.1f} | "
+                         f"{f['cross_track_max_m'] * 100:.1f} | {f['depth_error_rms_m'] * 100:.1f} | "
+                         f"{f['depth_error_max_m'] * 100:.1f} | {f['heading_error_rms_deg']:.1f} |")
+    return lines
 
 
 def write_csv(path: Path, flight) -> None:
@@ -214,11 +263,7 @@ def run(args, parser) -> int:
     except OSError as exc:
         print(f"uuvctl mission: cannot write to {out}: {exc}", file=sys.stderr)
         return 1
-    o = doc["overall"]
-    state = (f"finished in {doc['mission_time_s']:.1f} s" if doc["finished"]
-             else "did not finish in the time allowed")
-    print(f"{state}: cross-track RMS {o['cross_track_rms_m'] * 100:.1f} cm (max {o['cross_track_max_m'] * 100:.1f}), "
-          f"depth error RMS {o['depth_error_rms_m'] * 100:.1f} cm"
+    print(describe(doc)
           + (f", thrusters saturated {doc['time_saturated_s']:.2f} s" if thr is not None else "")
           + (f", thruster energy {doc['thruster_energy_Wh']:.2f} Wh" if "thruster_energy_Wh" in doc else ""))
     print(f"wrote {out}")
