@@ -85,9 +85,10 @@ def test_free_domain_skips_a_domain_in_use():
 def test_demo_shows_progress_and_writes_everything(demo_run):
     out, stdout, wall = demo_run
     assert stdout.count("[demo]") >= 8  # a line per segment
-    for name in ("summary.md", "summary.json", "steps.png", "path.png"):
+    for name in ("summary.md", "summary.json", "steps.png", "path.png", "mission.png"):
         assert (out / name).stat().st_size > 1000, name
-    for topic in ("odometry", "desired_wrench", "setpoint", "controller_setpoint", "joy"):
+    for topic in ("odometry", "desired_wrench", "setpoint", "controller_setpoint", "joy", "reference",
+                  "guidance_status"):
         assert (out / "logs" / f"rov1_{topic}.csv").exists()
     bag = list((out / "bag").glob("*.mcap"))
     assert len(bag) == 1 and bag[0].stat().st_size > 100_000
@@ -132,7 +133,8 @@ def test_joystick_release_holds_the_yaw_for_5_s(demo_run):
     t_release = joy[np.flatnonzero(moving)[-1] + 1, 0]
     # The controller's held yaw settles to a constant soon after the release:
     # that is the capture (where the vehicle stopped, `teleop.release: stopped`).
-    after = held[held[:, 0] >= t_release]
+    # The segment ends with the pad's last message (the mission follows).
+    after = held[(held[:, 0] >= t_release) & (held[:, 0] <= joy[-1, 0])]
     yaw_held = yaw_of(after[:, 4:8])
     t_capture = after[np.flatnonzero(np.abs(yaw_held - yaw_held[-1]) < 1e-9)[0], 0]
     assert t_capture - t_release < 2.0
@@ -163,6 +165,47 @@ def _pids_matching(*needles):
             if all(n in cmd for n in needles):
                 pids.append(int(d.name))
     return pids
+
+
+def test_the_mission_flies_the_small_lawnmower_where_the_path_ended(demo_run):
+    """The mission segment: the guidance node flies lawnmower_small (three
+    lanes of 6 m along north, 2 m apart, at 1.5 m depth) about where the
+    path ended. Recomputed from the recorded odometry against that plan,
+    built here from its description: every lane end is reached within the
+    acceptance radius (0.2 m), the track never strays 0.15 m from the
+    planned path, and the summary's cross-track error (from the segment
+    being flown) is no less than the distance to the nearest segment."""
+    import json
+
+    out, _, _ = demo_run
+    a = json.loads((out / "summary.json").read_text())["vehicles"][0]
+    m = a["mission"]
+    assert m["mission"] == "lawnmower_small" and m["finished"]
+    assert m["overall"]["cross_track_rms_m"] < 0.1 and m["overall"]["cross_track_max_m"] < 0.3
+    assert m["overall"]["depth_error_rms_m"] < 0.05
+    with open(out / "logs" / "rov1_guidance_status.csv") as fh:
+        status = list(csv.DictReader(fh))
+    t_run = float(next(r["t"] for r in status if r["state"] == "running"))
+    assert any(r["state"] == "done" for r in status)
+    _, odom = read_csv(out / "logs" / "rov1_odometry.csv")
+    x = odom[odom[:, 0] >= t_run, 1:4]
+    north, east, _ = a["path"]["goal_m"]
+    lane_ends = np.array([[north + dn, east + de, 1.5] for dn, de in ((0, 0), (6, 0), (6, 2), (0, 2), (0, 4), (6, 4))])
+    for end in lane_ends:
+        assert np.linalg.norm(x - end, axis=1).min() < 0.2, end
+    plan = np.vstack([x[0], lane_ends])
+    nearest = np.full(len(x), np.inf)
+    across = np.zeros(len(x))
+    for p, q in zip(plan[:-1], plan[1:]):
+        s = np.clip((x - p) @ (q - p) / ((q - p) @ (q - p)), 0.0, 1.0)
+        e = x - (p + s[:, None] * (q - p))
+        d = np.linalg.norm(e, axis=1)
+        across = np.where(d < nearest, np.hypot(e[:, 0], e[:, 1]), across)
+        nearest = np.minimum(nearest, d)
+    assert nearest.max() < 0.15, nearest.max()
+    assert m["overall"]["cross_track_rms_m"] >= np.sqrt(np.mean(across ** 2)) - 1e-3
+    assert (out / "mission.png").stat().st_size > 1000
+    assert "## Mission: `lawnmower_small`" in (out / "summary.md").read_text()
 
 
 def test_the_vehicle_never_rises_above_its_floating_draft(demo_run):

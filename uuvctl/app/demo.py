@@ -1,7 +1,8 @@
 """``uuvctl demo``'s analysis and report, without ROS: the thesis' script
-(its steps, path and joystick segment), what the demo recorded of each
-vehicle (:class:`Pair`), its metrics, and the files it writes
-(``summary.md``, ``summary.json``, ``steps.png``, ``path.png``, ``logs/``).
+(its steps, path and joystick segment, then a mission), what the demo
+recorded of each vehicle (:class:`Pair`), its metrics, and the files it
+writes (``summary.md``, ``summary.json``, ``steps.png``, ``path.png``,
+``mission.png``, ``logs/``).
 The ROS side that flies the script is :mod:`uuvctl.ros.demo`.
 """
 
@@ -14,8 +15,10 @@ from pathlib import Path
 
 import numpy as np
 
+from uuvctl.app import mission as missions
 from uuvctl.app.args import fmt
 from uuvctl.base import quaternion as quat
+from uuvctl.core.mission import load_mission, moved, path_points
 from uuvctl.sim import metrics as met
 from uuvctl.sim.scenarios import PATH_GAINS, STEP_GAINS
 
@@ -25,6 +28,9 @@ LEVEL_TIME = 6.0  # s back to level between steps
 PATH_DEPTH, PATH_LENGTH, PATH_SPEED = 0.4, 10.0, 0.5  # m, m, m/s
 JOY_STICK = 0.08  # right stick deflection for the yaw segment: a slow, careful turn of about 30 deg/s
 JOY_TIME, HOLD_TIME = 2.0, 6.0
+# The mission segment: a shipped example flown by the guidance node, the
+# same in `demo --backend ardusub-sitl`.
+MISSION = "lawnmower_small"
 
 
 class DemoError(RuntimeError):
@@ -46,6 +52,8 @@ class Pair:
     applied: list = dataclasses.field(default_factory=list)  # simulator/wrench: (stamp, tau)
     thrust: list = dataclasses.field(default_factory=list)  # simulator/thrust: (stamp, f)
     allocation: list = dataclasses.field(default_factory=list)  # controller/status: (t, saturated, time saturated)
+    reference: list = dataclasses.field(default_factory=list)  # guidance's reference: (stamp, x_d, q_d)
+    guidance: list = dataclasses.field(default_factory=list)  # guidance/status: (t, doc)
     last_odom_wall: float = 0.0
     last_wrench_wall: float = 0.0
 
@@ -89,6 +97,14 @@ def summary_markdown(analyses: list[dict], rtf: float) -> str:
         lines.append(f"| {a['vehicle']} | {j['turned_deg']:.1f} | {j['yaw_at_release_deg']:.2f} | "
                      f"{j['yaw_held_deg']:.2f} | {j['max_deviation_after_release_deg']:.3f} | "
                      f"{j['final_deviation_deg']:.3f} |")
+    lines += ["", f"## Mission: `{MISSION}` through the guidance node", "",
+              f"The guidance node flies the shipped mission `{MISSION}` (`uuvctl mission {MISSION}` flies it "
+              "offline) about where the path ended (its `origin` parameter): leg 0 dives to the survey's depth, "
+              "leg 1 is the lawnmower. The controller follows its `reference` with the path's gains and the "
+              "reference's velocity and acceleration as feed-forward. Errors against the planned path, from the "
+              "recorded odometry, as `uuvctl mission` computes them (cross-track: horizontal distance from the "
+              "segment being flown).", ""]
+    lines += missions.metrics_table([(a["vehicle"], a["mission"]) for a in analyses])
     lines += thrusters_markdown(analyses)
     lines += ["", "Recorded topics: `bag/` (rosbag2, MCAP, every vehicle: `ros2 bag play bag`, Foxglove, "
               "PlotJuggler) and `logs/` (CSV per topic and vehicle); node logs beside them. The controller's own "
@@ -111,12 +127,13 @@ def thrusters_markdown(analyses: list[dict]) -> list[str]:
         for k, (lo, hi) in enumerate(a["thrusters"].get("peak_thrust_N", [])):
             lines.append(f"| {a['vehicle']} | {k + 1} | {lo:.2f} | {hi:.2f} |")
     lines += ["", "| vehicle | time saturated [s] | in the steps [s] | in the path [s] | in the joystick "
-              "segment [s] |", "|---|---|---|---|---|"]
+              "segment [s] | in the mission [s] |", "|---|---|---|---|---|---|"]
     for a in analyses:
         t = a["thrusters"]
         seg = t.get("time_saturated_by_segment_s", {})
         lines.append(f"| {a['vehicle']} | {fmt(t.get('time_saturated_s'), '.3f')} | {fmt(seg.get('steps'), '.3f')} | "
-                     f"{fmt(seg.get('path'), '.3f')} | {fmt(seg.get('joystick'), '.3f')} |")
+                     f"{fmt(seg.get('path'), '.3f')} | {fmt(seg.get('joystick'), '.3f')} | "
+                     f"{fmt(seg.get('mission'), '.3f')} |")
     lines += ["", "Desired (the controller's `desired_wrench`) against delivered (what the simulator applied, "
               "`simulator/wrench`), every tick of the run [N, N m]:", "",
               "| vehicle | axis | RMS desired | RMS delivered | peak desired | peak delivered |",
@@ -164,15 +181,35 @@ class Report:
                            "turned_deg": float(np.degrees(np.angle(np.exp(1j * (turned[1] - turned[0]))))),
                            "max_deviation_after_release_deg": float(np.abs(dev).max()),
                            "final_deviation_deg": float(dev[-1])}
+        out["mission"] = {"mission": MISSION, **self.mission_metrics(v)[0]}
         out["thrusters"] = self.analyse_thrusters(v)
         return out
+
+    def mission(self, v: Pair):
+        """The mission as ``v``'s guidance node flew it: MISSION about its origin."""
+        return moved(load_mission(missions.mission_path(MISSION)), self.results["mission"][2][v.ns])
+
+    def mission_metrics(self, v: Pair) -> tuple[dict, dict]:
+        """The mission segment's metrics (:func:`uuvctl.app.mission.metrics`)
+        from what was recorded of it, and the flight they were computed on."""
+        (m0, m1), starts, _ = self.results["mission"]
+        t = np.array([o[0] for o in v.odom])
+        sel = (t >= m0) & (t <= m1)
+        try:
+            flight = missions.recorded_flight(t[sel], [o[1] for o in v.odom if m0 <= o[0] <= m1],
+                                              [o[2] for o in v.odom if m0 <= o[0] <= m1],
+                                              [r for r in v.reference if r[0] >= m0],
+                                              [g for g in v.guidance if g[0] >= m0], starts[v.ns])
+        except ValueError as exc:
+            raise DemoError(f"{v.ns}: the mission segment: {exc}") from None
+        return missions.metrics(self.mission(v), flight), flight
 
     def segments(self) -> dict:
         """(start, end) of each part of the scenario, simulated time."""
         spans = [span for span, _ in self.results["steps"].values()]
         pushed, released = self.results["joystick"]
         return {"steps": (spans[0][0], spans[-1][1]), "path": self.results["path"][0],
-                "joystick": (pushed[0], released[1])}
+                "joystick": (pushed[0], released[1]), "mission": self.results["mission"][0]}
 
     def analyse_thrusters(self, v: Pair) -> dict:
         """What the thrusters did: the peak thrust of each (as the simulator
@@ -223,6 +260,9 @@ class Report:
              [[t, *f] for t, f in v.thrust]),
             ("simulator_wrench", "t,X,Y,Z,K,M,N".split(","), [[t, *tau] for t, tau in v.applied]),
             ("allocation", ["t", "saturated", "saturated_time_s"], [[t, int(s), c] for t, s, c in v.allocation]),
+            ("reference", pose, [[t, *x, *q] for t, x, q in v.reference]),
+            ("guidance_status", ["t", "state", "waypoint"],
+             [[t, doc["state"], doc.get("waypoint", "")] for t, doc in v.guidance]),
         ):
             with open(logs / f"{tag}_{topic}.csv", "w", newline="") as fh:
                 w = csv.writer(fh)
@@ -293,6 +333,12 @@ class Report:
         plots.save_path(self.out / "path.png", x[sel], xs[ssel],
                         f"{v.ns}: dive to {PATH_DEPTH} m, surge {PATH_LENGTH} m; final error "
                         f"{a['path']['final_error_m'] * 100:.1f} cm")
+        _, flight = self.mission_metrics(v)
+        m = a["mission"]["overall"]
+        plots.save_track(self.out / "mission.png", flight["t"], flight["x"],
+                         path_points(self.mission(v), flight["start"]),
+                         f"{v.ns}: {MISSION} through the guidance node; cross-track RMS "
+                         f"{m['cross_track_rms_m'] * 100:.1f} cm (max {m['cross_track_max_m'] * 100:.1f} cm)")
         (self.out / "summary.json").write_text(json.dumps(
             {"vehicles": analyses, "step_gains": STEP_GAINS, "path_gains": PATH_GAINS,
              "real_time_factor": rtf, "actuation": self.actuation}, indent=2) + "\n")

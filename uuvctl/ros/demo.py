@@ -10,6 +10,10 @@ Segments (simulated time):
    Z control on (gains in :data:`PATH_GAINS`).
 3. Joystick: yaw stick for 2 s, then release; the yaw where the vehicle
    stopped is held (``teleop.release: stopped``, no spring back).
+4. Mission: the guidance node flies the shipped ``lawnmower_small`` (a 6 x
+   4 m lawnmower at 1.5 m depth) from there, the controller following its
+   ``reference``; its cross-track and depth errors against the planned path,
+   as ``uuvctl mission`` computes them.
 
 The simulator flies on thrusters by default (``--actuation thrusters``): the
 controller allocates each wrench and sends PWM, the simulator turns the PWM
@@ -18,8 +22,9 @@ controller's wrench exactly instead.
 
 Everything lands in ``runs/<timestamp>/`` (or ``--out``): ``summary.md``,
 ``summary.json`` (with the thrusters' peaks, the time saturated and the
-desired against the delivered wrench), ``steps.png``, ``path.png`` and the
-recorded topics in ``logs/`` (CSV per topic).
+desired against the delivered wrench, and the mission's errors),
+``steps.png``, ``path.png``, ``mission.png`` and the recorded topics in
+``logs/`` (CSV per topic).
 """
 
 from __future__ import annotations
@@ -32,9 +37,11 @@ from pathlib import Path
 
 import numpy as np
 
-from uuvctl.app.demo import (HOLD_TIME, JOY_STICK, JOY_TIME, LEVEL_TIME, PATH_DEPTH, PATH_LENGTH, PATH_SPEED, STEP_TIME,
-                             STEPS, DemoError, Pair, Report)
+from uuvctl.app import mission as missions
+from uuvctl.app.demo import (HOLD_TIME, JOY_STICK, JOY_TIME, LEVEL_TIME, MISSION, PATH_DEPTH, PATH_LENGTH, PATH_SPEED,
+                             STEP_TIME, STEPS, DemoError, Pair, Report)
 from uuvctl.base import quaternion as quat
+from uuvctl.core.mission import load_mission, moved
 from uuvctl.model.vehicle import load_vehicle
 from uuvctl.ros.supervisor import Supervisor, run_on_ros
 from uuvctl.sim.scenarios import PATH_GAINS, STEP_GAINS
@@ -133,6 +140,7 @@ class Demo:
         from std_msgs.msg import Float64MultiArray, String
 
         from uuvctl.ros.convert import wrench_to_tau
+        from uuvctl.ros.mission_pilot import MissionWatch
 
         self.node = rclpy.create_node(
             "uuvctl_demo", parameter_overrides=[Parameter("use_sim_time", value=not self.wall_clock)])
@@ -144,7 +152,7 @@ class Demo:
         # fall behind the nodes; a message dropped from one topic's history
         # would leave a hole in that topic's log.
         qos = QoSProfile(depth=1000)
-        self.pubs = {}
+        self.pubs, self.watch = {}, {}
         for v in self.vehicles:
             def on_odom(m, v=v):
                 v.odom.append(_odom_tuple(m))
@@ -176,6 +184,7 @@ class Demo:
                 ("controller/status", String, on_status),
             ):
                 self.node.create_subscription(msg_type, f"{v.ns}/{topic}", callback, qos)
+            self.watch[v.ns] = MissionWatch(self.node, v.ns, self.now, v.reference, v.guidance, qos)
             self.pubs[v.ns] = (self.node.create_publisher(Pose, f"{v.ns}/setpoint", qos),
                                self.node.create_publisher(Joy, f"{v.ns}/joy", qos_profile_sensor_data))
 
@@ -220,26 +229,20 @@ class Demo:
 
     def set_params(self, params: dict) -> None:
         import rclpy
-        from rcl_interfaces.srv import SetParameters
-        from rclpy.parameter import Parameter
+
+        from uuvctl.ros.param import NodeNotFound, set_parameters
+
+        def spin_once():
+            self.check_processes()
+            rclpy.spin_once(self.node, timeout_sec=0.05)
 
         for v in self.vehicles:
-            client = self.node.create_client(SetParameters, f"{v.ns}/controller/set_parameters")
-            if not client.wait_for_service(timeout_sec=10.0):
-                raise DemoError(f"{v.ns}/controller does not offer set_parameters")
-            req = SetParameters.Request(parameters=[Parameter(k, value=val).to_parameter_msg()
-                                                    for k, val in params.items()])
-            future = client.call_async(req)
-            end = time.monotonic() + 10
-            while not future.done() and time.monotonic() < end:
-                self.check_processes()
-                rclpy.spin_once(self.node, timeout_sec=0.05)
-            if not future.done():
-                raise DemoError(f"{v.ns}/controller did not answer a parameter change")
-            for r in future.result().results:
-                if not r.successful:
-                    raise DemoError(f"{v.ns}/controller refused {params}: {r.reason}")
-            self.node.destroy_client(client)
+            try:
+                set_parameters(self.node, f"{v.ns}/controller", params, spin_once=spin_once)
+            except NodeNotFound:
+                raise DemoError(f"{v.ns}/controller does not answer set_parameters") from None
+            except ValueError as exc:
+                raise DemoError(f"{v.ns}/controller refused {params}: {exc}") from None
 
     def publish_setpoint(self, v: Pair, x_d, q_d) -> None:
         from geometry_msgs.msg import Pose
@@ -259,16 +262,17 @@ class Demo:
         self.pubs[v.ns][1].publish(m)
         v.joy.append((self.now(), list(axes)))
 
-    def run_for(self, seconds: float, each=None, period: float = 0.1) -> tuple[float, float]:
-        """Advance ``seconds`` of (simulated) time, calling ``each(t)`` every
-        ``period``. Returns (start, end) times. Watches the nodes throughout."""
+    def run_for(self, seconds: float, each=None, period: float = 0.1, until=None) -> tuple[float, float]:
+        """Advance ``seconds`` of (simulated) time, or until ``until()``,
+        calling ``each(t)`` every ``period``. Returns (start, end) times.
+        Watches the nodes throughout."""
         import rclpy
 
         t0 = self.now()
         next_call = t0
         while True:
             t = self.now()
-            if t >= t0 + seconds:
+            if t >= t0 + seconds or (until is not None and until()):
                 self._catch_up(t)
                 return t0, t
             if each is not None and t >= next_call:
@@ -324,6 +328,12 @@ class Demo:
                       f"(Kx = {PATH_GAINS['gains.position']}, Kd = {PATH_GAINS['gains.damping']}) ...")
         self.set_params({"linear_control_z": True, "linear_control_xy": True, **PATH_GAINS})
         starts = {v.ns: v.state()[1].copy() for v in self.vehicles}
+        # The mission's guidance, about where the path will end: it starts up while the path flies.
+        self.origins = {v.ns: [float(starts[v.ns][0] + PATH_LENGTH), float(starts[v.ns][1]), 0.0]
+                        for v in self.vehicles}
+        for v in self.vehicles:
+            self._start("guidance", v.ns, {"mission": MISSION, "origin": self.origins[v.ns],
+                                           "use_sim_time": not self.wall_clock})
         t_start = self.now()
         dive_time = 4.0
         surge_time = PATH_LENGTH / PATH_SPEED
@@ -350,6 +360,33 @@ class Demo:
         pushed = self.run_for(JOY_TIME, lambda t: [self.publish_joy(v, axes_yaw) for v in self.vehicles], 0.05)
         released = self.run_for(HOLD_TIME, lambda t: [self.publish_joy(v, [0.0] * 8) for v in self.vehicles], 0.05)
         self.results["joystick"] = (pushed, released)
+        self.fly_mission()
+
+    def fly_mission(self) -> None:
+        """The guidance node flies MISSION about where the path ended (its
+        first leg dives there to the survey's depth), with the path's gains;
+        flown until every vehicle's mission is done, then ``uuvctl
+        mission``'s SETTLE more, as it measures."""
+        import rclpy
+
+        self.progress(f"[demo] mission {MISSION} through the guidance node ...")
+        mission = load_mission(missions.mission_path(MISSION))
+
+        def spin_once():
+            self.check_processes()
+            rclpy.spin_once(self.node, timeout_sec=0.02)
+
+        t0 = self.now()
+        starts = {v.ns: v.state()[1].copy() for v in self.vehicles}
+        bound = max(missions.duration_bound(moved(mission, self.origins[ns]), x0) for ns, x0 in starts.items())
+        for v in self.vehicles:  # each from where its vehicle is: the reference takes over from the held pose
+            self.watch[v.ns].start(spin_once)
+        self.set_params({"setpoint_from_topic": True})
+        self.run_for(bound, until=lambda: all(self.watch[v.ns].state == "done" for v in self.vehicles))
+        if not all(self.watch[v.ns].state == "done" for v in self.vehicles):
+            raise DemoError(f"the mission {MISSION} did not finish in {bound:.0f} s of simulated time")
+        _, t1 = self.run_for(missions.SETTLE)
+        self.results["mission"] = ((t0, t1), starts, self.origins)
 
 
 def run_demo(out: Path, rtf: float = 4.0, n_vehicles: int = 1, actuation: str = "thrusters") -> int:
@@ -375,7 +412,8 @@ def run_demo(out: Path, rtf: float = 4.0, n_vehicles: int = 1, actuation: str = 
     demo.progress("[demo] results (" + a["vehicle"] + "): " + ", ".join(
         f"{k} settles to {m['final_error_deg']:.2f} deg" for k, m in a["steps"].items())
         + f"; path error {a['path']['final_error_m'] * 100:.1f} cm; yaw held within "
-        f"{a['joystick']['max_deviation_after_release_deg']:.2f} deg after release"
+        f"{a['joystick']['max_deviation_after_release_deg']:.2f} deg after release; mission "
+        + missions.describe(a["mission"])
         + (f"; thrusters saturated {a['thrusters']['time_saturated_s']:.2f} s"
            if "time_saturated_s" in a["thrusters"] else ""))
     demo.progress(f"[demo] wrote {out} in {time.monotonic() - t_wall:.0f} s of wall time")

@@ -25,24 +25,42 @@ class NodeNotFound(RuntimeError):
     pass
 
 
-def _call(node, srv_type, name: str, request, timeout: float):
+def call_service(node, srv_type, name: str, request, timeout: float, spin_once=None):
+    """The answer of service ``name`` to ``request``; NodeNotFound if it is
+    not offered, or does not answer, within ``timeout`` each."""
     import rclpy
 
+    spin_once = spin_once or (lambda: rclpy.spin_once(node, timeout_sec=0.05))
     client = node.create_client(srv_type, name)
     try:
         end = time.monotonic() + timeout
         while not client.service_is_ready():
             if time.monotonic() > end:
                 raise NodeNotFound(name)
-            rclpy.spin_once(node, timeout_sec=0.05)
+            spin_once()
         future = client.call_async(request)
         while not future.done():
             if time.monotonic() > end + timeout:
                 raise NodeNotFound(name)
-            rclpy.spin_once(node, timeout_sec=0.05)
+            spin_once()
         return future.result()
     finally:
         node.destroy_client(client)
+
+
+def set_parameters(node, target: str, params: dict, timeout: float = 10.0, spin_once=None) -> None:
+    """Change ``params`` of the node ``target`` (its full name) in one
+    request, as a program does what ``uuvctl param set`` does. Raises
+    NodeNotFound if it does not answer within ``timeout``, ValueError with
+    its reason if it refuses. ``spin_once`` replaces ``rclpy.spin_once``
+    for callers that watch their own processes meanwhile."""
+    from rcl_interfaces.srv import SetParameters
+    from rclpy.parameter import Parameter
+
+    request = SetParameters.Request(parameters=[Parameter(k, value=v).to_parameter_msg() for k, v in params.items()])
+    for result in call_service(node, SetParameters, f"{target}/set_parameters", request, timeout, spin_once).results:
+        if not result.successful:
+            raise ValueError(result.reason or "no reason given")
 
 
 def parse_value(text: str):
@@ -101,14 +119,14 @@ def main(argv: list[str] | None = None) -> int:
     with runtime.tool_node(["uuvctl param", *ros_args], "uuvctl_param") as node:
         target = node.resolve_service_name(args.node)  # the node's full name, in our namespace
         try:
-            names = _call(node, ListParameters, f"{target}/list_parameters", ListParameters.Request(),
+            names = call_service(node, ListParameters, f"{target}/list_parameters", ListParameters.Request(),
                           args.timeout).result.names
             if args.name not in names:
                 print(f"uuvctl param: {target} has no parameter {args.name!r}{runtime.closest(args.name, names)}",
                       file=sys.stderr)
                 return 1
             if args.action == "get":
-                res = _call(node, GetParameters, f"{target}/get_parameters",
+                res = call_service(node, GetParameters, f"{target}/get_parameters",
                             GetParameters.Request(names=[args.name]), args.timeout)
                 if not res.values or res.values[0].type == 0:  # PARAMETER_NOT_SET
                     print(f"uuvctl param: {target} has no parameter {args.name!r}", file=sys.stderr)
@@ -116,7 +134,7 @@ def main(argv: list[str] | None = None) -> int:
                 print(parameter_value_to_python(res.values[0]))
                 return 0
             msg = Parameter(args.name, value=value).to_parameter_msg()
-            res = _call(node, SetParameters, f"{target}/set_parameters",
+            res = call_service(node, SetParameters, f"{target}/set_parameters",
                         SetParameters.Request(parameters=[msg]), args.timeout)
         except NodeNotFound:
             print(f"uuvctl param: no node {target} answered within {args.timeout:g} s (looked in namespace "
