@@ -1,6 +1,7 @@
 """``uuvctl demo --backend ardusub-sitl`` without a SITL binary: a clear
 message and exit code 2, never a traceback. (The demo itself flies what
-test_ardusub_closed_loop.py checks; it takes about 100 s, too long for CI.)"""
+test_ardusub_closed_loop.py and test_ardusub_mission.py check; it takes
+about 130 s, too long for CI.)"""
 
 import subprocess
 import sys

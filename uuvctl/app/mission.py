@@ -58,14 +58,18 @@ def duration_bound(mission, start) -> float:
     return min(total, 4 * 3600.0)
 
 
-def fly(mission, vehicle, thrusters=None, current=None, kappa: float = 0.2) -> dict:
+def fly(mission, vehicle, thrusters=None, current=None, kappa: float = 0.2, gains: dict = PATH_GAINS,
+        x0=None) -> dict:
     """Fly ``mission`` on the simulated ``vehicle``; returns the record per
     control tick: t, x (NED), q, the reference's x_d and q_d, the waypoint
     flown to, and on thrusters the thrusts and the saturation. ``kappa``
-    is the cross-track integral's gain (ILOS; 0: plain LOS)."""
-    gains = Gains(Kx=PATH_GAINS["gains.position"], c=PATH_GAINS["gains.attitude"], Kd=PATH_GAINS["gains.damping"])
+    is the cross-track integral's gain (ILOS; 0: plain LOS); ``gains`` the
+    law's, as the controller's parameters; ``x0`` where the vehicle starts
+    at rest, level and facing north (default: floating at the surface above
+    the origin)."""
+    gains = Gains(Kx=gains["gains.position"], c=gains["gains.attitude"], Kd=gains["gains.damping"])
     ctl = PDController(vehicle.g, gains, FULL, drive=None if thrusters is None else thrusters.drive)
-    x0 = np.array([0.0, 0.0, vehicle.floating_depth() or 0.0])
+    x0 = np.array([0.0, 0.0, vehicle.floating_depth() or 0.0] if x0 is None else x0, dtype=float)
     follower = WaypointFollower(mission, x0, [1.0, 0.0, 0.0, 0.0], kappa=kappa)
     log = []
     period = 1.0 / RATE

@@ -12,6 +12,14 @@ throughout (Kx = 40 N/m on z: SITL's vehicle floats), which the built-in
 simulator run for the comparison does too. The responses are read on SITL's
 ground truth (SIM_STATE on the independent SERIAL1 link) against the
 autopilot's clock, so a slower-than-asked simulation changes no figure.
+
+Then the mission: the guidance node flies the demo's ``lawnmower_small``
+about where the steps were flown (the depth change left the vehicle at its
+1.5 m), with the path's Kx = 20 N/m on north and east, at real time (the
+guidance node and the bridge run on the wall clock: SIM_SPEEDUP 1). Its
+cross-track and depth errors come from the bridge's odometry (the estimate
+the guidance flies on) by ``uuvctl mission``'s metrics, beside the same
+mission from the same start on the built-in simulator.
 """
 
 from __future__ import annotations
@@ -24,9 +32,11 @@ from pathlib import Path
 
 import numpy as np
 
+from uuvctl.app import mission as missions
 from uuvctl.app.args import fmt
-from uuvctl.app.demo import STEPS, DemoError
+from uuvctl.app.demo import MISSION, STEPS, DemoError
 from uuvctl.base import quaternion as quat
+from uuvctl.core.mission import load_mission, moved, path_points
 from uuvctl.ros.supervisor import Supervisor, run_on_ros
 from uuvctl.sim import metrics as met
 
@@ -34,6 +44,7 @@ GAINS = {"gains.position": [0.0, 0.0, 40.0], "gains.attitude": 20.0,
          "gains.damping": [20.0, 20.0, 20.0, 5.0, 5.0, 5.0]}  # table 4.1, plus depth hold
 HOLD_DEPTH = 0.5  # m
 STEP_TIME, LEVEL_TIME, DEPTH_STEP, DEPTH_TIME = 12.0, 8.0, 1.0, 20.0  # s of simulated time, m
+MISSION_GAINS = {**GAINS, "gains.position": [20.0, 20.0, 40.0]}  # the path's Kx on north and east, depth as held
 
 
 class Plant:
@@ -58,6 +69,10 @@ class Plant:
         self.nodes.start("controller", ["controller"], {"enable_controller": True, "setpoint_from_topic": True,
                                                         "linear_control_z": True, **GAINS})
 
+    def start_guidance(self, origin) -> None:
+        """The guidance node, MISSION about ``origin`` (NED, m)."""
+        self.nodes.start("guidance", ["guidance"], {"mission": MISSION, "origin": [float(v) for v in origin]})
+
     def check(self) -> None:
         self.nodes.check()
         if self.sitl.proc.poll() is not None:
@@ -77,18 +92,31 @@ class Pilot:
         import rclpy
         from geometry_msgs.msg import Pose
         from nav_msgs.msg import Odometry
+        from rclpy.qos import QoSProfile
         from std_msgs.msg import String
+
+        from uuvctl.ros.mission_pilot import MissionWatch
 
         self.plant = plant
         self.node = rclpy.create_node("uuvctl_demo_pilot")
         self.pub = self.node.create_publisher(Pose, f"{plant.ns}/setpoint", 10)
         self.odometry = None
+        self.track: list | None = None  # (stamp, x, q) of each odometry while a mission is recorded
         self.status: dict = {}
-        self.node.create_subscription(Odometry, f"{plant.ns}/odometry", self._odom, 10)
+        self.reference: list = []  # the guidance node's, as MissionWatch records them
+        self.guidance: list = []
+        self.node.create_subscription(Odometry, f"{plant.ns}/odometry", self._odom, QoSProfile(depth=100))
         self.node.create_subscription(String, f"{plant.ns}/ardusub/status", self._status, 10)
+        self.watch = MissionWatch(self.node, plant.ns, self.now, self.reference, self.guidance)
 
     def _odom(self, m):
         self.odometry = m
+        if self.track is not None:
+            stamp = m.header.stamp.sec + m.header.stamp.nanosec * 1e-9
+            self.track.append((stamp, *self.pose_q()))
+
+    def now(self) -> float:
+        return self.node.get_clock().now().nanoseconds * 1e-9
 
     def _status(self, m):
         self.status = json.loads(m.data)
@@ -118,8 +146,32 @@ class Pilot:
 
     def pose(self):
         """(position, yaw) of the estimate."""
+        x, q = self.pose_q()
+        return x, float(quat.to_euler(q)[2])
+
+    def pose_q(self):
+        """(position, attitude quaternion) of the estimate, NED."""
         p, o = self.odometry.pose.pose.position, self.odometry.pose.pose.orientation
-        return np.array([p.x, p.y, p.z]), float(quat.to_euler([o.w, o.x, o.y, o.z])[2])
+        return np.array([p.x, p.y, p.z]), np.array([o.w, o.x, o.y, o.z])
+
+    def set_params(self, params: dict) -> None:
+        from uuvctl.ros.param import NodeNotFound, set_parameters
+
+        try:
+            set_parameters(self.node, f"{self.plant.ns}/controller", params, spin_once=self.spin_checked)
+        except NodeNotFound:
+            raise DemoError("the controller does not answer set_parameters") from None
+        except ValueError as exc:
+            raise DemoError(f"the controller refused {params}: {exc}") from None
+
+    def spin_checked(self, seconds: float = 0.02) -> None:
+        """Spin for ``seconds``, watching the plant."""
+        end = time.monotonic() + seconds
+        while True:
+            self.plant.check()
+            self.spin(min(0.05, seconds))
+            if time.monotonic() >= end:
+                return
 
     def hold(self, x_d, q_d, sim_seconds: float) -> tuple[int, int]:
         """Send the setpoint for sim_seconds of the autopilot's clock; the
@@ -149,14 +201,51 @@ def _truth(rows):
     return t - t[0], q / np.linalg.norm(q, axis=1, keepdims=True), np.array([-r[1].alt for r in rows])
 
 
-def scenario(pilot: Pilot, progress) -> dict:
-    obs = pilot.plant.observer
+def ready(pilot: Pilot, progress) -> tuple[np.ndarray, float]:
+    """Wait for ArduSub's position and arm; the estimate's (position, yaw) then."""
     progress("[demo] waiting for ArduSub's navigation filter (about 40 s of simulated time) ...")
     pilot.wait(lambda: pilot.odometry is not None and pilot.status.get("position_known"), 300,
                "a position from ArduSub")
     pilot.arm()
-    x, yaw = pilot.pose()
+    return pilot.pose()
+
+
+def fly_mission(pilot: Pilot, origin, progress) -> dict:
+    """MISSION through the guidance node about ``origin`` (NED; its process
+    started with :meth:`Plant.start_guidance`), from where the vehicle is,
+    at real time; flown until it is done, then ``uuvctl mission``'s SETTLE
+    more. Its metrics (:func:`uuvctl.app.mission.metrics`) from the
+    recorded odometry, with the track and the planned path under
+    ``trajectory``."""
+    obs = pilot.plant.observer
+    mission = moved(load_mission(missions.mission_path(MISSION)), origin)
+    # The guidance node and the bridge run on the wall clock; so must the vehicle's physics.
+    if not obs.set_param("SIM_SPEEDUP", 1.0):
+        raise DemoError("ArduSub SITL did not take SIM_SPEEDUP 1 for the mission")
+    pilot.set_params({"linear_control_xy": True, **MISSION_GAINS})
+    progress(f"[demo] mission {MISSION} through the guidance node (Kx = {MISSION_GAINS['gains.position']}, "
+             "real time) ...")
+    pilot.track = []
+    start = pilot.pose()[0]
+    pilot.watch.start(pilot.spin_checked, timeout=30.0)
+    t0 = pilot.now()
+    bound = missions.duration_bound(mission, start)
+    pilot.wait(lambda: pilot.watch.state == "done", bound, f"the mission {MISSION} to finish")
+    pilot.spin_checked(missions.SETTLE)
+    track = [row for row in pilot.track if row[0] >= t0]
+    pilot.track = None
+    flight = missions.recorded_flight([r[0] for r in track], [r[1] for r in track], [r[2] for r in track],
+                                      pilot.reference, [g for g in pilot.guidance if g[0] >= t0], start)
+    doc = {"mission": MISSION, "origin_m": [float(v) for v in origin], **missions.metrics(mission, flight)}
+    doc["trajectory"] = (flight["t"], flight["x"], path_points(mission, start))
+    return doc
+
+
+def scenario(pilot: Pilot, progress) -> dict:
+    obs = pilot.plant.observer
+    x, yaw = ready(pilot, progress)
     x_hold = np.array([x[0], x[1], HOLD_DEPTH])
+    pilot.plant.start_guidance([x[0], x[1], 0.0])  # it starts up while the steps fly
     progress(f"[demo] armed; diving to {HOLD_DEPTH} m ...")
     pilot.hold(x_hold, quat.from_euler(0, 0, yaw), LEVEL_TIME)
     level = quat.from_euler(0, 0, yaw)
@@ -183,6 +272,7 @@ def scenario(pilot: Pilot, progress) -> dict:
     m = met.position_metrics(t, depth[:, None], [d0 + DEPTH_STEP]).as_dict(False)
     m["final_error_m"] = float(depth[-1] - (d0 + DEPTH_STEP))
     results["depth"] = {**m, "trajectory": (t, depth, d0 + DEPTH_STEP)}
+    results["mission"] = fly_mission(pilot, [x[0], x[1], 0.0], progress)
     return results
 
 
@@ -205,7 +295,16 @@ def builtin(vehicle_name: str = "bluerov2_heavy") -> dict:
     m = res.metrics.as_dict(False)
     m["final_error_m"] = float(res.trajectory.x[-1][2] - DEPTH_STEP)
     out["depth"] = m
+    out["mission"] = builtin_mission(vehicle)
     return out
+
+
+def builtin_mission(vehicle) -> dict:
+    """MISSION on the built-in simulator with the SITL run's gains, from
+    where SITL starts it: at rest at its first waypoint (the survey's depth)."""
+    mission = load_mission(missions.mission_path(MISSION))
+    flight = missions.fly(mission, vehicle, gains=MISSION_GAINS, x0=mission.waypoints[0].position)
+    return {"mission": MISSION, **missions.metrics(mission, flight)}
 
 
 def summary_markdown(sitl: dict, sim: dict, speedup: float) -> str:
@@ -228,6 +327,12 @@ def summary_markdown(sitl: dict, sim: dict, speedup: float) -> str:
         lines.append(f"| depth +{DEPTH_STEP:g} m | {plant} | {fmt(doc['rise_time_s'])} | "
                      f"{fmt(doc['overshoot_pct'], '.1f')} | {fmt(doc['settling_time_s'])} | "
                      f"{fmt(doc['final_error_m'], '+.3f')} m |")
+    lines += ["", f"## Mission `{MISSION}` through the guidance node", "",
+              f"From where the steps were flown, at rest at the survey's depth; Kx = "
+              f"{MISSION_GAINS['gains.position']} N/m, at real time on ArduSub SITL. Errors against the planned "
+              "path (cross-track: horizontal distance from the segment being flown), from the estimate the "
+              "guidance flies on, as `uuvctl mission` computes them.", ""]
+    lines += missions.metrics_table([("ArduSub SITL", sitl["mission"]), ("built-in", sim["mission"])])
     return "\n".join(lines) + "\n"
 
 
@@ -258,11 +363,14 @@ def run(out: Path, speedup: float, binary: str | None, progress=print) -> int:
     code, results = run_on_ros(fly, cleanup)
     if code:
         return code
-    progress("[demo] the same steps on the built-in simulator ...")
+    progress("[demo] the same steps and mission on the built-in simulator ...")
     sim = builtin()
     panels = [(f"{name} (ArduSub SITL)", *results["steps"][name].pop("trajectory")) for name in results["steps"]]
     plots.save_response_grid(out / "steps.png", panels)
     results["depth"].pop("trajectory")
+    t, x, planned = results["mission"].pop("trajectory")
+    plots.save_track(out / "mission.png", t, x, planned, f"{MISSION} on ArduSub SITL; "
+                     + missions.describe(results["mission"]))
     (out / "summary.md").write_text(summary_markdown(results, sim, speedup))
     (out / "summary.json").write_text(json.dumps({"backend": "ardusub-sitl", "speedup": speedup,
                                                   "ardusub_sitl": results, "builtin": sim}, indent=2) + "\n")

@@ -7,6 +7,7 @@ guidance node's ``mission/start`` called, and its ``reference`` and
 from __future__ import annotations
 
 import json
+import time
 
 from uuvctl.app.demo import DemoError
 
@@ -43,19 +44,28 @@ class MissionWatch:
     def state(self) -> str | None:
         return self.status[-1][1]["state"] if self.status else None
 
-    def start(self, spin_once, timeout: float = 10.0) -> None:
-        """Call ``mission/start``; DemoError if it is not there or refuses."""
+    def start(self, spin_once, timeout: float = 10.0, wait: float = 10.0) -> None:
+        """Call ``mission/start``, again for ``wait`` s while it refuses (a
+        guidance node just started has not heard the odometry yet);
+        DemoError if it is not there or still refuses."""
         from std_srvs.srv import Trigger
 
         from uuvctl.ros.param import NodeNotFound, call_service
 
         name = f"{self.ns}/mission/start"
-        try:
-            answer = call_service(self.node, Trigger, name, Trigger.Request(), timeout, spin_once)
-        except NodeNotFound:
-            raise DemoError(f"no guidance node answered {name} within {timeout:g} s") from None
-        if not answer.success:
-            raise DemoError(f"the guidance node refused to start the mission: {answer.message}")
+        give_up = time.monotonic() + wait
+        while True:
+            try:
+                answer = call_service(self.node, Trigger, name, Trigger.Request(), timeout, spin_once)
+            except NodeNotFound:
+                raise DemoError(f"no guidance node answered {name} within {timeout:g} s") from None
+            if answer.success:
+                return
+            if time.monotonic() >= give_up:
+                raise DemoError(f"the guidance node refused to start the mission: {answer.message}")
+            pause = time.monotonic() + 0.5
+            while time.monotonic() < pause:
+                spin_once()
 
     def close(self) -> None:
         for sub in self._subs:
