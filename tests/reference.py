@@ -1,6 +1,6 @@
 """Independent reference computations shared by tests: eq. 2.11 with explicit
-matrices (scipy rotations, scalar-last), and the ENU/FLU frame change written
-as matrices."""
+matrices (scipy rotations, scalar-last), the ENU/FLU frame change written
+as matrices, and a track's distance from a planned polyline."""
 
 import numpy as np
 from scipy.linalg import block_diag
@@ -34,3 +34,24 @@ def ned_pose_to_enu(x, q):
     """The same physical pose in ENU/FLU: R_enu = P R_ned B."""
     R = P_ENU @ rot(q).as_matrix() @ B_FLU
     return P_ENU @ np.asarray(x, dtype=float), wxyz(Rotation.from_matrix(R))
+
+
+def small_lawnmower(north, east, depth=1.5):
+    """lawnmower_small's lane ends from its description: three lanes of 6 m
+    along north, 2 m apart, turning east first, about (north, east)."""
+    return np.array([[north + dn, east + de, depth] for dn, de in ((0, 0), (6, 0), (6, 2), (0, 2), (0, 4), (6, 4))])
+
+
+def distance_to_polyline(x, plan):
+    """Per point of ``x`` (k x 3): the distance to the nearest segment of
+    ``plan`` (a polyline), and the horizontal part of that offset."""
+    x = np.asarray(x, dtype=float)
+    nearest = np.full(len(x), np.inf)
+    across = np.zeros(len(x))
+    for p, q in zip(plan[:-1], plan[1:]):
+        s = np.clip((x - p) @ (q - p) / ((q - p) @ (q - p)), 0.0, 1.0)
+        e = x - (p + s[:, None] * (q - p))
+        d = np.linalg.norm(e, axis=1)
+        across = np.where(d < nearest, np.hypot(e[:, 0], e[:, 1]), across)
+        nearest = np.minimum(nearest, d)
+    return nearest, across

@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 
 import sitl
+from reference import distance_to_polyline, small_lawnmower
 
 pytestmark = [pytest.mark.sitl, pytest.mark.xdist_group("ardusub-sitl")]
 
@@ -51,19 +52,10 @@ def test_the_small_lawnmower_on_ardusub_sitl_finishes_within_0_3_m_rms(ros_node,
     assert doc["finished"], doc
     assert doc["overall"]["cross_track_rms_m"] <= 0.3, doc["overall"]
     # Independently: three lanes of 6 m along north, 2 m apart, at 1.5 m, about the origin.
-    lane_ends = np.array([[x[0] + dn, x[1] + de, SURVEY_DEPTH]
-                          for dn, de in ((0, 0), (6, 0), (6, 2), (0, 2), (0, 4), (6, 4))])
+    lane_ends = small_lawnmower(x[0], x[1], SURVEY_DEPTH)
     for end in lane_ends:  # each waypoint is left only once the vehicle is within its 0.2 m
         assert np.linalg.norm(track - end, axis=1).min() <= 0.2 + 1e-6, end
-    plan = np.vstack([track[0], lane_ends])
-    nearest = np.full(len(track), np.inf)
-    across = np.zeros(len(track))
-    for p, q in zip(plan[:-1], plan[1:]):
-        s = np.clip((track - p) @ (q - p) / ((q - p) @ (q - p)), 0.0, 1.0)
-        e = track - (p + s[:, None] * (q - p))
-        d = np.linalg.norm(e, axis=1)
-        across = np.where(d < nearest, np.hypot(e[:, 0], e[:, 1]), across)
-        nearest = np.minimum(nearest, d)
+    nearest, across = distance_to_polyline(track, np.vstack([track[0], lane_ends]))
     print(f"distance to the nearest planned segment: RMS {np.sqrt(np.mean(across ** 2)):.3f} m horizontal, "
           f"max {nearest.max():.3f} m")
     # The metrics' segment being flown is never nearer than the nearest segment.

@@ -177,6 +177,8 @@ def test_the_mission_flies_the_small_lawnmower_where_the_path_ended(demo_run):
     being flown) is no less than the distance to the nearest segment."""
     import json
 
+    from reference import distance_to_polyline, small_lawnmower
+
     out, _, _ = demo_run
     a = json.loads((out / "summary.json").read_text())["vehicles"][0]
     m = a["mission"]
@@ -190,18 +192,10 @@ def test_the_mission_flies_the_small_lawnmower_where_the_path_ended(demo_run):
     _, odom = read_csv(out / "logs" / "rov1_odometry.csv")
     x = odom[odom[:, 0] >= t_run, 1:4]
     north, east, _ = a["path"]["goal_m"]
-    lane_ends = np.array([[north + dn, east + de, 1.5] for dn, de in ((0, 0), (6, 0), (6, 2), (0, 2), (0, 4), (6, 4))])
+    lane_ends = small_lawnmower(north, east)
     for end in lane_ends:
         assert np.linalg.norm(x - end, axis=1).min() < 0.2, end
-    plan = np.vstack([x[0], lane_ends])
-    nearest = np.full(len(x), np.inf)
-    across = np.zeros(len(x))
-    for p, q in zip(plan[:-1], plan[1:]):
-        s = np.clip((x - p) @ (q - p) / ((q - p) @ (q - p)), 0.0, 1.0)
-        e = x - (p + s[:, None] * (q - p))
-        d = np.linalg.norm(e, axis=1)
-        across = np.where(d < nearest, np.hypot(e[:, 0], e[:, 1]), across)
-        nearest = np.minimum(nearest, d)
+    nearest, across = distance_to_polyline(x, np.vstack([x[0], lane_ends]))
     assert nearest.max() < 0.15, nearest.max()
     assert m["overall"]["cross_track_rms_m"] >= np.sqrt(np.mean(across ** 2)) - 1e-3
     assert (out / "mission.png").stat().st_size > 1000
