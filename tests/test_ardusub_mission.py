@@ -46,7 +46,7 @@ def test_the_small_lawnmower_on_ardusub_sitl_finishes_within_0_3_m_rms(ros_node,
     for name, d in (("ArduSub SITL", doc), ("built-in", sim)):
         o = d["overall"]
         print(f"{name}: lawnmower_small {'finished' if d['finished'] else 'NOT finished'} in "
-              f"{d['mission_time_s']} s, cross-track RMS {o['cross_track_rms_m']:.3f} m (max "
+              f"{d['mission_time_s'] or float('nan'):.1f} s, cross-track RMS {o['cross_track_rms_m']:.3f} m (max "
               f"{o['cross_track_max_m']:.3f}), depth error RMS {o['depth_error_rms_m']:.3f} m (max "
               f"{o['depth_error_max_m']:.3f})")
     assert doc["finished"], doc
