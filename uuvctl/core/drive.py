@@ -71,8 +71,11 @@ class Drive:
         self.working = np.ones(self.n, dtype=bool)
         self.working[[k - 1 for k in self.failed]] = False
         self.reversed = np.array([t.reversed for t in vehicle.thrusters])
+        # A thruster with thrust_scale k gives k times the curve's thrust: it
+        # is sent the curve's PWM for f / k.
+        self.scale = vehicle.thrust_scale
         # The same as lists of floats, for command_floats.
-        self._signs = [-1.0 if t.reversed else 1.0 for t in vehicle.thrusters]
+        self._signs = [(-1.0 if t.reversed else 1.0) / t.scale for t in vehicle.thrusters]
         self._working = self.working.tolist()
         self.allocator = Allocator.from_vehicle(vehicle, self.voltage, mode, [k - 1 for k in self.failed])
         self.f_min, self.f_max = self.allocator.f_min, self.allocator.f_max  # N, at this voltage
@@ -123,7 +126,7 @@ class Drive:
         on each, in the allocator's compiled batch loop."""
         f, achieved, saturated = self.allocate_many(taus)
         f = self._sent(f)
-        return f, thrust_to_command(self.model, f, self.voltage, self.reversed), achieved, saturated
+        return f, thrust_to_command(self.model, f / self.scale, self.voltage, self.reversed), achieved, saturated
 
     def _sent(self, f) -> np.ndarray:
         """The thrusts (k x n) the ESCs are sent: zero, so neutral, for a

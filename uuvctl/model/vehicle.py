@@ -25,6 +25,16 @@ A profile is one YAML file per vehicle. Fields (SNAME names in brackets):
 ``thruster_model``     the thrusters' curve, ``T200`` (the default)
 ``thruster_voltage``   battery voltage for the curve's limits, V [16]
 ``thruster_limits``    optional ``[f_min, f_max]`` (N) for every thruster
+``thrust_scale``       optional gain of the real thrust over the thruster
+                       curve's, one number or one per thruster [1]: each
+                       thruster gives ``thrust_scale`` times the curve's thrust
+                       for its PWM, and its limits from the curve scale alike
+``std_dev``            optional 1-sigma uncertainty of parameters, a mapping
+                       of ``linear_damping``, ``quadratic_damping``,
+                       ``added_mass`` (its diagonal), ``buoyancy``,
+                       ``center_of_gravity`` or ``thrust_scale`` to values of
+                       that field's shape and units (``null``: not known);
+                       ``uuvctl identify`` writes it
 ``hull``               optional: ``{shape: box, size: [L, W, H]}``, m, a box
                        along the body axes centred on r_b that holds the
                        displaced volume. Near the water surface the buoyancy
@@ -79,6 +89,8 @@ _OPTIONAL = (
     "thruster_model",
     "thruster_voltage",
     "thruster_limits",
+    "thrust_scale",
+    "std_dev",
     "hull",
 )
 _THRUSTER_FIELDS = ("name", "position", "direction", "channel", "reversed", "f_min", "f_max")
@@ -104,7 +116,8 @@ class Thruster:
     (1-based) and the reversed flag (its forward side pushes along -d).
 
     ``limits_from_curve`` says the limits were taken from the thruster curve
-    (so they follow the battery voltage).
+    (so they follow the battery voltage); ``scale`` is the profile's
+    ``thrust_scale`` for it: its thrust over the curve's.
     """
 
     name: str
@@ -115,6 +128,7 @@ class Thruster:
     channel: int
     reversed: bool = False
     limits_from_curve: bool = False
+    scale: float = 1.0
 
     @property
     def column(self) -> np.ndarray:
@@ -146,6 +160,7 @@ class Vehicle:
     thruster_voltage: float = 16.0  # V, for limits taken from the curve
 
     hull: np.ndarray | None = None  # box size [L, W, H] along body x, y, z, centred on r_b; None: no surface model
+    std_dev: Mapping[str, Any] = dataclasses.field(default_factory=dict)  # field -> 1 sigma (NaN: not known)
     M_RB: np.ndarray = dataclasses.field(init=False, repr=False)
     M: np.ndarray = dataclasses.field(init=False, repr=False)
     M_inv: np.ndarray = dataclasses.field(init=False, repr=False)
@@ -186,6 +201,11 @@ class Vehicle:
         """Upper thrust limits (N), one per thruster, at ``thruster_voltage``."""
         return np.array([t.f_max for t in self.thrusters])
 
+    @property
+    def thrust_scale(self) -> np.ndarray:
+        """Each thruster's thrust over the curve's for the same PWM (profile ``thrust_scale``)."""
+        return np.array([t.scale for t in self.thrusters])
+
     def thruster_limits(self, voltage: float | None = None) -> tuple[np.ndarray, np.ndarray]:
         """(f_min, f_max) per thruster at a battery voltage (default: the
         profile's). Limits the profile gives stay; the others follow the curve."""
@@ -193,7 +213,7 @@ class Vehicle:
             return self.f_min, self.f_max
         lo, hi = [], []
         for t in self.thrusters:
-            a, b = _curve_limits(voltage, t.reversed) if t.limits_from_curve else (t.f_min, t.f_max)
+            a, b = _curve_limits(voltage, t.reversed, t.scale) if t.limits_from_curve else (t.f_min, t.f_max)
             lo.append(a)
             hi.append(b)
         return np.array(lo), np.array(hi)
@@ -321,6 +341,7 @@ class Vehicle:
             dimensions=dimensions,
             thrusters=thrusters, thruster_model=model, thruster_voltage=voltage,
             hull=_hull(data.get("hull")),
+            std_dev=_std_dev(data.get("std_dev"), len(thrusters)),
         )
         if not _is_spd(vehicle.M):
             raise ProfileError(
@@ -365,6 +386,7 @@ class Vehicle:
             **({"dimensions": self.dimensions.tolist()} if self.dimensions is not None else {}),
             **({"hull": {"shape": "box", "size": self.hull.tolist()}} if self.hull is not None else {}),
             **self._thrusters_dict(),
+            **({"std_dev": {k: _nan_as_none(v) for k, v in self.std_dev.items()}} if self.std_dev else {}),
         }
 
     def _thrusters_dict(self) -> dict:
@@ -379,10 +401,12 @@ class Vehicle:
             if not t.limits_from_curve:
                 unit.update(f_min=t.f_min, f_max=t.f_max)
             units.append(unit)
+        scale = self.thrust_scale
         return {
             "thrusters": units,
             "thruster_model": self.thruster_model,
             "thruster_voltage": self.thruster_voltage,
+            **({"thrust_scale": scale.tolist()} if np.any(scale != 1.0) else {}),
         }
 
 
@@ -514,14 +538,79 @@ def _weight_and_buoyancy(data, m: float) -> tuple[float, float]:
     return W, B
 
 
-def _curve_limits(voltage: float, reversed_: bool) -> tuple[float, float]:
-    """Limits along d from the T200 curve (the one model in THRUSTER_MODELS);
-    a reversed thruster swaps its sides."""
+def _curve_limits(voltage: float, reversed_: bool, scale: float = 1.0) -> tuple[float, float]:
+    """Limits along d from the T200 curve (the one model in THRUSTER_MODELS),
+    times the thruster's ``thrust_scale``; a reversed thruster swaps its sides."""
     try:
         lo, hi = t200().limits(voltage)
     except ValueError as exc:
         raise ProfileError("thruster_voltage", str(exc)) from None
+    lo, hi = scale * lo, scale * hi
     return (-hi, -lo) if reversed_ else (lo, hi)
+
+
+def _thrust_scale(data, n: int) -> np.ndarray:
+    """``thrust_scale``: one positive gain for every thruster, or one each."""
+    if "thrust_scale" not in data:
+        return np.ones(n)
+    value = data["thrust_scale"]
+    if isinstance(value, (list, tuple)):
+        scale = _vector(data, "thrust_scale", n)
+    else:
+        scale = np.full(n, _scalar(data, "thrust_scale"))
+    if np.any(scale <= 0):
+        raise ProfileError("thrust_scale", f"must be > 0 (the thrust over the curve's), got {value!r}")
+    return scale
+
+
+#: The fields ``std_dev`` may give, with their number of values (None: one
+#: per thruster, or one for all).
+STD_DEV_FIELDS = {"linear_damping": 6, "quadratic_damping": 6, "added_mass": 6, "buoyancy": 1,
+                  "center_of_gravity": 3, "thrust_scale": None}
+
+
+def _std_dev(value, n_thrusters: int) -> dict:
+    """``std_dev``: {field: 1 sigma, same shape and units}, null for not
+    known (NaN here); refuses a field it does not know, a wrong shape and a
+    negative or infinite value."""
+    if value is None:
+        return {}
+    if not isinstance(value, Mapping):
+        raise ProfileError("std_dev", f"must be a mapping of fields to standard deviations, got {value!r}")
+    out = {}
+    for key, entry in value.items():
+        where = f"std_dev.{key}"
+        if key not in STD_DEV_FIELDS:
+            raise ProfileError(where, f"no standard deviation for this field; known: {', '.join(STD_DEV_FIELDS)}")
+        if key == "thrust_scale" and not n_thrusters:
+            raise ProfileError(where, "given without thrusters")
+        size = STD_DEV_FIELDS[key] or n_thrusters
+        scalar = not isinstance(entry, (list, tuple))
+        scalar_ok = size == 1 or key == "thrust_scale"  # one thrust scale stands for every thruster
+        if (scalar and not scalar_ok) or (not scalar and (size == 1 or len(entry) != size)):
+            want = "one number" if size == 1 else f"{size} values" + (" or one number" if key == "thrust_scale" else "")
+            raise ProfileError(where, f"must be {want}, got {entry!r}")
+        items = [entry] if scalar else list(entry)
+        values = []
+        for x in items:
+            if x is None:
+                values.append(np.nan)
+                continue
+            x = _number(where, x)
+            if x < 0:
+                raise ProfileError(where, f"must be >= 0 (a standard deviation), got {x}")
+            values.append(x)
+        array = np.array(values)
+        array.setflags(write=False)
+        out[key] = float(array[0]) if scalar else array
+    return out
+
+
+def _nan_as_none(value):
+    """A std_dev entry for YAML: NaN (not known) as null."""
+    if isinstance(value, float):
+        return None if np.isnan(value) else value
+    return [None if np.isnan(x) else float(x) for x in value]
 
 
 def _thrusters(data) -> tuple[str, float, tuple]:
@@ -533,8 +622,9 @@ def _thrusters(data) -> tuple[str, float, tuple]:
         )
     voltage = _scalar(data, "thruster_voltage", positive=True) if "thruster_voltage" in data else 16.0
     if "thrusters" not in data:
-        if "thruster_limits" in data:
-            raise ProfileError("thruster_limits", "given without thrusters")
+        for key in ("thruster_limits", "thrust_scale"):
+            if key in data:
+                raise ProfileError(key, "given without thrusters")
         return model, voltage, ()
     units = data["thrusters"]
     if not isinstance(units, (list, tuple)) or not units:
@@ -546,6 +636,7 @@ def _thrusters(data) -> tuple[str, float, tuple]:
             raise ProfileError(
                 "thruster_limits", f"must be [f_min < 0, f_max > 0] in N, got {default_limits.tolist()}"
             )
+    scales = _thrust_scale(data, len(units))
     thrusters, names, channels = [], set(), set()
     for i, unit in enumerate(units):
         where = f"thrusters[{i}]"
@@ -585,13 +676,13 @@ def _thrusters(data) -> tuple[str, float, tuple]:
             lo, hi = float(default_limits[0]), float(default_limits[1])
             from_curve = False
         else:
-            lo, hi = _curve_limits(voltage, rev)
+            lo, hi = _curve_limits(voltage, rev, float(scales[i]))
             from_curve = True
         if not lo < 0 < hi:
             raise ProfileError(f"{where}.f_min", f"limits must be f_min < 0 < f_max (N), got [{lo}, {hi}]")
         r.setflags(write=False)
         d.setflags(write=False)
-        thrusters.append(Thruster(name, r, d, lo, hi, channel, rev, from_curve))
+        thrusters.append(Thruster(name, r, d, lo, hi, channel, rev, from_curve, float(scales[i])))
     T = np.array([t.column for t in thrusters]).T
     rank = int(np.linalg.matrix_rank(T))
     if rank < 6:
@@ -609,8 +700,9 @@ def profile_names() -> list[str]:
     return sorted(p.name[:-5] for p in root.iterdir() if p.name.endswith(".yaml"))
 
 
-def load_vehicle(name_or_path: str | Path) -> Vehicle:
-    """Load a shipped profile by name (``bluerov2_heavy``) or a YAML file by path."""
+def load_profile(name_or_path: str | Path) -> tuple[Any, str]:
+    """The raw mapping of a shipped profile (by name) or of a YAML file (by
+    path), not yet validated, and the vehicle's name."""
     text_name = str(name_or_path)
     if text_name.endswith((".yaml", ".yml")) or "/" in text_name or "\\" in text_name:
         path = Path(text_name)
@@ -627,7 +719,12 @@ def load_vehicle(name_or_path: str | Path) -> Vehicle:
             )
         text, name = res.read_text(), text_name
     try:
-        data = yaml.safe_load(text)
+        return yaml.safe_load(text), name
     except yaml.YAMLError as exc:
         raise ProfileError(None, f"{name}: not valid YAML: {exc}") from None
+
+
+def load_vehicle(name_or_path: str | Path) -> Vehicle:
+    """Load a shipped profile by name (``bluerov2_heavy``) or a YAML file by path."""
+    data, name = load_profile(name_or_path)
     return Vehicle.from_dict(data, name=name)

@@ -155,12 +155,15 @@ class Simulator:
         """What the controller sees: the true state plus configured noise."""
         return s if self.noise is None else self.noise.apply(s, self.rng)
 
-    def run(self, controller: Controller, s0, duration: float, record_every_step: bool = True) -> Trajectory:
+    def run(self, controller: Controller, s0, duration: float, record_every_step: bool = True,
+            reset_thrusters: bool = True) -> Trajectory:
         """Simulate ``duration`` seconds from state ``s0`` (..., 13).
 
         ``controller(t, s_measured) -> tau`` is called at the control rate.
         With ``record_every_step`` the state is recorded at every integration
         step (else at the control ticks only, which suits large batches).
+        ``reset_thrusters`` False goes on from the thrust the last run left
+        (a flight run in pieces).
         """
         s = np.array(s0, dtype=float)
         if s.shape[-1] != STATE_SIZE or not np.all(np.isfinite(s)):
@@ -182,7 +185,8 @@ class Simulator:
             n = thr.drive.n
             extra = {"tau_desired": np.empty((n_rec,) + batch + (6,)), "thrust": np.empty((n_rec,) + batch + (n,)),
                      "pwm": np.empty((n_rec,) + batch + (n,)), "saturated": np.empty((n_rec,) + batch, dtype=bool)}
-            thr.plant.reset(batch)
+            if reset_thrusters or thr.plant.lag.f.shape != batch + (n,):
+                thr.plant.reset(batch)
         # With lagging thrusters the applied wrench changes within a control
         # period: integrate step by step, each step under the thrust reached
         # at its end (a lead of one 1 ms step on a lag of tens of ms).

@@ -46,6 +46,7 @@ class ThrusterPlant:
         self.model = t200()
         self.model.pwm_to_thrust(1500.0, self.voltage)  # refuses a voltage outside the data
         self.reversed = np.array([t.reversed for t in vehicle.thrusters])
+        self.scale = vehicle.thrust_scale  # each thruster's thrust over the curve's
         self.working = np.ones(self.n, dtype=bool)
         self.working[[k - 1 for k in check_failed(failed, self.n)]] = False
         self.lag = ThrusterLag(self.n, time_constant, slew_rate)  # validates both
@@ -57,7 +58,8 @@ class ThrusterPlant:
 
     def thrust(self, pwm, dt: float) -> np.ndarray:
         """The thrust (N) after ``dt`` s with ESC ``pwm`` (us) held (..., n)."""
-        f_cmd = np.where(self.working, command_to_thrust(self.model, pwm, self.voltage, self.reversed), 0.0)
+        f_cmd = np.where(self.working, self.scale * command_to_thrust(self.model, pwm, self.voltage, self.reversed),
+                         0.0)
         if not self.lagged:
             return f_cmd
         if self.lag.f.shape != f_cmd.shape:
