@@ -38,6 +38,7 @@ setup(
         "PyYAML>=6.0",
         "matplotlib>=3.7",
         "openpyxl>=3.1",  # reading .xlsx logs back (plot, compare)
+        "scipy>=1.10",  # uuvctl identify: scipy.optimize.least_squares fits a profile to logs
         "rosbags>=0.10",  # rosbag2 MCAP bags, pure Python
         "pymavlink>=2.4.40",  # the ArduSub bridge: the reference MAVLink library
         # uuvctl joy: SDL2's joystick API, the library joy_node is built on;
@@ -48,13 +49,14 @@ setup(
         "optuna>=4.0",  # tune --robust: the seeded TPE search over the gains (brings tqdm, its progress bar)
     ],
     extras_require={
-        # scipy is the tests' independent reference (rotations, solve_ivp).
+        # scipy (a runtime dependency, for identify) is also the tests'
+        # independent reference (rotations, solve_ivp).
         # colcon builds the package into a workspace in tests/test_workspace.py;
         # psutil is the one PyPI dependency of the ros2 command line that the
         # ROS runtime wheels do not bring (the launch wheels themselves are a
         # test peer, installed by that test with --no-deps).
         # pytest-xdist: ./run test spreads the modules over worker processes.
-        "test": ["pytest>=7", "pytest-xdist>=3.5", "hypothesis>=6", "scipy>=1.10", "mcap>=1.1",
+        "test": ["pytest>=7", "pytest-xdist>=3.5", "hypothesis>=6", "mcap>=1.1",
                  "mcap-ros2-support>=0.5",
                  # websockets + protobuf: a Foxglove protocol client for the live view's tests
                  "websockets>=13", "protobuf>=4",

@@ -20,6 +20,7 @@ ROSDEP = {
     "launch": "launch", "launch_ros": "launch_ros", "ament_index_python": "ament_index_python",
     "numpy": "python3-numpy", "numba": "python3-numba", "yaml": "python3-yaml",
     "matplotlib": "python3-matplotlib", "xlsxwriter": "python3-xlsxwriter", "openpyxl": "python3-openpyxl",
+    "scipy": "python3-scipy",
     "rosbags": "python3-rosbags-pip",  # rosdistro since 2023 (ros/rosdistro#37795)
     "sdl2": None, "foxglove": None, "pymavlink": None,
     "tqdm": "python3-tqdm", "optuna": None, "dask": None,

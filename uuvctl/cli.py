@@ -17,6 +17,8 @@
 ``uuvctl fly``         fly the simulated ROV: simulator, controller, pad, live view
 ``uuvctl plot``        thesis-style figures of a log
 ``uuvctl compare``     replay a logged step in the simulator (realism test)
+``uuvctl excite``      fly an identification manoeuvre on the simulator, logged
+``uuvctl identify``    fit a vehicle profile to logs (system identification)
 ``uuvctl vehicles``    list the shipped vehicle profiles
 ``uuvctl thrusters``   a profile's thruster matrix and attainable wrench
 ``uuvctl allocate``    allocate wrenches from a CSV file to thrusts and PWM
@@ -35,7 +37,8 @@ import json
 import sys
 
 #: The offline verbs, one module each in uuvctl.app (``add_parser``, ``run``).
-APP_VERBS = ("step", "tune", "plot", "compare", "vehicles", "thrusters", "allocate", "mission")
+APP_VERBS = ("step", "tune", "plot", "compare", "excite", "identify", "vehicles", "thrusters", "allocate",
+             "mission")
 
 #: Verbs that start ROS 2 nodes; their arguments go to rclpy (``--ros-args ...``).
 ROS_VERBS = {

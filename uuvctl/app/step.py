@@ -44,10 +44,17 @@ def step_arguments(cmd, gains: bool) -> None:
     cmd.add_argument("--duration", type=positive, default=10.0, help="simulated time, s [%(default)s]")
     cmd.add_argument("--dt", type=positive, default=1e-3, help="RK4 step, s [%(default)s]")
     cmd.add_argument("--rate", type=positive, default=40.0, help="control rate, Hz [%(default)s]")
+    thruster_arguments(cmd)
+
+
+def thruster_arguments(cmd, actuation: str | None = "wrench") -> None:
+    """The options of flying on thrusters (step, tune, excite); ``actuation``
+    None: thrusters when the profile has them."""
     thr = cmd.add_argument_group("flying on thrusters")
-    thr.add_argument("--actuation", choices=("wrench", "thrusters"), default="wrench",
+    thr.add_argument("--actuation", choices=("wrench", "thrusters"), default=actuation,
                      help="wrench: the plant gets the law's wrench exactly; thrusters: it is allocated, sent "
-                     "as PWM and turned back into thrust by the T200 model [%(default)s]")
+                     "as PWM and turned back into thrust by the T200 model "
+                     f"[{actuation or 'thrusters when the profile has them'}]")
     thr.add_argument("--voltage", type=positive, help="battery voltage, V [the profile's, 16]")
     thr.add_argument("--allocation", choices=("direction", "priority", "clip"),
                      help="direction (keep the wrench's direction), priority (K, M first) or clip "

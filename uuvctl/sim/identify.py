@@ -148,6 +148,27 @@ def make_record(t, s, tau, thrust=None, source: str = "log") -> Record:
                   np.concatenate(out_f) if thrust is not None else None, np.concatenate(out_seg), dt, source)
 
 
+def merge(records) -> Record:
+    """Several logs as one record, each its own segments; their periods must agree within 1 %."""
+    records = list(records)
+    dt = records[0].dt
+    for r in records[1:]:
+        if abs(r.dt - dt) > 0.01 * dt:
+            raise IdentifyError(f"{r.source}: sampled every {r.dt * 1e3:.1f} ms, {records[0].source} every "
+                                f"{dt * 1e3:.1f} ms: identify needs one period")
+    if len(records) == 1:
+        return records[0]
+    widths = {None if r.thrust is None else r.thrust.shape[1] for r in records}
+    thrust = np.concatenate([r.thrust for r in records]) if len(widths) == 1 and None not in widths else None
+    offset, segments = 0, []
+    for r in records:
+        segments.append(r.segment + offset)
+        offset += int(r.segment.max()) + 1
+    return Record(np.concatenate([r.t for r in records]), np.concatenate([r.s for r in records]),
+                  np.concatenate([r.tau for r in records]), thrust, np.concatenate(segments), dt,
+                  " + ".join(r.source for r in records))
+
+
 def _interpolate_states(t, s, grid) -> np.ndarray:
     """States at ``grid``: linear in position and velocity, normalised linear
     in the quaternion (after aligning the signs of neighbours)."""
@@ -327,7 +348,7 @@ def windows(record: Record, length_s: float, held_out: bool, block_s: float, eve
     last of each ``every``) is held out: ``held_out`` picks those blocks,
     else the others."""
     L = max(1, int(round(length_s / record.dt)))
-    block = np.floor((record.t - record.t[0]) / block_s + 1e-9).astype(int)
+    block = np.arange(len(record.t)) // max(1, int(round(block_s / record.dt)))  # by sample: merged logs restart t
     out_block = (block % every) == every - 1 if every > 1 else np.zeros(len(block), dtype=bool)
     starts = []
     # A run: consecutive samples of one segment and one block.
@@ -653,53 +674,64 @@ def _holdout(record, win, base, params, base_values, values) -> tuple[dict, dict
 
 
 def fitted_profile(data: dict, base: Vehicle, result: Fit) -> dict:
-    """The base profile's mapping with the fitted values and their
-    ``std_dev`` (null where not fitted): damping and the added-mass
-    diagonal per DOF, the buoyancy (the weight stays), the centre of
-    gravity (r_b stays), the thrust scale (the base's times the gain)."""
-    out = dict(data)
+    """The base profile's mapping with the fitted values (6 significant
+    digits) and their ``std_dev`` (3; null where not fitted), in the base's
+    order: damping and the added-mass diagonal per DOF, the buoyancy (the
+    weight stays), the centre of gravity (r_b stays), the thrust scale (the
+    base's times the fitted gain)."""
     values = {p.name: v for p, v in zip(result.parameters, result.values)}
     std = {p.name: (s if f else None) for p, s, f in zip(result.parameters, result.std, result.fitted)}
-    dev = {}
-    for field, names in (("linear_damping", LINEAR), ("quadratic_damping", QUADRATIC)):
-        base_vals = getattr(base, "D_lin" if field == "linear_damping" else "D_quad")
-        out[field] = [float(values.get(n, b)) for n, b in zip(names, base_vals)]
+    new, dev = {}, {}
+    for field, names, base_vals in (("linear_damping", LINEAR, base.D_lin), ("quadratic_damping", QUADRATIC, base.D_quad)):
+        new[field] = [_sig(values.get(n, b), 6) for n, b in zip(names, base_vals)]
         dev[field] = [_sd(std.get(n)) for n in names]
-    added = [float(values.get(n, b)) for n, b in zip(ADDED, -np.diag(base.M_A))]
+    added = [_sig(values.get(n, b), 6) for n, b in zip(ADDED, -np.diag(base.M_A))]
     matrix = np.asarray(data.get("added_mass"), dtype=float)
     if matrix.shape == (6, 6):
         matrix = matrix.copy()
         matrix[np.diag_indices(6)] = added
-        out["added_mass"] = matrix.tolist()
-    else:
-        out["added_mass"] = added
+        added = matrix.tolist()
+    new["added_mass"] = added
     dev["added_mass"] = [_sd(std.get(n)) for n in ADDED]
-    for key in ("displaced_volume", "fluid_density", "buoyancy"):
-        out.pop(key, None)
-    out["buoyancy"] = float(base.W - values.get("W-B", base.W - base.B))
-    if "weight" not in out:
-        out["weight"] = float(base.W)  # it was gravity * mass; gravity may have served the buoyancy too
+    new["weight"] = float(base.W)  # given as gravity * mass, it may also have served the buoyancy's volume
+    new["buoyancy"] = _sig(base.W - values.get("W-B", base.W - base.B), 7)
     dev["buoyancy"] = _sd(std.get("W-B"))
-    out["center_of_gravity"] = [float(base.r_b[i] + values.get(OFFSET[i], base.r_g[i] - base.r_b[i]))
+    new["center_of_gravity"] = [_sig(base.r_b[i] + values.get(OFFSET[i], base.r_g[i] - base.r_b[i]), 6)
                                 for i in range(3)]
     dev["center_of_gravity"] = [_sd(std.get(n)) for n in OFFSET]
     if base.thrusters:
         scales = base.thrust_scale * result.gains[: len(base.thrusters)]
-        per = [p for p in result.parameters if p.field == "thrust_scale"]
-        out["thrust_scale"] = float(scales[0]) if np.all(scales == scales[0]) else scales.tolist()
-        if any(p.index >= 0 for p in per):
-            dev["thrust_scale"] = [None if std.get(p.name) is None else float(base.thrust_scale[p.index] * std[p.name])
-                                   for p in per]
-        else:
-            sd = std.get("thrust_scale")
-            dev["thrust_scale"] = None if sd is None else float(np.mean(base.thrust_scale) * sd)
-        if out["thrust_scale"] == 1.0:
-            out.pop("thrust_scale")
-            if dev["thrust_scale"] is None:
-                dev.pop("thrust_scale")
+        gains = [p for p in result.parameters if p.field == "thrust_scale"]
+        if any(p.index >= 0 for p in gains):
+            dev["thrust_scale"] = [None if std.get(p.name) is None else _sd(base.thrust_scale[p.index] * std[p.name])
+                                   for p in gains]
+        elif gains and std.get(gains[0].name) is not None:
+            sd = base.thrust_scale * std[gains[0].name]
+            dev["thrust_scale"] = _sd(sd[0]) if np.all(sd == sd[0]) else [_sd(x) for x in sd]
+        if np.any(scales != 1.0) or "thrust_scale" in dev:
+            new["thrust_scale"] = _sig(scales[0], 6) if np.all(scales == scales[0]) else [_sig(x, 6) for x in scales]
+    out = {}
+    for key, value in data.items():  # the base's fields in its order, the fitted ones in their place
+        if key in ("displaced_volume", "fluid_density", "thrust_scale", "std_dev", "weight"):
+            continue
+        if key == "gravity":
+            continue  # the weight is given in N below
+        if key == "mass":
+            out[key] = value
+            out["weight"], out["buoyancy"] = new.pop("weight"), new.pop("buoyancy")
+            continue
+        if key == "buoyancy":
+            continue
+        out[key] = new.pop(key, value)
+    out.update(new)  # fields the base left out (e.g. thrust_scale)
     out["std_dev"] = dev
     return out
 
 
+def _sig(value, digits: int) -> float:
+    """A float to ``digits`` significant digits, for a readable profile."""
+    return float(f"{float(value):.{digits}g}")
+
+
 def _sd(value):
-    return None if value is None else float(value)
+    return None if value is None else _sig(value, 3)
