@@ -9,6 +9,7 @@ from __future__ import annotations
 import csv
 import json
 import math
+import signal
 import sys
 import time
 from pathlib import Path
@@ -124,9 +125,15 @@ def run(args, parser) -> int:
         def write(chunk):
             nonlocal flown
             table = [chunk.t, chunk.s, chunk.tau] + ([chunk.thrust, chunk.pwm] if n else [])
-            writer.writerows(np.round(np.column_stack(table), 9).tolist())
-            fh.flush()  # an interruption keeps every piece flown
-            flown = float(chunk.t[-1]) + 1.0 / args.rate
+            rows = np.round(np.column_stack(table), 9).tolist()
+            # Ctrl-C waits while a piece is written: it is kept whole, and counted.
+            held = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+            try:
+                writer.writerows(rows)
+                fh.flush()
+                flown = float(chunk.t[-1]) + 1.0 / args.rate
+            finally:
+                signal.pthread_sigmask(signal.SIG_SETMASK, held)
 
         _write_meta(out, meta)
         print(f"exciting {', '.join(meta['dofs'])} of {vehicle.name} for {spec.duration:g} s ({spec.signal}, "

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import datetime
 import json
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -124,10 +125,10 @@ def run(args, parser) -> int:
         record = idf.merge(records)
         result = idf.fit(record, base, params, fix, window_s=args.window, max_rel_std=args.max_std / 100)
     except idf.IdentifyError as exc:
-        parser.error(str(exc))
+        return _refuse(str(exc))
     if not result.fitted.any():
-        parser.error(f"{record.source}: the log pins none of the parameters within {args.max_std:g} % "
-                     "(nothing moved enough): excite the vehicle first (uuvctl excite)")
+        return _refuse(f"{record.source}: the log pins none of the parameters within {args.max_std:g} % "
+                       "(nothing moved enough): excite the vehicle first (uuvctl excite)")
     name = args.name or args.out.stem
     data = idf.fitted_profile(base_data, base, result)
     data.update(name=name, description=f"{base.name} fitted to {_logs(args.logs)}",
@@ -152,6 +153,12 @@ def run(args, parser) -> int:
         print(line)
     print(f"wrote {args.out}, {report / 'fit.json'} and {report / 'fit.png'}")
     return 0
+
+
+def _refuse(reason: str) -> int:
+    """A log identify cannot fit: one line, exit code 2, nothing written."""
+    print(f"uuvctl identify: {reason}", file=sys.stderr)
+    return 2
 
 
 def _logs(paths) -> str:
