@@ -269,3 +269,42 @@ def test_the_noise_is_estimated_from_the_log_itself():
     moving = sigma > 0
     np.testing.assert_allclose(found[moving], sigma[moving], rtol=0.1)
     assert np.all(found[~moving] < 1e-3)  # a still attitude: the floor
+
+
+def test_compare_shows_the_fitted_model_closer_to_the_plant_than_the_base(full_fit, truth_file, tmp_path):
+    """The realism test (thesis 4.3) on a journal of the true vehicle's yaw
+    90 step with Table 4.2's gains (c = 80, Kd = 0: only the hull damps it),
+    replayed on the shipped profile and on the fitted one: the fitted one
+    stays closer to the log."""
+    import shutil
+
+    from uuvctl.base import quaternion as quat
+    from uuvctl.core.control import ATTITUDE, Gains
+    from uuvctl.log.recorder import Recorder
+    from uuvctl.sim.dynamics import pack
+    from uuvctl.sim.simulator import Simulator, pd_controller
+
+    truth = load_vehicle(truth_file)
+    meta = {"gains.position": 0.0, "gains.attitude": 80.0, "gains.damping": 0.0,
+            "linear_control_z": False, "linear_control_xy": False}
+    q_d = quat.from_euler(0.0, 0.0, np.radians(90.0))
+    ctl = pd_controller(truth, Gains(0.0, 80.0, 0.0), np.zeros(3), q_d, ATTITUDE)
+    traj = Simulator(truth, control_rate=40.0).run(ctl, pack(np.zeros(3), [1.0, 0, 0, 0], np.zeros(6)), 6.0,
+                                                   record_every_step=False)
+    rec = Recorder(tmp_path / "rec", meta, session="yaw")
+    rows = [(k / 40.0, traj.s[0], [1.0, 0, 0, 0]) for k in range(5)]
+    rows += [(5 / 40.0 + tk, s, q_d) for tk, s in zip(traj.t, traj.s)]
+    for tk, s, qd in rows:
+        rec.record([1e9 + tk, tk, *np.zeros(6), *np.zeros(6), *s[3:7], *qd, *s[:3], *np.zeros(3), *s[7:]],
+                   "attitude", [False] * 6, [])
+    journal = tmp_path / "yaw.journal.csv"
+    shutil.copy(tmp_path / "rec" / "yaw" / "session.journal.csv", journal)  # before the close builds it
+    shutil.copy(tmp_path / "rec" / "yaw" / "session.meta.json", tmp_path / "session.meta.json")
+    rec.close()
+    out = tmp_path / "cmp"
+    assert main(["compare", str(journal), "--vehicle", "bluerov2_heavy", "--fitted", str(full_fit / "fit.yaml"),
+                 "--out", str(out)]) == 0
+    doc = json.loads((out / "compare.json").read_text())
+    assert doc["fitted_vehicle"] == "fit"
+    assert doc["fitted_attitude_gap_deg"]["max"] < 0.2 * doc["attitude_gap_deg"]["max"], doc
+    assert (out / "compare.png").stat().st_size > 20_000
