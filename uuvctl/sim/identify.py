@@ -27,10 +27,12 @@ together: the fitted values are in the unit of force of the log.
 Excitation (:func:`_screen`): a parameter is fitted when the data pin it,
 that is when its posterior standard deviation, with every other parameter
 estimated too within a prior of PRIOR_REL (30 %) of its scale, is at most
-``max_rel_std`` (2 %) of its scale (the magnitude of its base value, or a
-floor of its kind). The others are held at the base's values and reported
-unexcited. The test runs on the sensitivities at the base profile and again
-at the optimum, which may hold more.
+``max_rel_std`` (2 %) of its size (the larger of its value's magnitude and
+its scale: its base value's magnitude, or a floor of its kind). The others
+are held at the base's values and reported unexcited. The first round fits
+every parameter the log informs at all (the base may be far from the
+vehicle); each round's optimum is tested with the bar, and what fails it is
+held for the next round. A thrust gain must meet the bar from the start.
 
 Standard deviations: cov = s^2 (J^T J)^-1 of the fitted parameters at the
 optimum, with s^2 = SSR / (N - p) the variance of the weighted residuals
@@ -67,6 +69,7 @@ OFFSET_FLOOR = 0.01  # m, scale of a CG-CB offset component
 THRUST_SCALE_SCALE = 0.1  # scale of a thrust gain: the T200 data hold it within about 10 %
 DZ = 1e-4  # finite-difference step, in units of each parameter's scale
 PRIOR_REL = 0.3  # a parameter held at the base's value may be off by this much of its scale (1 sigma)
+INFORMED = 0.9  # a log informs a parameter when its posterior is at most this much of the prior
 
 
 class IdentifyError(ValueError):
@@ -534,26 +537,32 @@ def _deviations(G: np.ndarray, free: list, held: list, s2: float, prior: np.ndar
     return np.sqrt(s2 * np.diag(inv)), np.sqrt(passed)
 
 
-def _screen(G: np.ndarray, free: list, s2: float, params, max_rel_std: float, rel_std: np.ndarray) -> list:
+def _screen(G: np.ndarray, free: list, s2: float, params, values, bar: float, rel_std: np.ndarray,
+            gain_bar: float | None = None) -> list:
     """The free parameters the data pin: those whose posterior deviation,
     with every other free parameter estimated too within its prior (PRIOR_REL
-    of its scale, 1 sigma), is at most ``max_rel_std`` of their scale. The
-    posterior of the scaled parameters is (G / s^2 + I / PRIOR_REL^2)^-1.
-    While the others are tested the thrust gains are exact (each is
-    degenerate with the added masses and the damping: the unit of force); a
-    gain is tested with everything free. Writes each one's deviation into
-    rel_std."""
+    of its scale, 1 sigma), is at most ``bar`` of the larger of their scale
+    and their value's magnitude. The posterior of the scaled parameters is
+    (G / s^2 + I / PRIOR_REL^2)^-1. While the others are tested the thrust
+    gains are exact (each is degenerate with the added masses and the
+    damping: the unit of force); a gain is tested with everything free.
+    Writes each one's relative deviation into rel_std. A thrust gain must
+    meet ``gain_bar`` (default ``bar``) from the start: fitted beside every
+    added mass it is all but degenerate, and would drag them along."""
     def posterior(cols):
         H = G[np.ix_(cols, cols)] / s2 + np.eye(len(cols)) / PRIOR_REL ** 2
         return np.sqrt(np.diag(np.linalg.inv(H)))
 
+    scale = np.array([p.scale for p in params])
+    size = np.maximum(scale, np.abs(values))  # a value far from a small base is judged by its own size
     plain = [i for i in free if not params[i].anchor]
     if plain:
-        rel_std[plain] = posterior(plain)
+        rel_std[plain] = posterior(plain) * scale[plain] / size[plain]
     gains = [i for i in free if params[i].anchor]
-    if gains:
+    if gains:  # a gain is near 1 by nature: judged by its scale alone, and by gain_bar (default: bar)
         rel_std[gains] = posterior(free)[[free.index(i) for i in gains]]
-    return [i for i in free if rel_std[i] <= max_rel_std]
+    gain_bar = bar if gain_bar is None else gain_bar
+    return [i for i in free if rel_std[i] <= (gain_bar if params[i].anchor else bar)]
 
 
 def fit(record: Record, base: Vehicle, params=None, fix=(), window_s: float = 2.0, holdout_window_s: float = 5.0,
@@ -604,7 +613,10 @@ def fit(record: Record, base: Vehicle, params=None, fix=(), window_s: float = 2.
 
     at, nfev = sensitivities(base_values)
     cost_base = float(np.mean(at["r"] ** 2))
-    keep = _screen(at["G"], free, 1.0, params, max_rel_std, rel_std)  # weights of the noise: s^2 = 1
+    # First fit everything the log informs at all (the posterior at least
+    # INFORMED of the prior): the base may be far from the vehicle, and its
+    # sensitivities with it. At the optimum the bar is max_rel_std.
+    keep = _screen(at["G"], free, 1.0, params, base_values, INFORMED * PRIOR_REL, rel_std, max_rel_std)
     # The prior deviation a held parameter passes on to the fitted ones; the
     # thrust gains are the unit of force, and --fix says a value is known.
     prior = np.array([0.0 if (p.anchor or i not in free) else PRIOR_REL for i, p in enumerate(params)])
@@ -626,7 +638,7 @@ def fit(record: Record, base: Vehicle, params=None, fix=(), window_s: float = 2.
         s2 = float(at["r"] @ at["r"]) / max(1, problem.dof)
         held = [i for i in everything if i not in keep]
         stat, _ = _deviations(at["G"], keep, held, s2, prior)
-        kept = [i for i in _screen(at["G"], free, s2, params, max_rel_std, rel_std) if i in keep]
+        kept = [i for i in _screen(at["G"], free, s2, params, values, max_rel_std, rel_std) if i in keep]
         if (kept == keep and np.all(np.abs(z) < 0.2 * stat)) or rounds >= 4:
             break
         dropped = [i for i in keep if i not in kept]
