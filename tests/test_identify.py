@@ -308,3 +308,20 @@ def test_compare_shows_the_fitted_model_closer_to_the_plant_than_the_base(full_f
     assert doc["fitted_vehicle"] == "fit"
     assert doc["fitted_attitude_gap_deg"]["max"] < 0.2 * doc["attitude_gap_deg"]["max"], doc
     assert (out / "compare.png").stat().st_size > 20_000
+
+
+def test_a_weak_thruster_is_found_relative_to_the_others(tmp_path):
+    """Thruster 3 gives 80 % and thruster 7 110 % of the T200 curve's thrust;
+    the log records the curve's (what a vehicle knows from its PWM). One
+    gain per thruster is found relative to their mean, the unit of force of
+    the log (an overall gain is not separable from the added masses)."""
+    data, _ = load_profile("bluerov2_heavy")
+    truth = [1.0, 1.0, 0.8, 1.0, 1.0, 1.0, 1.1, 1.0]
+    path = tmp_path / "weak.yaml"
+    path.write_text(yaml.safe_dump({**data, "thrust_scale": truth}))
+    assert main(["excite", "--vehicle", str(path), "--out", str(tmp_path / "log"), "--duration", "50"]) == 0
+    assert main(["identify", str(tmp_path / "log"), "--out", str(tmp_path / "fit.yaml"), "--thrust-scale",
+                 "per-thruster", "--fix", "added_mass,linear_damping,quadratic_damping"]) == 0
+    fitted = load_vehicle(tmp_path / "fit.yaml")
+    np.testing.assert_allclose(fitted.thrust_scale, np.array(truth) / np.mean(truth), rtol=0.01)
+    assert np.all(np.isfinite(fitted.std_dev["thrust_scale"]))

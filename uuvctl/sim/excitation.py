@@ -141,7 +141,8 @@ def amplitudes(max_wrench: dict | None, fraction: float, max_force: float | None
 @dataclasses.dataclass
 class Chunk:
     """A stretch of an excitation flight: times (K,), measured states (K, 13),
-    the applied wrench (K, 6) and, on thrusters, the thrusts (K, n, N) and PWM (K, n, us)."""
+    the applied wrench (K, 6) and, on thrusters, the thrusts (K, n, N) and
+    PWM (K, n, us); on thrusters the wrench is T f of those thrusts."""
 
     t: np.ndarray
     s: np.ndarray
@@ -181,9 +182,14 @@ def fly(vehicle: Vehicle, excitation: Excitation, on_chunk: Callable[[Chunk], No
 
         traj = sim.run(control, s, n / control_rate, record_every_step=False, reset_thrusters=done == 0)
         s = traj.s[-1]
-        on_chunk(Chunk((done + np.arange(n)) / control_rate, np.array(measured), traj.tau[:n],
-                       None if traj.thrust is None else traj.thrust[:n],
-                       None if traj.pwm is None else traj.pwm[:n]))
+        tau, thrust, pwm = traj.tau[:n], None, None
+        if thrusters is not None:
+            # What a vehicle's log can know: the thrust of the PWM on the T200
+            # curve at the battery voltage, and the wrench T f it makes; the
+            # plant's own thrust_scale (the truth to find) stays out of it.
+            thrust, pwm = traj.thrust[:n] / thrusters.plant.scale, traj.pwm[:n]
+            tau = thrusters.plant.wrench(thrust)
+        on_chunk(Chunk((done + np.arange(n)) / control_rate, np.array(measured), tau, thrust, pwm))
         done += n
     return done / control_rate
 

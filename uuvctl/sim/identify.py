@@ -70,6 +70,7 @@ THRUST_SCALE_SCALE = 0.1  # scale of a thrust gain: the T200 data hold it within
 DZ = 1e-4  # finite-difference step, in units of each parameter's scale
 PRIOR_REL = 0.3  # a parameter held at the base's value may be off by this much of its scale (1 sigma)
 INFORMED = 0.9  # a log informs a parameter when its posterior is at most this much of the prior
+TIE = 1e4  # weight of the mean of per-thruster gains away from 1, per unit (residuals are in noise units)
 
 
 class IdentifyError(ValueError):
@@ -411,6 +412,11 @@ class _Problem:
         self.measured = np.concatenate([self.s0[:, None], win.states(record)], axis=1)  # samples 0..L
         self.scale = np.array([params[i].scale for i in self.free])
         self.T = np.array(base.T) if base.thrusters else None
+        # Gains per thruster: their mean is the unit of force (as one gain is),
+        # held at 1 by a stiff residual; the fit finds them relative to each other.
+        self.tie = [i for i, p in enumerate(params) if p.anchor and p.index >= 0]
+        self.tie_row = np.array([self.scale[j] / len(self.tie) if i in self.tie else 0.0
+                                 for j, i in enumerate(self.free)])
         self.evaluations = 0
         self._last = None
         self.Q = self.basis()
@@ -486,6 +492,10 @@ class _Problem:
         A = np.column_stack([J, r])
         N = A.T @ A  # [J r]^T [J r]: one product for J^T J, J^T r and r^T r
         G, b, c = N[:-1, :-1], N[:-1, -1], float(N[-1, -1])
+        if self.tie:
+            rt = TIE * (float(np.mean(thetas[0][self.tie])) - 1.0)
+            jt = TIE * self.tie_row
+            G, b, c = G + np.outer(jt, jt), b + jt * rt, c + rt * rt
         # least_squares is given the residuals in J's column space and the
         # norm of the rest: its cost and its local model |r + J dz|^2 stay
         # the same, and it never factors the tall J. With G = L L^T:
@@ -593,23 +603,26 @@ def fit(record: Record, base: Vehicle, params=None, fix=(), window_s: float = 2.
     check = windows(record, holdout_window_s, True, block_s, holdout_every)
     need = 10
     if len(train.start) < need or len(check.start) < 1:
+        least = max(holdout_every * block_s, need * window_s * holdout_every / (holdout_every - 1))
         raise IdentifyError(
             f"{record.source}: {record.duration:.1f} s of usable data is too short: the fit needs at least {need} "
-            f"windows of {window_s:g} s and one held-out window of {holdout_window_s:g} s "
-            f"(every {holdout_every}th block of {block_s:g} s is held out); log at least "
-            f"{holdout_every * block_s * 2:.0f} s")
+            f"windows of {window_s:g} s and one held-out window of {holdout_window_s:g} s (every "
+            f"{holdout_every}th block of {block_s:g} s is held out); log at least {least:.0f} s")
     noise = noise_levels(record)
     weight = 1.0 / noise
     base_values = np.array([p.base for p in params])
     free = [i for i, p in enumerate(params) if not any(matches(p, f) for f in fix)]
     rel_std = np.full(len(params), np.nan)
 
-    everything = list(range(len(params)))
-
     def sensitivities(values):
-        """Every parameter's column at ``values``, the weighted residuals there."""
-        problem = _Problem(record, base, params, values, everything, train, weight)
-        return problem.point(np.zeros(len(params))), problem.evaluations
+        """Every free parameter's column at ``values`` (G indexed as params),
+        the weighted residuals there."""
+        problem = _Problem(record, base, params, values, free, train, weight)
+        at = dict(problem.point(np.zeros(len(free))))
+        G = np.zeros((len(params), len(params)))
+        G[np.ix_(free, free)] = at["G"]
+        at["G"] = G
+        return at, problem.evaluations
 
     at, nfev = sensitivities(base_values)
     cost_base = float(np.mean(at["r"] ** 2))
@@ -636,7 +649,7 @@ def fit(record: Record, base: Vehicle, params=None, fix=(), window_s: float = 2.
         at, n = sensitivities(values)
         nfev += problem.evaluations + n
         s2 = float(at["r"] @ at["r"]) / max(1, problem.dof)
-        held = [i for i in everything if i not in keep]
+        held = [i for i in free if i not in keep]
         stat, _ = _deviations(at["G"], keep, held, s2, prior)
         kept = [i for i in _screen(at["G"], free, s2, params, values, max_rel_std, rel_std) if i in keep]
         if (kept == keep and np.all(np.abs(z) < 0.2 * stat)) or rounds >= 4:
@@ -647,7 +660,7 @@ def fit(record: Record, base: Vehicle, params=None, fix=(), window_s: float = 2.
     fitted = np.zeros(len(params), dtype=bool)
     fitted[keep] = True
     std, std_held = np.full(len(params), np.nan), np.full(len(params), np.nan)
-    stat, passed = _deviations(at["G"], keep, [i for i in everything if i not in keep], s2, prior)
+    stat, passed = _deviations(at["G"], keep, [i for i in free if i not in keep], s2, prior)
     scales = np.array([p.scale for p in params])
     std[keep], std_held[keep] = stat * scales[keep], passed * scales[keep]
     r = at["r"]
