@@ -36,6 +36,7 @@ nav:
   - The pilot station: pilot-station.md
   - Tuning: tuning.md
   - Run on your vehicle: vehicle.md
+  - Fit your vehicle: identify.md
   - Guidance and missions: guidance.md
   - Thrusters and allocation: thrusters.md
   - Run on a BlueROV2: bluerov2.md

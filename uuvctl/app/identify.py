@@ -292,7 +292,9 @@ def save_fit_figure(path: Path, result, base_name: str, name: str) -> None:
     ax.axvline(0.0, color="tab:red", linestyle="--", linewidth=0.8, label=base_name)
     ax.set_yticks(y, [f"{n} ({b:.3g})" for n, b in zip(names, base)], fontsize=7)
     ax.invert_yaxis()
-    ax.set_xlabel(f"fitted minus {base_name}, % of the base's value (or of its scale where that is 0)", fontsize=8)
+    ax.set_xscale("symlog", linthresh=10.0)  # small changes linear, large ones logarithmic
+    ax.set_xlabel(f"fitted minus {base_name}, % of the base's value (or of its scale where that is 0; "
+                  "linear within 10 %)", fontsize=8)
     ax.grid(True, axis="x", alpha=0.3)
     ax.legend(fontsize=7, loc="best")
     ax = fig.add_subplot(grid[2, 2])
