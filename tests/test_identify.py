@@ -151,6 +151,38 @@ def test_a_yaw_only_log_fits_yaw_and_reports_the_other_dofs_unexcited(tmp_path, 
     for field in SNAME:
         assert written[field][:5] == base[field][:5]
         assert written["std_dev"][field][:5] == [None] * 5
+    # The same flight as a controller's journal (state and wrench, no thrusts) fits the same.
+    journal = _as_journal(tmp_path / "log" / "excite.csv", tmp_path / "rec")
+    assert main(["identify", str(journal), "--out", str(tmp_path / "j" / "yaw.yaml")]) == 0
+    again = json.loads((tmp_path / "j" / "fit.json").read_text())
+    assert again["fitted"] == fit["fitted"]
+    for a, b in zip(again["parameters"], fit["parameters"]):
+        assert a["value"] == pytest.approx(b["value"], rel=1e-6, abs=1e-12), a["name"]
+
+
+def _journal(directory, t, s, tau, q_d, meta=None):
+    """Rows of time, state (13), wrench and attitude setpoint written as the
+    controller's recorder writes a session; returns its journal."""
+    import shutil
+
+    from uuvctl.log.recorder import Recorder
+
+    rec = Recorder(directory, meta or {}, session="s")
+    for tk, sk, wk, qk in zip(t, s, tau, q_d):
+        rec.record([1e9 + tk, tk, *wk, *np.zeros(6), *sk[3:7], *qk, *sk[:3], *sk[:3], *sk[7:]], "attitude",
+                   [False] * 6, [])
+    journal = directory / "log.journal.csv"
+    shutil.copy(directory / "s" / "session.journal.csv", journal)  # before the close builds it
+    shutil.copy(directory / "s" / "session.meta.json", directory / "session.meta.json")
+    rec.close()
+    return journal
+
+
+def _as_journal(path, directory):
+    """An excite.csv as a controller's journal: the state and the wrench, no thrusts."""
+    with open(path) as fh:
+        rows = np.array(list(csv.reader(fh))[1:], dtype=float)
+    return _journal(directory, rows[:, 0], rows[:, 1:14], rows[:, 14:20], rows[:, 4:8])
 
 
 def _refused(args, tmp_path, capsys) -> str:
@@ -276,11 +308,8 @@ def test_compare_shows_the_fitted_model_closer_to_the_plant_than_the_base(full_f
     90 step with Table 4.2's gains (c = 80, Kd = 0: only the hull damps it),
     replayed on the shipped profile and on the fitted one: the fitted one
     stays closer to the log."""
-    import shutil
-
     from uuvctl.base import quaternion as quat
     from uuvctl.core.control import ATTITUDE, Gains
-    from uuvctl.log.recorder import Recorder
     from uuvctl.sim.dynamics import pack
     from uuvctl.sim.simulator import Simulator, pd_controller
 
@@ -291,16 +320,10 @@ def test_compare_shows_the_fitted_model_closer_to_the_plant_than_the_base(full_f
     ctl = pd_controller(truth, Gains(0.0, 80.0, 0.0), np.zeros(3), q_d, ATTITUDE)
     traj = Simulator(truth, control_rate=40.0).run(ctl, pack(np.zeros(3), [1.0, 0, 0, 0], np.zeros(6)), 6.0,
                                                    record_every_step=False)
-    rec = Recorder(tmp_path / "rec", meta, session="yaw")
-    rows = [(k / 40.0, traj.s[0], [1.0, 0, 0, 0]) for k in range(5)]
-    rows += [(5 / 40.0 + tk, s, q_d) for tk, s in zip(traj.t, traj.s)]
-    for tk, s, qd in rows:
-        rec.record([1e9 + tk, tk, *np.zeros(6), *np.zeros(6), *s[3:7], *qd, *s[:3], *np.zeros(3), *s[7:]],
-                   "attitude", [False] * 6, [])
-    journal = tmp_path / "yaw.journal.csv"
-    shutil.copy(tmp_path / "rec" / "yaw" / "session.journal.csv", journal)  # before the close builds it
-    shutil.copy(tmp_path / "rec" / "yaw" / "session.meta.json", tmp_path / "session.meta.json")
-    rec.close()
+    level = np.tile(traj.s[0], (5, 1))  # five level ticks, then the step
+    t = np.concatenate([np.arange(5) / 40.0, 5 / 40.0 + traj.t])
+    journal = _journal(tmp_path, t, np.concatenate([level, traj.s]), np.zeros((len(t), 6)),
+                       [[1.0, 0, 0, 0]] * 5 + [q_d] * len(traj.t), meta)
     out = tmp_path / "cmp"
     assert main(["compare", str(journal), "--vehicle", "bluerov2_heavy", "--fitted", str(full_fit / "fit.yaml"),
                  "--out", str(out)]) == 0
