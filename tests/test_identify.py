@@ -348,3 +348,20 @@ def test_a_weak_thruster_is_found_relative_to_the_others(tmp_path):
     fitted = load_vehicle(tmp_path / "fit.yaml")
     np.testing.assert_allclose(fitted.thrust_scale, np.array(truth) / np.mean(truth), rtol=0.01)
     assert np.all(np.isfinite(fitted.std_dev["thrust_scale"]))
+
+
+def test_robust_tuning_draws_its_models_with_the_profiles_std_dev():
+    """tune --robust samples a profile's parameters with its own std_dev
+    where it gives one (relative to the value), the default elsewhere."""
+    from uuvctl.sim.robust import Uncertainty, sample_vehicles
+
+    data, _ = load_profile("bluerov2_heavy")
+    sd = [0.9, None, 0.0, 0.0, 0.0, 0.0]  # X_|u|u: 0.9 of 18.18 (5 %); Y_|v|v not known
+    vehicle = Vehicle.from_dict({**data, "std_dev": {"quadratic_damping": sd}})
+    unc = Uncertainty.of_profile(vehicle, Uncertainty.parse("20%"))
+    assert unc.rel["quadratic_damping"][:2] == pytest.approx([0.9 / 18.18, 0.2])
+    assert unc.rel["mass"] == 0.2
+    draws = np.array([v.D_quad[:3] for v in sample_vehicles(vehicle, unc, 400, seed=1)])
+    spread = np.std(np.log(draws / vehicle.D_quad[:3]), axis=0)  # log-normal: sigma = sqrt(log(1 + rel^2))
+    np.testing.assert_allclose(spread[:2], np.sqrt(np.log1p(np.array([0.9 / 18.18, 0.2]) ** 2)), rtol=0.12)
+    assert spread[2] == 0.0  # a deviation of 0: known exactly

@@ -55,12 +55,11 @@ def add_arguments(tune) -> None:
 def uncertainty_of(args, vehicle):
     from uuvctl.sim.robust import Uncertainty
 
-    if args.uncertainty is not None:
-        return Uncertainty.parse(args.uncertainty), args.uncertainty
-    from_profile = getattr(vehicle, "uncertainty", None)
-    if from_profile:
-        return Uncertainty(dict(from_profile)), "the profile's"
-    return Uncertainty.parse("30%"), "30%"
+    text = args.uncertainty if args.uncertainty is not None else "30%"
+    default = Uncertainty.parse(text)
+    if vehicle.std_dev:  # the profile's own deviations (uuvctl identify writes them), the default elsewhere
+        return Uncertainty.of_profile(vehicle, default), f"the profile's std_dev, else {text}"
+    return default, text
 
 
 def run(args, parser) -> int:

@@ -77,6 +77,31 @@ class Uncertainty:
                 rel[group] = _fraction(value)
         return cls(rel)
 
+    @classmethod
+    def of_profile(cls, vehicle: Vehicle, default: "Uncertainty") -> "Uncertainty":
+        """The profile's ``std_dev`` (absolute, per parameter: what ``uuvctl
+        identify`` writes) as relative deviations, one per parameter, the
+        way :func:`sample_vehicles` draws them: damping and added mass
+        relative to their magnitude, W - B and the CG-CB offset relative to
+        theirs or their floor. ``default`` stands where the profile gives
+        none (a null, a zero coefficient, mass, inertia)."""
+        sd, rel = vehicle.std_dev, dict(default.rel)
+        fields = (("added_mass", -np.diag(vehicle.M_A)), ("linear_damping", vehicle.D_lin),
+                  ("quadratic_damping", vehicle.D_quad))
+        for group, values in fields:
+            if group in sd:
+                with np.errstate(divide="ignore", invalid="ignore"):
+                    r = np.asarray(sd[group], dtype=float) / np.abs(values)
+                rel[group] = np.where(np.isfinite(r), r, default.rel[group]).tolist()
+        net = vehicle.W - vehicle.B
+        if "buoyancy" in sd and np.isfinite(sd["buoyancy"]):
+            rel["net_buoyancy"] = float(sd["buoyancy"]) / max(abs(net), NET_BUOYANCY_FLOOR * vehicle.W)
+        if "center_of_gravity" in sd:
+            r = np.asarray(sd["center_of_gravity"], dtype=float) / np.maximum(np.abs(vehicle.r_g - vehicle.r_b),
+                                                                              CG_OFFSET_FLOOR)
+            rel["cg_offset"] = np.where(np.isfinite(r), r, default.rel["cg_offset"]).tolist()
+        return cls(rel)
+
 
 def _fraction(text: str) -> float:
     t = str(text).strip()
@@ -100,8 +125,9 @@ def sample_vehicles(vehicle: Vehicle, uncertainty: Uncertainty, n: int, seed: in
     def z(shape=()):  # standard normal, truncated at TRUNCATE sigma
         return np.clip(rng.standard_normal(shape), -TRUNCATE, TRUNCATE)
 
-    def lognormal(group: str, shape=()):  # median 1, relative std rel[group]
-        s = math.sqrt(math.log1p(rel[group] ** 2))
+    def lognormal(group: str, shape=()):  # median 1, relative std rel[group] (one, or one per element)
+        r = rel[group]
+        s = math.sqrt(math.log1p(r ** 2)) if isinstance(r, (int, float)) else np.sqrt(np.log1p(np.asarray(r) ** 2))
         return np.exp(s * z(shape))
 
     out = []
