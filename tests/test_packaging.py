@@ -88,7 +88,12 @@ def test_launch_files_start_installed_executables_with_shipped_files():
         assert getattr(kw.get("on_exit"), "id", "") == "end_launch", ast.dump(call)
         if ast.literal_eval(kw["package"]) == "uuvctl":
             assert ast.literal_eval(kw["executable"]) in scripts, ast.dump(call)
-    shared = re.findall(r"get_package_share_directory\('uuvctl'\)\}/([\w/.]+)", helper)
-    assert shared
-    for rel in shared:
-        assert (ROOT / rel).is_file(), f"launching.py refers to missing share/uuvctl/{rel}"
+    shared = re.findall(r"get_package_share_directory\('uuvctl'\)\}/([\w/.{}]+)", helper)
+    assert shared == ["config/{name}"], shared  # one way to a shipped file: shipped_config(name)
+    # Every shipped file a launch names, by shipped_config("..."), also in a default argument.
+    texts = [helper] + [path.read_text() for path in launches]
+    named = {n for text in texts for n in re.findall(r'(?:shipped_config|params_file_argument)\(\s*"([\w.]+)"', text)}
+    named |= set(re.findall(r'def params_file_argument\(default: str = "([\w.]+)"', helper))
+    assert {"controller.yaml", "mission.yaml"} <= named, named
+    for name in named:
+        assert (ROOT / "config" / name).is_file(), f"a launch refers to missing share/uuvctl/config/{name}"
