@@ -1,14 +1,18 @@
 """The water surface: buoyancy and its moment scale with the submerged part
-of the profile's hull, checked against hand computations from the profile,
-an independent point count of the box, and between the compiled kernel and
-the reference equations."""
+of the profile's hull, in closed form (uuvctl.model.hull), checked against
+the convex hull of the cut box's vertices, hand computations, an independent
+point count of the box, the cells the simulator summed before, and between
+the compiled kernel and the reference equations."""
 
 import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from scipy.spatial import ConvexHull
+
 from uuvctl.base import quaternion as quat
+from uuvctl.model.hull import submerged_box
 from uuvctl.model.vehicle import load_vehicle
 from uuvctl.sim import kernel
 from uuvctl.sim.dynamics import pack, rk4_step
@@ -25,10 +29,142 @@ def box_points(v, n=60):
     return np.stack(np.meshgrid(u, u, u, indexing="ij"), axis=-1).reshape(-1, 3) * v.hull + v.r_b
 
 
-def test_the_kernel_cuts_the_hull_as_the_reference_does():
-    from uuvctl.model import vehicle
+def cut_by_hand(d, k, a):
+    """The submerged part of the box |u| <= a where d + k.u > 0, built from
+    its vertices (the wet corners and the edges' crossings of the water
+    plane) with scipy's convex hull, and split into tetrahedra from a point
+    inside: (V_s / V, first moment / V)."""
+    corners = np.array(np.meshgrid([-1, 1], [-1, 1], [-1, 1], indexing="ij")).reshape(3, -1).T * a
+    depth = d + corners @ k
+    points = [corners[depth > 0]]
+    for i in range(8):
+        for j in range(8):
+            if np.count_nonzero(corners[i] != corners[j]) == 1 and depth[i] > 0 > depth[j]:
+                points.append([corners[i] + depth[i] / (depth[i] - depth[j]) * (corners[j] - corners[i])])
+    points = np.concatenate(points)
+    hull = ConvexHull(points)
+    inside = points.mean(axis=0)
+    tets = points[hull.simplices]  # triangles of the surface, (n, 3, 3)
+    vol = np.abs(np.einsum("ni,ni->n", tets[:, 0] - inside, np.cross(tets[:, 1] - inside, tets[:, 2] - inside))) / 6
+    centroids = (tets.sum(axis=1) + inside) / 4
+    box = np.prod(2 * a)
+    assert vol.sum() == pytest.approx(hull.volume, rel=1e-9)
+    return vol.sum() / box, (vol[:, None] * centroids).sum(axis=0) / box
 
-    assert kernel.HULL_CELLS == vehicle.HULL_CELLS
+
+def test_the_closed_form_equals_a_convex_hull_of_the_cut_box():
+    """Boxes of any proportions (1:20 included) at any attitude and depth
+    that cuts them: the fraction and moment of the closed form equal those
+    of the hull of the cut polyhedron's vertices, to rounding."""
+    rng = np.random.default_rng(7)
+    for _ in range(300):
+        a = rng.uniform(0.01, 0.2, 3)
+        k = quat.down_in_body(quat.normalize(rng.normal(size=4)))
+        reach = np.abs(k) @ a
+        d = rng.uniform(-0.95, 0.95) * reach
+        fraction, moment = submerged_box(d, k, a)
+        f_ref, m_ref = cut_by_hand(d, k, a)
+        assert fraction == pytest.approx(f_ref, abs=1e-12)
+        np.testing.assert_allclose(moment, m_ref, atol=1e-12)
+
+
+def test_exact_cases_of_the_closed_form():
+    """Wholly under: all of it, centroid at the centre; wholly out: nothing.
+    Level, cut at its centre: half, centroid a quarter of the height below
+    the centre. The box is symmetric about its centre, so the plane through
+    the centre leaves half of it wet at any attitude, and the wet part at
+    depth -d is the mirror image of the dry part at d."""
+    a = np.array([0.2, 0.15, 0.05])
+    level = np.array([0.0, 0.0, 1.0])
+    assert submerged_box(0.05, level, a)[0] == 1.0 and submerged_box(-0.05, level, a)[0] == 0.0
+    fraction, moment = submerged_box(0.0, level, a)
+    assert fraction == pytest.approx(0.5, abs=1e-15)
+    np.testing.assert_allclose(moment / fraction, [0.0, 0.0, 2 * a[2] / 4], atol=1e-15)
+    rng = np.random.default_rng(11)
+    for _ in range(100):
+        k = quat.down_in_body(quat.normalize(rng.normal(size=4)))
+        assert submerged_box(0.0, k, a)[0] == pytest.approx(0.5, abs=1e-14)
+        d = rng.uniform(-1, 1) * (np.abs(k) @ a)
+        (f1, m1), (f2, m2) = submerged_box(d, k, a), submerged_box(-d, k, a)
+        assert f1 + f2 == pytest.approx(1.0, abs=1e-14)
+        # wet(-d) is dry(d) mirrored through the centre, and wet(d) + dry(d), the box, has no moment.
+        np.testing.assert_allclose(m1, m2, atol=1e-15)
+
+
+@pytest.mark.parametrize("roll_deg", [5.0, 20.0, -12.0])
+def test_a_rolled_box_cut_across_its_sides_by_hand(roll_deg):
+    """Rolled about x, with the water line crossing both sides y = +-a_y,
+    the section is a trapezoid: the wet height at y is h(y) = a_z + (d + k_y
+    y) / k_z. Integrated by hand over y: fraction 1/2 + d / (2 a_z k_z),
+    moments (k_y / k_z) a_y^2 / 3 / (2 a_z) along y and a_y (a_z^2 - (d^2 +
+    k_y^2 a_y^2 / 3) / k_z^2) / (4 a_y a_z) along z."""
+    a = np.array([0.13, 0.08, 0.07])
+    k = quat.down_in_body(quat.from_euler(np.radians(roll_deg), 0.0, 0.0))
+    ky, kz = k[1], k[2]
+    for d in (-0.02, 0.0, 0.015):
+        assert abs(d) + abs(ky) * a[1] < kz * a[2]  # the line meets both sides
+        fraction, moment = submerged_box(d, k, a)
+        assert fraction == pytest.approx(0.5 + d / (2 * a[2] * kz), abs=1e-14)
+        np.testing.assert_allclose(moment, [0.0, ky / kz * a[1] ** 2 / 3 / (2 * a[2]),
+                                            (a[2] ** 2 - (d ** 2 + ky ** 2 * a[1] ** 2 / 3) / kz ** 2) / (4 * a[2])],
+                                   atol=1e-15)
+
+
+def test_the_old_cells_agree_within_their_error():
+    """The 8 x 8 x 8 cells the simulator summed before (each cell submerged
+    by clip((d_c + e) / 2e, 0, 1), its wet centroid (1 - f) e below its centre
+    along k) stay within their documented 0.4 % of the volume of the closed
+    form, at any attitude: the physics is the same."""
+    n, a = 8, 0.5 * ROV.hull
+    u = (np.arange(n) + 0.5) / n * 2 - 1
+    centres = np.stack(np.meshgrid(u, u, u, indexing="ij"), axis=-1).reshape(-1, 3) * a
+    rng = np.random.default_rng(5)
+    for _ in range(300):
+        k = quat.down_in_body(quat.normalize(rng.normal(size=4)))
+        d = rng.uniform(-1, 1) * (np.abs(k) @ a)
+        e = np.abs(k) @ a / n
+        f = np.clip((d + centres @ k + e) / (2 * e), 0.0, 1.0)
+        cells_moment = (f[:, None] * (centres + ((1 - f) * e)[:, None] * k)).mean(axis=0)
+        fraction, moment = submerged_box(d, k, a)
+        assert fraction == pytest.approx(f.mean(), abs=0.004)
+        np.testing.assert_allclose(moment, cells_moment, atol=0.001)  # m, times the fraction
+
+
+def test_a_face_in_the_water_plane_is_wet_or_dry_without_a_warning():
+    """Level (k along z, no x or y component), the water plane through a
+    face, an edge or the centre: exact slabs, no division by zero."""
+    import warnings
+
+    a = np.array([0.1, 0.2, 0.05])
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        for k in ([0.0, 0.0, 1.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]):
+            k = np.array(k)
+            reach = np.abs(k) @ a
+            for d, expected in ((reach, 1.0), (-reach, 0.0), (0.0, 0.5), (0.5 * reach, 0.75)):
+                fraction, moment = submerged_box(d, k, a)
+                assert fraction == pytest.approx(expected, abs=1e-15)
+                assert np.all(np.isfinite(moment))
+        # Rolled 45 deg about x: the plane through the centre holds two edges along x.
+        k = quat.down_in_body(quat.from_euler(np.pi / 4, 0.0, 0.0))
+        f_ref, m_ref = cut_by_hand(1e-9, k, np.array([0.1, 0.1, 0.1]))
+        fraction, moment = submerged_box(0.0, k, np.array([0.1, 0.1, 0.1]))
+        assert fraction == pytest.approx(0.5, abs=1e-15) and fraction == pytest.approx(f_ref, abs=1e-7)
+        np.testing.assert_allclose(moment, m_ref, atol=1e-7)
+
+
+def test_a_batch_mixing_deep_and_breaching_vehicles_flies_each_as_alone():
+    """One kernel call for vehicles deep, breaching and out of the water:
+    each row is, to the last bit, the trajectory of that vehicle alone."""
+    rng = np.random.default_rng(2)
+    depths = [50.0, 0.03, -0.5, 2.0, 0.07, 0.0]
+    S = pack(np.stack([np.zeros(6), np.zeros(6), depths], axis=-1),
+             quat.normalize(rng.normal(size=(6, 4))), rng.normal(size=(6, 6)) * 0.2)
+    tau = rng.normal(size=(6, 6))
+    P = kernel.params(ROV)
+    batch = kernel.rk4_hold(S, tau, P, 1e-3, 300)
+    for i in range(6):
+        np.testing.assert_array_equal(batch[i], kernel.rk4_hold(S[i], tau[i], P, 1e-3, 300))
 
 
 def test_shipped_hulls_hold_the_displaced_volume():

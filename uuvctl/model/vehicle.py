@@ -61,6 +61,7 @@ import numpy as np
 import yaml
 
 from uuvctl.base import quaternion as quat
+from uuvctl.model.hull import submerged_box
 from uuvctl.model.thruster_model import t200
 
 PROFILE_DIR = "profiles"
@@ -95,7 +96,6 @@ _OPTIONAL = (
 )
 _THRUSTER_FIELDS = ("name", "position", "direction", "channel", "reversed", "f_min", "f_max")
 THRUSTER_MODELS = ("T200",)
-HULL_CELLS = 8  # cells per box edge for the submerged part: 8^3 = 512 (exact for a level or side-on box)
 
 
 class ProfileError(ValueError):
@@ -182,13 +182,6 @@ class Vehicle:
         # Constants of g(q), eq. 2.9: r_b x (B k) - r_g x (W k) = (B r_b - W r_g) x k.
         object.__setattr__(self, "_B_minus_W", float(self.B - self.W))
         object.__setattr__(self, "_moment_arm", self.B * self.r_b - self.W * self.r_g)
-        if self.hull is not None:
-            # Cell centres of the hull box (body frame) and the cells' half sizes.
-            n = HULL_CELLS
-            u = (np.arange(n) + 0.5) / n - 0.5
-            grid = np.stack(np.meshgrid(u, u, u, indexing="ij"), axis=-1).reshape(-1, 3)
-            object.__setattr__(self, "_cells", self.r_b + grid * self.hull)
-            object.__setattr__(self, "_cell_half", self.hull / (2 * n))
 
     # -- thrusters -------------------------------------------------------------
     @property
@@ -254,11 +247,9 @@ class Vehicle:
         ``q``, with the water surface at ``z = surface`` (None: no surface):
         (fraction of the hull's volume, its centroid in body axes).
 
-        The box is cut into HULL_CELLS^3 cells. A point p (body) lies at depth
-        z + k.p with k = R(q)^T e3; a cell of centre depth d and vertical half
-        extent e = sum |k_i| h_i is submerged by the fraction f = clip((d + e)
-        / 2e, 0, 1), and the centroid of its submerged part lies (1 - f) e
-        below its centre, along k. Exact whenever the box's faces are level.
+        The part of the box below the water plane, in closed form
+        (:func:`uuvctl.model.hull.box_below`): a point p (body) lies at depth
+        z - surface + k.p with k = R(q)^T e3.
         """
         q = np.asarray(q, dtype=float)
         k = quat.down_in_body(q)
@@ -266,13 +257,9 @@ class Vehicle:
         if self.hull is None or surface is None:
             shape = np.broadcast_shapes(z.shape, k.shape[:-1])
             return np.ones(shape), np.broadcast_to(self.r_b, shape + (3,)).copy()
-        d = (z - surface)[..., None] + np.einsum("...i,ci->...c", k, self._cells)  # cell centre depths
-        e = np.sum(np.abs(k) * self._cell_half, axis=-1)[..., None]
-        f = np.clip((d + e) / (2 * e), 0.0, 1.0)
-        centroids = self._cells + ((1 - f) * e)[..., None] * k[..., None, :]
-        fraction = f.mean(axis=-1)
+        fraction, moment = submerged_box(z - surface + k @ self.r_b, k, 0.5 * self.hull)
         with np.errstate(invalid="ignore", divide="ignore"):
-            centroid = np.einsum("...c,...ci->...i", f, centroids) / f.sum(axis=-1)[..., None]
+            centroid = self.r_b + moment / fraction[..., None]
         centroid = np.where(fraction[..., None] > 0, centroid, self.r_b)
         return fraction, centroid
 

@@ -17,16 +17,12 @@ from __future__ import annotations
 import numpy as np
 from numba import guvectorize, njit
 
+from uuvctl.model.hull import box_below, extent
 from uuvctl.model.vehicle import Vehicle
 
 # Layout of the flat parameter vector; _HULL: box size [L, W, H], zeros for none.
 _M_INV, _M, _W, _B, _RG, _RB, _DL, _DQ, _HULL = 0, 36, 72, 73, 74, 77, 80, 86, 92
 N_PARAMS = 95
-# Cells per edge of the hull box, as Vehicle.submerged (vehicle.HULL_CELLS; a
-# test checks they agree). A literal here, so that numba unrolls the loops and
-# a change recompiles the cached kernel: 6x faster than a parameter.
-HULL_CELLS = 8
-
 
 def params(vehicle: Vehicle) -> np.ndarray:
     """Flat parameter vector of a vehicle for the kernel."""
@@ -47,37 +43,16 @@ def params(vehicle: Vehicle) -> np.ndarray:
 @njit(cache=True, fastmath=False)
 def _buoyancy(zs, kx, ky, kz, P):  # pragma: no cover - compiled
     """(V_s / V, V_s / V * r_s): the submerged fraction of the hull box and
-    its first moment, by the cells of Vehicle.submerged; ``zs`` is the
-    body origin's depth below the surface."""
-    L, Wd, H = P[_HULL], P[_HULL + 1], P[_HULL + 2]
+    its first moment, in closed form (model.hull); ``zs`` is the body
+    origin's depth below the surface."""
     bx, by, bz = P[_RB], P[_RB + 1], P[_RB + 2]
-    # The whole box below the surface (its highest corner), or no hull: all of B at r_b.
-    top = zs + kx * bx + ky * by + kz * bz - 0.5 * (abs(kx) * L + abs(ky) * Wd + abs(kz) * H)
-    if L <= 0.0 or top >= 0.0:
+    ax, ay, az = 0.5 * P[_HULL], 0.5 * P[_HULL + 1], 0.5 * P[_HULL + 2]
+    d = zs + kx * bx + ky * by + kz * bz  # the box's centre
+    # The whole box below the surface, or no hull: all of B at r_b.
+    if ax <= 0.0 or d >= extent(kx, ky, kz, ax, ay, az):
         return 1.0, bx, by, bz
-    n = HULL_CELLS
-    hx, hy, hz = L / (2 * n), Wd / (2 * n), H / (2 * n)
-    e = abs(kx) * hx + abs(ky) * hy + abs(kz) * hz  # a cell's vertical half extent
-    f_sum, mx, my, mz = 0.0, 0.0, 0.0, 0.0
-    for i in range(n):
-        px = bx + ((i + 0.5) / n - 0.5) * L
-        for j in range(n):
-            py = by + ((j + 0.5) / n - 0.5) * Wd
-            for m in range(n):
-                pz = bz + ((m + 0.5) / n - 0.5) * H
-                d = zs + kx * px + ky * py + kz * pz
-                f = (d + e) / (2.0 * e)
-                if f <= 0.0:
-                    continue
-                if f > 1.0:
-                    f = 1.0
-                off = (1.0 - f) * e  # the submerged part's centroid, below the cell centre along k
-                f_sum += f
-                mx += f * (px + off * kx)
-                my += f * (py + off * ky)
-                mz += f * (pz + off * kz)
-    cells = n * n * n
-    return f_sum / cells, mx / cells, my / cells, mz / cells
+    f, mx, my, mz = box_below(d, kx, ky, kz, ax, ay, az)
+    return f, f * bx + mx, f * by + my, f * bz + mz
 
 
 @njit(cache=True, fastmath=False)
