@@ -24,6 +24,7 @@ from uuvctl.model.vehicle import Vehicle
 _M_INV, _M, _W, _B, _RG, _RB, _DL, _DQ, _HULL = 0, 36, 72, 73, 74, 77, 80, 86, 92
 N_PARAMS = 95
 
+
 def params(vehicle: Vehicle) -> np.ndarray:
     """Flat parameter vector of a vehicle for the kernel."""
     return np.concatenate(
@@ -40,25 +41,36 @@ def params(vehicle: Vehicle) -> np.ndarray:
     )
 
 
-@njit(cache=True, fastmath=False)
-def _buoyancy(zs, kx, ky, kz, P):  # pragma: no cover - compiled
-    """(V_s / V, V_s / V * r_s): the submerged fraction of the hull box and
-    its first moment, in closed form (model.hull); ``zs`` is the body
-    origin's depth below the surface."""
-    bx, by, bz = P[_RB], P[_RB + 1], P[_RB + 2]
-    ax, ay, az = 0.5 * P[_HULL], 0.5 * P[_HULL + 1], 0.5 * P[_HULL + 2]
-    d = zs + kx * bx + ky * by + kz * bz  # the box's centre
-    # The whole box below the surface, or no hull: all of B at r_b.
-    if ax <= 0.0 or d >= extent(kx, ky, kz, ax, ay, az):
-        return 1.0, bx, by, bz
-    f, mx, my, mz = box_below(d, kx, ky, kz, ax, ay, az)
-    return f, f * bx + mx, f * by + my, f * bz + mz
+@njit(cache=True)
+def _row(P, b, a0, a1, a2, a3, a4, a5):  # pragma: no cover - compiled
+    """Row ``P[b:b+6]`` of a 6x6 matrix times a 6-vector. Scalars, not
+    arrays: an np.empty per call was a third of the step's time."""
+    return P[b] * a0 + P[b + 1] * a1 + P[b + 2] * a2 + P[b + 3] * a3 + P[b + 4] * a4 + P[b + 5] * a5
 
 
-@njit(cache=True, fastmath=False)
+# Inlined into each RK4 stage: as a call, passing its five arrays cost a
+# quarter of the step.
+@njit(cache=True, fastmath=False, inline="always")
 def _derivative(s, tau, P, c, out):  # pragma: no cover - compiled
     qw, qx, qy, qz = s[3], s[4], s[5], s[6]
+    # g(z, q), eq. 2.9-2.10, with k = R^T e3 (the third row of R) and the
+    # buoyancy B_s = B V_s / V of the hull's submerged part at its centroid
+    # r_s, in closed form (model.hull). The box's centre is z - z_surface +
+    # k.r_b deep; deeper than its extent, all of B acts at r_b, at the cost
+    # of one comparison (no hull, or no surface: z_surface = -inf, the same).
+    kx = 2.0 * (qx * qz - qw * qy)
+    ky = 2.0 * (qy * qz + qw * qx)
+    kz = qw * qw + qz * qz - qx * qx - qy * qy
+    bx, by, bz = P[_RB], P[_RB + 1], P[_RB + 2]
+    ax, ay, az = 0.5 * P[_HULL], 0.5 * P[_HULL + 1], 0.5 * P[_HULL + 2]
+    d = s[2] - c[3] + kx * bx + ky * by + kz * bz
+    frac, sx, sy, sz = 1.0, 0.0, 0.0, 0.0
+    if ax > 0.0 and d < extent(kx, ky, kz, ax, ay, az):
+        frac, sx, sy, sz = box_below(d, kx, ky, kz, ax, ay, az)
     u, v, w, p, q, r = s[7], s[8], s[9], s[10], s[11], s[12]
+    W, B = P[_W], P[_B]
+    B_s = B * frac
+    sx, sy, sz = B_s * bx + B * sx, B_s * by + B * sy, B_s * bz + B * sz  # B_s r_s
     # R(q), eq. A.1
     ww, xx, yy, zz = qw * qw, qx * qx, qy * qy, qz * qz
     r00 = ww + xx - yy - zz
@@ -67,42 +79,31 @@ def _derivative(s, tau, P, c, out):  # pragma: no cover - compiled
     r10 = 2.0 * (qx * qy + qw * qz)
     r11 = ww + yy - xx - zz
     r12 = 2.0 * (qy * qz - qw * qx)
-    r20 = 2.0 * (qx * qz - qw * qy)
-    r21 = 2.0 * (qy * qz + qw * qx)
-    r22 = ww + zz - xx - yy
+    r20, r21, r22 = kx, ky, kz
     # Current in body axes, v_c = R^T V_c, and the relative velocity nu_r.
     vcx = r00 * c[0] + r10 * c[1] + r20 * c[2]
     vcy = r01 * c[0] + r11 * c[1] + r21 * c[2]
     vcz = r02 * c[0] + r12 * c[1] + r22 * c[2]
     n0, n1, n2 = u - vcx, v - vcy, w - vcz
-    # Generalised momentum p = M nu_r (Thm 3.2 form of C).
-    m = np.empty(6)
-    for i in range(6):
-        b = _M + 6 * i
-        m[i] = P[b] * n0 + P[b + 1] * n1 + P[b + 2] * n2 + P[b + 3] * p + P[b + 4] * q + P[b + 5] * r
-    # g(z, q), eq. 2.9-2.10, with k = R^T e3 (the third row of R) and the
-    # buoyancy B_s = B V_s / V of the hull's submerged part at its centroid r_s.
-    W = P[_W]
-    kx, ky, kz = r20, r21, r22
-    frac, sx, sy, sz = _buoyancy(s[2] - c[3], kx, ky, kz, P)
-    B = P[_B] * frac
-    sx, sy, sz = P[_B] * sx, P[_B] * sy, P[_B] * sz  # B_s r_s
+    # Generalised momentum m = M nu_r (Thm 3.2 form of C).
+    m0 = _row(P, _M, n0, n1, n2, p, q, r)
+    m1 = _row(P, _M + 6, n0, n1, n2, p, q, r)
+    m2 = _row(P, _M + 12, n0, n1, n2, p, q, r)
+    m3 = _row(P, _M + 18, n0, n1, n2, p, q, r)
+    m4 = _row(P, _M + 24, n0, n1, n2, p, q, r)
+    m5 = _row(P, _M + 30, n0, n1, n2, p, q, r)
     gx = (sy * kz - sz * ky) - W * (P[_RG + 1] * kz - P[_RG + 2] * ky)
     gy = (sz * kx - sx * kz) - W * (P[_RG + 2] * kx - P[_RG] * kz)
     gz = (sx * ky - sy * kx) - W * (P[_RG] * ky - P[_RG + 1] * kx)
-    BW = B - W
-    nr = (n0, n1, n2, p, q, r)
-    rhs = np.empty(6)
-    # tau - C(nu_r) nu_r - g(q); C nu = [w x p1; v x p1 + w x p2]
-    rhs[0] = tau[0] - (q * m[2] - r * m[1]) - BW * kx
-    rhs[1] = tau[1] - (r * m[0] - p * m[2]) - BW * ky
-    rhs[2] = tau[2] - (p * m[1] - q * m[0]) - BW * kz
-    rhs[3] = tau[3] - (n1 * m[2] - n2 * m[1] + q * m[5] - r * m[4]) - gx
-    rhs[4] = tau[4] - (n2 * m[0] - n0 * m[2] + r * m[3] - p * m[5]) - gy
-    rhs[5] = tau[5] - (n0 * m[1] - n1 * m[0] + p * m[4] - q * m[3]) - gz
-    # - D(nu_r) nu_r, eq. 2.8
-    for i in range(6):
-        rhs[i] += (P[_DL + i] + P[_DQ + i] * abs(nr[i])) * nr[i]
+    BW = B_s - W
+    # tau - C(nu_r) nu_r - g(q) - D(nu_r) nu_r; C nu = [w x p1; v x p1 + w x p2],
+    # D(nu_r) nu_r = -(D_l + D_q |nu_r|) nu_r (eq. 2.8)
+    f0 = tau[0] - (q * m2 - r * m1) - BW * kx + (P[_DL] + P[_DQ] * abs(n0)) * n0
+    f1 = tau[1] - (r * m0 - p * m2) - BW * ky + (P[_DL + 1] + P[_DQ + 1] * abs(n1)) * n1
+    f2 = tau[2] - (p * m1 - q * m0) - BW * kz + (P[_DL + 2] + P[_DQ + 2] * abs(n2)) * n2
+    f3 = tau[3] - (n1 * m2 - n2 * m1 + q * m5 - r * m4) - gx + (P[_DL + 3] + P[_DQ + 3] * abs(p)) * p
+    f4 = tau[4] - (n2 * m0 - n0 * m2 + r * m3 - p * m5) - gy + (P[_DL + 4] + P[_DQ + 4] * abs(q)) * q
+    f5 = tau[5] - (n0 * m1 - n1 * m0 + p * m4 - q * m3) - gz + (P[_DL + 5] + P[_DQ + 5] * abs(r)) * r
     # x_dot = R v, q_dot = T(q) omega (eq. 2.4)
     out[0] = r00 * u + r01 * v + r02 * w
     out[1] = r10 * u + r11 * v + r12 * w
@@ -112,21 +113,20 @@ def _derivative(s, tau, P, c, out):  # pragma: no cover - compiled
     out[5] = 0.5 * (qz * p + qw * q - qx * r)
     out[6] = 0.5 * (-qy * p + qx * q + qw * r)
     # nu_dot = M^-1 rhs + [-omega x v_c; 0]
-    for i in range(6):
-        b = _M_INV + 6 * i
-        out[7 + i] = (
-            P[b] * rhs[0] + P[b + 1] * rhs[1] + P[b + 2] * rhs[2]
-            + P[b + 3] * rhs[3] + P[b + 4] * rhs[4] + P[b + 5] * rhs[5]
-        )
-    out[7] -= q * vcz - r * vcy
-    out[8] -= r * vcx - p * vcz
-    out[9] -= p * vcy - q * vcx
+    out[7] = _row(P, _M_INV, f0, f1, f2, f3, f4, f5) - (q * vcz - r * vcy)
+    out[8] = _row(P, _M_INV + 6, f0, f1, f2, f3, f4, f5) - (r * vcx - p * vcz)
+    out[9] = _row(P, _M_INV + 12, f0, f1, f2, f3, f4, f5) - (p * vcy - q * vcx)
+    out[10] = _row(P, _M_INV + 18, f0, f1, f2, f3, f4, f5)
+    out[11] = _row(P, _M_INV + 24, f0, f1, f2, f3, f4, f5)
+    out[12] = _row(P, _M_INV + 30, f0, f1, f2, f3, f4, f5)
 
 
 @njit(cache=True)
 def _rk4(s, tau, P, h, nsteps, c, out):  # pragma: no cover - compiled
-    y = s.copy()
-    k1, k2, k3, k4, tmp = np.empty(13), np.empty(13), np.empty(13), np.empty(13), np.empty(13)
+    y = out
+    y[:] = s
+    work = np.empty((5, 13))  # one allocation per call: k1..k4 and the stage state
+    k1, k2, k3, k4, tmp = work[0], work[1], work[2], work[3], work[4]
     for _ in range(nsteps):
         _derivative(y, tau, P, c, k1)
         for i in range(13):
@@ -144,7 +144,6 @@ def _rk4(s, tau, P, h, nsteps, c, out):  # pragma: no cover - compiled
         nq = np.sqrt(y[3] * y[3] + y[4] * y[4] + y[5] * y[5] + y[6] * y[6])
         for i in range(3, 7):
             y[i] /= nq
-    out[:] = y
 
 
 @guvectorize(
