@@ -223,3 +223,24 @@ def test_tune_refuses_wrench_limits_on_thrusters(capsys, tmp_path):
     with pytest.raises(SystemExit) as info:
         main(["tune", "--actuation", "thrusters", "--max-torque", "10", "--out", str(tmp_path / "x")])
     assert info.value.code == 2 and "thrusters set the limits" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("mode, failed", [("direction", ()), ("direction", (3,)), ("clip", ())])
+def test_a_batch_is_commanded_as_each_vehicle_alone(mode, failed):
+    """A batch of wrenches (two leading axes, some far out of reach) gets,
+    row by row, the thrusts, PWM, achieved wrench and saturation flag of the
+    one-vehicle command the controller node sends."""
+    rng = np.random.default_rng(4)
+    taus = rng.normal(size=(2, 3, 6)) * np.array([20, 20, 20, 3, 3, 3])
+    taus[1, 2] *= 50  # saturates
+    thr = thrusters(ROV, mode=mode, failed=failed)
+    f, pwm, achieved, saturated = thr.command(taus)
+    assert f.shape == pwm.shape == (2, 3, 8) and achieved.shape == (2, 3, 6) and saturated.shape == (2, 3)
+    assert saturated[1, 2] and not saturated[0, 0]
+    for i in range(2):
+        for j in range(3):
+            one = thr.drive.command(taus[i, j])
+            np.testing.assert_allclose(f[i, j], one.f, rtol=0, atol=1e-12)
+            np.testing.assert_allclose(pwm[i, j], one.pwm, rtol=0, atol=1e-9)
+            np.testing.assert_allclose(achieved[i, j], one.achieved, rtol=0, atol=1e-9)
+            assert saturated[i, j] == one.saturated

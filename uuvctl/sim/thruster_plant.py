@@ -137,22 +137,25 @@ class ClipDrive(Drive):
 class Thrusters:
     """The actuation of :class:`uuvctl.sim.simulator.Simulator` on thrusters:
     the controller's drive and the plant's thrusters (one vehicle model; a
-    batch shares them, each batch element allocated on its own)."""
+    batch shares them, each batch element allocated on its own, in one
+    compiled loop)."""
 
     drive: Drive
     plant: ThrusterPlant
 
     def command(self, tau) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """(f_cmd, pwm, achieved, saturated) for wrenches tau (..., 6)."""
+        """(f_cmd, pwm, achieved, saturated) for wrenches tau (..., 6): one
+        vehicle as the controller node commands it (:meth:`Drive.command`), a
+        batch in the allocator's compiled loop (:meth:`Drive.command_many`,
+        not a Python loop over the vehicles)."""
         tau = np.asarray(tau, dtype=float)
-        rows = tau.reshape(-1, 6)
-        cmds = [self.drive.command(t) for t in rows]
+        if tau.ndim == 1:
+            c = self.drive.command(tau)
+            return c.f, c.pwm, c.achieved, np.asarray(c.saturated)
         n, shape = self.drive.n, tau.shape[:-1]
-        f = np.array([c.f for c in cmds]).reshape(shape + (n,))
-        pwm = np.array([c.pwm for c in cmds]).reshape(shape + (n,))
-        achieved = np.array([c.achieved for c in cmds]).reshape(shape + (6,))
-        saturated = np.array([c.saturated for c in cmds]).reshape(shape)
-        return f, pwm, achieved, saturated
+        f, pwm, achieved, saturated = self.drive.command_many(tau.reshape(-1, 6))
+        return (f.reshape(shape + (n,)), pwm.reshape(shape + (n,)), achieved.reshape(shape + (6,)),
+                saturated.reshape(shape))
 
 
 def thrusters(vehicle: Vehicle, plant_vehicle: Vehicle | None = None, voltage: float | None = None,
