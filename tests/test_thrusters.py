@@ -460,3 +460,19 @@ def test_lag_is_first_order_and_slew_limited():
         lag.step([float("nan"), 0.0], dt)
     with pytest.raises(ValueError, match="expected 2"):
         lag.step([1.0], dt)
+
+
+@pytest.mark.parametrize("shape", [(8,), (1024, 8)])
+def test_a_batch_of_garbage_is_refused_as_one_command_is(shape):
+    """One vehicle's eight values or a batch of 1024 (checked in one numpy
+    pass): a NaN or an infinity anywhere is refused, with the same message,
+    and the lag keeps its state."""
+    for bad in (np.nan, np.inf):
+        lag = ThrusterLag(8, time_constant=0.1, f0=np.zeros(shape))
+        f_cmd = np.ones(shape)
+        f_cmd[(-1,) * len(shape)] = bad
+        with pytest.raises(ValueError, match="^thrust must be finite numbers$"):
+            lag.step(f_cmd, 0.01)
+        np.testing.assert_array_equal(lag.f, np.zeros(shape))
+        with pytest.raises(ValueError, match="^pwm must be finite numbers$"):
+            MODEL.pwm_to_thrust(np.where(np.isfinite(f_cmd), 1600.0, bad), 16.0)

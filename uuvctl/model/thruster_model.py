@@ -244,7 +244,11 @@ def _check_voltage(voltage, v_range: tuple[float, float]) -> float:
 
 def _finite(x, what: str) -> np.ndarray:
     a = np.asarray(x, dtype=float)
-    _check_finite(a.ravel().tolist(), what)  # plain floats: the PWM runs on every control tick
+    if a.size > 64:  # a batch: one numpy pass (a list of thousands of floats costs 10x more)
+        if not np.isfinite(a).all():
+            raise ValueError(f"{what} must be finite numbers")
+    else:
+        _check_finite(a.ravel().tolist(), what)  # plain floats: the PWM runs on every control tick
     return a
 
 

@@ -56,10 +56,16 @@ class ThrusterPlant:
         """Thrusters at rest, for ``batch_shape`` vehicles."""
         self.lag.f = np.zeros(tuple(batch_shape) + (self.n,))
 
-    def thrust(self, pwm, dt: float) -> np.ndarray:
-        """The thrust (N) after ``dt`` s with ESC ``pwm`` (us) held (..., n)."""
-        f_cmd = np.where(self.working, self.scale * command_to_thrust(self.model, pwm, self.voltage, self.reversed),
-                         0.0)
+    def commanded(self, pwm) -> np.ndarray:
+        """The thrust (N) ESC ``pwm`` (us) asks for, from the curve and each
+        thruster's scale (..., n): where the lag and the slew lead."""
+        return np.where(self.working, self.scale * command_to_thrust(self.model, pwm, self.voltage, self.reversed),
+                        0.0)
+
+    def thrust(self, pwm, dt: float, f_cmd=None) -> np.ndarray:
+        """The thrust (N) after ``dt`` s with ESC ``pwm`` (us) held (..., n);
+        ``f_cmd``, if given, is :meth:`commanded` of that PWM, already read."""
+        f_cmd = self.commanded(pwm) if f_cmd is None else f_cmd
         if not self.lagged:
             return f_cmd
         if self.lag.f.shape != f_cmd.shape:
@@ -96,9 +102,10 @@ class ThrusterPlant:
                 record(0, s, f, tau)
             return kernel.rk4_hold(s, tau, P, dt, substeps, current, surface), f, tau
         total = 0.0
+        f_cmd = self.commanded(pwm)  # the PWM is held: the curve is read once
         for i in range(substeps):
             if i == 0 or self.lagged:  # without lag: constant over the hold
-                f = self.thrust(pwm, dt)
+                f = self.thrust(pwm, dt, f_cmd)
                 tau = self.wrench(f)
             if record is not None:
                 record(i, s, f, tau)
