@@ -6,6 +6,7 @@ import json
 import math
 import subprocess
 import sys
+import time
 
 import numpy as np
 import pytest
@@ -226,8 +227,16 @@ def test_namespace_and_remapping(controller):
     nu = np.array([0, 0, 0, 0, 0, 0.4])
     tau = h.wrench_after(h.odometry_msg(nu=nu))
     np.testing.assert_allclose(tau, -5.0 * nu + ROV.g(np.array([1.0, 0, 0, 0])), atol=1e-9)
-    names = h.node.get_publisher_names_and_types_by_node("controller", "/rov1")
-    assert ("/rov1/desired_wrench", ["geometry_msgs/msg/Wrench"]) in names
+    # The graph's view of the node (its participant's announcements) can lag its data on a loaded
+    # machine: ask until it has the publisher, for a while.
+    import rclpy
+
+    want = ("/rov1/desired_wrench", ["geometry_msgs/msg/Wrench"])
+    end = time.monotonic() + 10.0
+    while want not in (names := h.node.get_publisher_names_and_types_by_node("controller", "/rov1")) \
+            and time.monotonic() < end:
+        rclpy.spin_once(h.node, timeout_sec=0.1)
+    assert want in names, names
 
 
 def test_short_joy_message_is_reported_once_and_ignored(controller):

@@ -25,6 +25,8 @@ the surface costs one comparison.
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 from numba import guvectorize, njit
 
@@ -128,14 +130,21 @@ def box_below(d, kx, ky, kz, ax, ay, az):  # pragma: no cover - compiled
             sz * 0.25 * (V * pz + Mz) * iV)
 
 
-@guvectorize(["void(float64, float64[:], float64[:], float64[:], float64[:])"], "(),(n),(n)->(),(n)",
-             nopython=True, cache=True)
-def _box_below_gufunc(d, k, a, fraction, moment):  # pragma: no cover - compiled
+def _box_below_kernel(d, k, a, fraction, moment):  # pragma: no cover - compiled
     fraction[0], moment[0], moment[1], moment[2] = box_below(d, k[0], k[1], k[2], a[0], a[1], a[2])
+
+
+@functools.cache
+def _box_below_gufunc():
+    """The gufunc, compiled (or read from numba's cache) at its first use,
+    not at import: every node imports the vehicle model, few need the
+    surface, and a compile under way when Ctrl-C comes ends in a traceback."""
+    return guvectorize(["void(float64, float64[:], float64[:], float64[:], float64[:])"], "(),(n),(n)->(),(n)",
+                       nopython=True, cache=True)(_box_below_kernel)
 
 
 def submerged_box(d, k, half_size) -> tuple[np.ndarray, np.ndarray]:
     """:func:`box_below` over arrays: ``d`` (...), ``k`` (..., 3), ``half_size``
     (..., 3) broadcast; returns (V_s / V (...), moment / V (..., 3))."""
-    return _box_below_gufunc(np.asarray(d, dtype=float), np.asarray(k, dtype=float),
-                             np.asarray(half_size, dtype=float))
+    return _box_below_gufunc()(np.asarray(d, dtype=float), np.asarray(k, dtype=float),
+                               np.asarray(half_size, dtype=float))
