@@ -64,9 +64,10 @@ setup(
                  # the docs site (mkdocs.yml) the README links to; tests/test_docs.py builds it strictly
                  "mkdocs>=1.6", "mkdocs-material>=9.5",
                  # tune --robust on a LocalCluster, and a worker killed mid-run (tests/test_robust.py)
-                 "dask[distributed]>=2024.1"],
-        # tune --robust --workers N / --scheduler ADDR: Dask's distributed scheduler.
-        "cluster": ["dask[distributed]>=2024.1"],
+                 "dask[distributed,diagnostics]>=2024.1"],
+        # tune --robust --workers N / --scheduler ADDR: Dask's distributed scheduler,
+        # and its dashboard (diagnostics brings bokeh, which serves it).
+        "cluster": ["dask[distributed,diagnostics]>=2024.1"],
         # Mutation testing (./run mutate); pinned because tools/mutate.py reads
         # its results through mutmut's own modules.
         "mutate": ["mutmut==3.8.1"],

@@ -161,6 +161,15 @@ def test_a_local_cluster_gives_the_one_process_result_bit_for_bit(cluster):
     assert (here.robust_best, here.nominal_best) == (there.robust_best, there.nominal_best)
 
 
+def test_the_cluster_serves_its_dashboard(cluster):
+    """The units show on Dask's dashboard: the page the run names answers."""
+    import urllib.request
+
+    assert "dashboard http" in cluster.description
+    with urllib.request.urlopen(cluster.client.dashboard_link, timeout=10) as page:
+        assert page.status == 200 and b"Dask" in page.read()
+
+
 def test_a_worker_killed_mid_run_is_replaced_and_the_result_is_the_same(cluster):
     from uuvctl.sim.executor import InProcess
 

@@ -45,8 +45,13 @@ class DaskCluster:
             self.cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
                                         dashboard_address=":0")
             self.client = Client(self.cluster)
-            self.description = f"on a local Dask cluster of {workers} worker processes"
-        link = self.client.dashboard_link
+            self.description = f"on a local Dask cluster of {workers} worker process{'es' if workers != 1 else ''}"
+        try:
+            import bokeh  # noqa: F401 - Dask's dashboard needs it
+        except ImportError:
+            link = None
+        else:
+            link = self.client.dashboard_link
         if link:
             self.description += f" (dashboard {link})"
 
