@@ -236,3 +236,41 @@ def test_bad_robust_arguments_are_refused(argv, message, tmp_path, capsys):
         main(["tune", *argv, "--out", str(tmp_path / "none")])
     assert exc.value.code == 2 and message in capsys.readouterr().err
     assert not (tmp_path / "none").exists()
+
+
+SMALL = ["tune", "--robust", "--actuation", "wrench", "--scenarios", "yaw 90", "--samples", "2", "--search", "grid",
+         "--kx", "10", "--c", "20,60", "--kd", "20", "--kd-angular", "2,6", "--duration", "3", "--dt", "0.0025",
+         "--validate", "2"]
+
+
+def test_tune_robust_on_an_existing_scheduler_is_the_one_process_result(cluster, tmp_path):
+    """--scheduler tcp://... (here the local cluster's own scheduler, as
+    `dask scheduler` would serve it) gives the same robust.json figures."""
+    from uuvctl.cli import main
+
+    address = cluster.client.scheduler.address
+    assert address.startswith("tcp://")
+    assert main([*SMALL, "--out", str(tmp_path / "here")]) == 0
+    assert main([*SMALL, "--scheduler", address, "--out", str(tmp_path / "there")]) == 0
+    here, there = (json.loads((tmp_path / d / "robust.json").read_text()) for d in ("here", "there"))
+    for key in ("robust_best", "nominal_best"):
+        assert here[key] == there[key]
+    assert there["run"].startswith(f"on the Dask cluster at {address}")
+
+
+def test_tune_robust_needs_no_dask_in_one_process(monkeypatch, tmp_path, capsys):
+    """Without Dask installed (its modules made unimportable) robust tuning
+    runs here; asking for workers says what to install."""
+    import sys
+
+    from uuvctl.cli import main
+
+    for name in [m for m in sys.modules if m == "dask" or m.startswith(("dask.", "distributed"))]:
+        monkeypatch.delitem(sys.modules, name)
+    for name in ("dask", "dask.distributed", "distributed"):
+        monkeypatch.setitem(sys.modules, name, None)
+    assert main([*SMALL, "--out", str(tmp_path / "alone")]) == 0
+    assert (tmp_path / "alone" / "gains.yaml").exists()
+    assert main([*SMALL, "--workers", "2", "--out", str(tmp_path / "none")]) == 2
+    assert "Dask is not installed: pip install 'uuvctl[cluster]'" in capsys.readouterr().err
+    assert not (tmp_path / "none").exists()

@@ -34,7 +34,7 @@ class DaskCluster:
     def __init__(self, workers: int | None = None, scheduler: str | None = None):
         try:
             from dask.distributed import Client, LocalCluster
-        except ImportError:  # pragma: no cover - depends on the install
+        except ImportError:
             raise RuntimeError("Dask is not installed: pip install 'uuvctl[cluster]' "
                                "(or run without --workers/--scheduler, in one process)") from None
         self.cluster = None
