@@ -29,7 +29,8 @@
   <exec_depend>python3-rosbags-pip</exec_depend>
   <exec_depend>python3-tqdm</exec_depend>
   <!-- optuna (robust tuning, its TPE search) has no rosdep key known here: pip install optuna;
-       Dask (robust tuning on a cluster, optional) neither: pip install 'dask[distributed]' -->
+       Dask and bokeh, its dashboard (robust tuning on a cluster, optional), neither:
+       pip install 'dask[distributed,diagnostics]' -->
   <!-- pymavlink (uuvctl ardusub, the MAVLink bridge) has no rosdep key known here: pip install pymavlink -->
   <!-- PySDL2 + pysdl2-dll (uuvctl joy) and foxglove-sdk (uuvctl view) are taken from pip, which
        ships the SDL2 library with them: pip install PySDL2 pysdl2-dll foxglove-sdk -->

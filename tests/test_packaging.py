@@ -23,7 +23,7 @@ ROSDEP = {
     "scipy": "python3-scipy",
     "rosbags": "python3-rosbags-pip",  # rosdistro since 2023 (ros/rosdistro#37795)
     "sdl2": None, "foxglove": None, "pymavlink": None,
-    "tqdm": "python3-tqdm", "optuna": None, "dask": None,
+    "tqdm": "python3-tqdm", "optuna": None, "dask": None, "bokeh": None,
 }
 
 

@@ -77,11 +77,13 @@ def test_pure_teleoperation_is_stick_times_scale(controller):
     h.send_joy(axes={1: 0.5, 3: -1.0, 2: 1.0, 5: -1.0})  # half surge, full yaw right, RT fully pressed
     assert h.wait_for(lambda: len(h.wrenches) > 5 and not np.allclose(_last(h), 0), 5)
     h.wrenches.clear()
-    h.spin(0.3)
-    # No odometry at all: the timer publishes. Deadzone 0.05 rescales 0.5 -> (0.5-0.05)/0.95.
+    # No odometry at all: the timer publishes, at its 40 Hz (a loaded machine may deliver them late,
+    # never more often). Deadzone 0.05 rescales 0.5 -> (0.5-0.05)/0.95.
+    t0 = time.monotonic()
+    assert h.wait_for(lambda: len(h.wrenches) >= 8, 5), len(h.wrenches)
+    assert len(h.wrenches) <= 40.0 * (time.monotonic() - t0) * 1.2 + 2
     surge = (0.5 - 0.05) / 0.95 * 40.0
     np.testing.assert_allclose(_last(h), [surge, 0, 40.0, 0, 0, 20.0], atol=1e-9)
-    assert len(h.wrenches) >= 8  # about 40 Hz
 
 
 def _last(h):

@@ -7,12 +7,26 @@ Ctrl-C during start-up) ends it quietly with exit code 130, not with a
 traceback that hides the reason the launch ended."""
 
 import importlib
+import os
+import signal
 
 SIGINT_EXIT = 130  # 128 + SIGINT, as a shell reports it
 
 
+def _exit_quietly(signum, frame):
+    # A KeyboardInterrupt raised in the middle of an import or a compile can
+    # land in a weakref or finalizer callback, where Python prints it as
+    # "Exception ignored" and goes on starting. Until the node spins (and
+    # installs its own handlers) nothing has been recorded: leave at once.
+    os._exit(SIGINT_EXIT)
+
+
+_exit_quietly.startup_only = True  # runtime.spin does not restore it after spinning
+
+
 def _node(module: str):
     def main() -> int:
+        signal.signal(signal.SIGINT, _exit_quietly)
         try:
             return importlib.import_module(module).main()
         except KeyboardInterrupt:

@@ -289,7 +289,9 @@ def spin(*nodes, stop: threading.Event | None = None) -> None:
         nodes[0].destroy_timer(wake)
         executor.shutdown()
         for s, handler in previous.items():
-            signal.signal(s, handler)
+            # A start-up handler (entry.py's: leave at once) has had its time:
+            # the node's shutdown (a recorder closing its workbooks) must not be cut short.
+            signal.signal(s, signal.default_int_handler if getattr(handler, "startup_only", False) else handler)
 
 
 def run(make_node: Callable[[], object], args: list[str] | None, name: str) -> int:
