@@ -113,6 +113,8 @@ def main(argv: list[str] | None = None) -> int:
 def _dispatch(argv: list[str]) -> int:
     if argv and (argv[0] in ROS_TOOLS or argv[0] in ROS_VERBS):
         return _ros(argv)
+    if argv[:1] == ["excite"] and "--ros" in argv[1:argv.index("--ros-args") if "--ros-args" in argv else None]:
+        return _ros(argv, "excite_node")
     parser = build_parser()
     args, unknown = parser.parse_known_args(argv)
     if unknown:  # the verb's usage, not the top level's (`step --yaww 90`)
@@ -120,18 +122,19 @@ def _dispatch(argv: list[str]) -> int:
     return args.func(args, args.parser)
 
 
-def _ros(argv: list[str]) -> int:
-    """A ROS verb: its module parses its own arguments (rclpy's among them)."""
+def _ros(argv: list[str], tool: str | None = None) -> int:
+    """A ROS verb (or an app verb's ROS ``tool``, as ``excite --ros``): its
+    module parses its own arguments (rclpy's among them)."""
     verb = argv[0]
     try:
         importlib.import_module("rclpy")
         module = importlib.import_module(
-            f"uuvctl.ros.{ROS_TOOLS[verb][0]}" if verb in ROS_TOOLS else ROS_VERBS[verb][0])
+            f"uuvctl.ros.{tool or ROS_TOOLS[verb][0]}" if tool or verb in ROS_TOOLS else ROS_VERBS[verb][0])
     except ImportError as exc:
         print(f"uuvctl {verb}: the ROS 2 runtime is not installed ({exc}); "
               "install it with: pip install -e '.[ros]'", file=sys.stderr)
         return 1
-    if verb in ROS_TOOLS:
+    if tool or verb in ROS_TOOLS:
         return module.main(argv[1:])
     own = argv[1:argv.index("--ros-args")] if "--ros-args" in argv else argv[1:]
     if own and own[0] in ("-h", "--help"):

@@ -49,6 +49,12 @@ def add_parser(sub) -> None:
     cmd.add_argument("--prbs-clock", type=positive, default=0.5, help="PRBS switching period, s [%(default)s]")
     cmd.add_argument("--hold", choices=HOLDS, default="position",
                      help="the weak PD hold under the excitation [%(default)s]")
+    cmd.add_argument("--ros", action="store_true",
+                     help="fly it through the ArduSub bridge (SITL or a vehicle) on ROS 2 instead of the "
+                     "simulator: arms, publishes desired_wrench on the odometry's hold, logs the same files "
+                     "[--ros-args -r __ns:=/rov1]; see docs/identify.md")
+    cmd.add_argument("--stale", type=positive, default=0.5,
+                     help="with --ros: odometry older than this stops it to neutral, s [%(default)s]")
     cmd.add_argument("--no-noise", action="store_true", help="log the true state (no measurement noise)")
     cmd.add_argument("--seed", type=int, default=0, help="seed of the signals and of the noise [%(default)s]")
     cmd.add_argument("--dt", type=positive, default=1e-3, help="RK4 step, s [%(default)s]")
@@ -77,15 +83,19 @@ def _band(text: str, parser) -> tuple[float, float]:
     return lo, hi
 
 
-def run(args, parser) -> int:
+def plan(args, parser):
+    """The manoeuvre the arguments ask for: (vehicle, thrusters or None,
+    Excitation, noise, output folder, CSV columns, the metadata). Bad
+    arguments exit through ``parser.error``; used offline and on ROS."""
     from uuvctl.core.drive import Drive
+    from uuvctl.core.teleop import DOF_NAMES
     from uuvctl.sim import excitation as ex
     from uuvctl.sim.simulator import Noise, substeps
 
     vehicle = vehicle_arg(args, parser)
     if args.actuation is None:
         args.actuation = "thrusters" if vehicle.thrusters else "wrench"
-    thr = flight_thrusters(args, parser, vehicle)
+    thr = None if getattr(args, "ros", False) else flight_thrusters(args, parser, vehicle)
     try:
         substeps(args.dt, args.rate)
         reach = thr.drive.max_wrench if thr is not None else Drive(vehicle).max_wrench if vehicle.thrusters else None
@@ -96,10 +106,8 @@ def run(args, parser) -> int:
         parser.error(str(exc))
     noise = Noise() if args.no_noise else ex.NOISE
     out = args.out or Path("runs") / time.strftime("excite-%Y%m%d-%H%M%S")
-    n = len(vehicle.thrusters) if thr is not None else 0
+    n = len(vehicle.thrusters) if (thr is not None or getattr(args, "ros", False)) and vehicle.thrusters else 0
     columns = list(CSV_COLUMNS) + [f"t{i + 1}" for i in range(n)] + [f"pwm{i + 1}" for i in range(n)]
-    from uuvctl.core.teleop import DOF_NAMES
-
     meta = {"vehicle": vehicle.name, "profile": str(args.vehicle), "actuation": args.actuation,
             "voltage_V": thr.plant.voltage if thr is not None else None,
             "thruster_time_constant_s": thr.plant.lag.time_constant if thr is not None else None,
@@ -111,41 +119,67 @@ def run(args, parser) -> int:
             "seed": args.seed, "rate_hz": args.rate, "dt_s": args.dt, "duration_s": spec.duration,
             "state": "measured (with the noise above)", "wrench": "applied (on thrusters: T f, f from the PWM "
             "through the T200 model at the voltage)", "flown_s": 0.0, "complete": False}
+    return vehicle, thr, spec, noise, out, columns, n, meta
+
+
+class Log:
+    """DIR/excite.csv, written a piece at a time (a Ctrl-C waits while a
+    piece is written: it is kept whole, and counted), and DIR/excite.json."""
+
+    def __init__(self, out: Path, columns, meta: dict, rate: float):
+        out.mkdir(parents=True, exist_ok=True)  # OSError: the caller says where
+        self.out, self.meta, self.rate, self.flown = out, meta, rate, 0.0
+        self.fh = open(out / LOG_NAME, "w", newline="")
+        self.writer = csv.writer(self.fh)
+        self.writer.writerow(columns)
+        self.close_meta()
+
+    def write(self, table) -> None:
+        """Rows: time first (s), then the columns."""
+        rows = np.round(np.column_stack(table), 9).tolist()
+        if not rows:
+            return
+        held = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+        try:
+            self.writer.writerows(rows)
+            self.fh.flush()
+            self.flown = float(rows[-1][0]) + 1.0 / self.rate
+        finally:
+            signal.pthread_sigmask(signal.SIG_SETMASK, held)
+
+    def close_meta(self, **more) -> None:
+        _write_meta(self.out, {**self.meta, "flown_s": self.flown, **more})
+
+    def close(self, **more) -> None:
+        self.fh.close()
+        self.close_meta(**more)
+
+
+def run(args, parser) -> int:
+    from uuvctl.sim import excitation as ex
+
+    if args.ros:
+        parser.error("--ros: run it as `uuvctl excite --ros ... [--ros-args -r __ns:=/rov1]` with ROS 2 installed")
+    vehicle, thr, spec, noise, out, columns, n, meta = plan(args, parser)
     try:
-        out.mkdir(parents=True, exist_ok=True)
-        fh = open(out / LOG_NAME, "w", newline="")
+        log = Log(out, columns, meta, args.rate)
     except OSError as exc:
         print(f"uuvctl excite: cannot write to {out}: {exc}", file=sys.stderr)
         return 1
-    flown = 0.0
-    with fh:
-        writer = csv.writer(fh)
-        writer.writerow(columns)
 
-        def write(chunk):
-            nonlocal flown
-            table = [chunk.t, chunk.s, chunk.tau] + ([chunk.thrust, chunk.pwm] if n else [])
-            rows = np.round(np.column_stack(table), 9).tolist()
-            # Ctrl-C waits while a piece is written: it is kept whole, and counted.
-            held = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
-            try:
-                writer.writerows(rows)
-                fh.flush()
-                flown = float(chunk.t[-1]) + 1.0 / args.rate
-            finally:
-                signal.pthread_sigmask(signal.SIG_SETMASK, held)
+    def write(chunk):
+        log.write([chunk.t, chunk.s, chunk.tau] + ([chunk.thrust, chunk.pwm] if n else []))
 
-        _write_meta(out, meta)
-        print(f"exciting {', '.join(meta['dofs'])} of {vehicle.name} for {spec.duration:g} s ({spec.signal}, "
-              f"{spec.sequence}, on {args.actuation})", flush=True)
-        try:
-            ex.fly(vehicle, spec, write, args.hold, thr, noise, args.dt, args.rate, args.seed)
-        except KeyboardInterrupt:
-            _write_meta(out, {**meta, "flown_s": flown})
-            print(f"uuvctl excite: interrupted (Ctrl-C); kept {flown:.1f} s in {out / LOG_NAME}", file=sys.stderr)
-            return 130
-    _write_meta(out, {**meta, "flown_s": flown, "complete": True})
-    print(f"wrote {out / LOG_NAME} ({flown:.1f} s at {args.rate:g} Hz) and {out / META_NAME}")
+    print(f"exciting {', '.join(meta['dofs'])} of {vehicle.name} for {spec.duration:g} s ({spec.signal}, "
+          f"{spec.sequence}, on {args.actuation})", flush=True)
+    try:
+        ex.fly(vehicle, spec, write, args.hold, thr, noise, args.dt, args.rate, args.seed)
+    except KeyboardInterrupt:
+        log.close()
+        print(f"uuvctl excite: interrupted (Ctrl-C); kept {log.flown:.1f} s in {out / LOG_NAME}", file=sys.stderr)
+        return 130
+    log.close(complete=True)
+    print(f"wrote {out / LOG_NAME} ({log.flown:.1f} s at {args.rate:g} Hz) and {out / META_NAME}")
     return 0
 
 
