@@ -241,16 +241,12 @@ def fly_mission(pilot: Pilot, origin, progress) -> dict:
     return doc
 
 
-def scenario(pilot: Pilot, progress) -> dict:
+def fly_steps(pilot: Pilot, x_hold, level, progress, steps=STEPS) -> dict:
+    """Table 4.1's ``steps`` from ``level`` with depth held at ``x_hold``;
+    each one's metrics, with its truth (t, q, q_d) under ``trajectory``."""
     obs = pilot.plant.observer
-    x, yaw = ready(pilot, progress)
-    x_hold = np.array([x[0], x[1], HOLD_DEPTH])
-    pilot.plant.start_guidance([x[0], x[1], 0.0])  # it starts up while the steps fly
-    progress(f"[demo] armed; diving to {HOLD_DEPTH} m ...")
-    pilot.hold(x_hold, quat.from_euler(0, 0, yaw), LEVEL_TIME)
-    level = quat.from_euler(0, 0, yaw)
-    results = {"steps": {}}
-    for name, rpy in STEPS:
+    out = {}
+    for name, rpy in steps:
         progress(f"[demo] step {name} (c = 20, Kd = 5, depth held) ...")
         pilot.hold(x_hold, level, LEVEL_TIME)  # from level
         # Commanded from the estimate, judged on the truth: from the truth's
@@ -263,7 +259,21 @@ def scenario(pilot: Pilot, progress) -> dict:
         q_d_truth = quat.multiply(q_start_truth, step)
         m = met.attitude_metrics(t, q, q_d_truth).as_dict(True)
         m["final_error_deg"] = float(np.degrees(quat.error_angle(q_d_truth, q[-1])))
-        results["steps"][name] = {**m, "trajectory": (t, q, q_d_truth)}
+        out[name] = {**m, "trajectory": (t, q, q_d_truth), "start": q_start_truth}
+    return out
+
+
+def scenario(pilot: Pilot, progress) -> dict:
+    obs = pilot.plant.observer
+    x, yaw = ready(pilot, progress)
+    x_hold = np.array([x[0], x[1], HOLD_DEPTH])
+    pilot.plant.start_guidance([x[0], x[1], 0.0])  # it starts up while the steps fly
+    progress(f"[demo] armed; diving to {HOLD_DEPTH} m ...")
+    pilot.hold(x_hold, quat.from_euler(0, 0, yaw), LEVEL_TIME)
+    level = quat.from_euler(0, 0, yaw)
+    results = {"steps": fly_steps(pilot, x_hold, level, progress)}
+    for doc in results["steps"].values():
+        doc.pop("start")
     progress(f"[demo] depth change {HOLD_DEPTH} -> {HOLD_DEPTH + DEPTH_STEP} m ...")
     pilot.hold(x_hold, level, LEVEL_TIME)
     d0 = _truth(obs.sim_log[-1:])[2][0]
@@ -276,26 +286,36 @@ def scenario(pilot: Pilot, progress) -> dict:
     return results
 
 
-def builtin(vehicle_name: str = "bluerov2_heavy") -> dict:
-    """The same steps and gains on the built-in simulator (the Fossen model)."""
+def builtin(vehicle_name: str = "bluerov2_heavy", steps=STEPS, depth: bool = True, mission: bool = True,
+            trajectories: bool = False, controller: str | None = None) -> dict:
+    """The same steps and gains on the built-in simulator (the Fossen model);
+    ``trajectories``: each step's (t, q) too, under ``trajectory``;
+    ``controller``: the profile the controller compensates with (eq. 2.11's
+    g), if not the plant's."""
     from uuvctl.core.control import DEPTH, Gains
     from uuvctl.model.vehicle import load_vehicle
     from uuvctl.sim.scenarios import Step, run_step
 
     vehicle = load_vehicle(vehicle_name)
+    ctrl = load_vehicle(controller) if controller else None
     gains = Gains(Kx=GAINS["gains.position"], c=GAINS["gains.attitude"], Kd=GAINS["gains.damping"])
     out = {"steps": {}}
-    for name, (r, p, y) in STEPS:
-        res = run_step(vehicle, Step(name, roll=r, pitch=p, yaw=y), gains, STEP_TIME, DEPTH, control_rate=50.0)
+    for name, (r, p, y) in steps:
+        res = run_step(vehicle, Step(name, roll=r, pitch=p, yaw=y), gains, STEP_TIME, DEPTH, control_rate=50.0,
+                       controller_vehicle=ctrl)
         m = res.metrics.as_dict(True)
         m["final_error_deg"] = float(np.degrees(quat.error_angle(res.step.q_d, res.trajectory.q[-1])))
+        if trajectories:
+            m["trajectory"] = (res.trajectory.t, res.trajectory.q)
         out["steps"][name] = m
-    res = run_step(vehicle, Step("depth", position=(0.0, 0.0, DEPTH_STEP)), gains, DEPTH_TIME, DEPTH,
-                   control_rate=50.0)
-    m = res.metrics.as_dict(False)
-    m["final_error_m"] = float(res.trajectory.x[-1][2] - DEPTH_STEP)
-    out["depth"] = m
-    out["mission"] = builtin_mission(vehicle)
+    if depth:
+        res = run_step(vehicle, Step("depth", position=(0.0, 0.0, DEPTH_STEP)), gains, DEPTH_TIME, DEPTH,
+                       control_rate=50.0)
+        m = res.metrics.as_dict(False)
+        m["final_error_m"] = float(res.trajectory.x[-1][2] - DEPTH_STEP)
+        out["depth"] = m
+    if mission:
+        out["mission"] = builtin_mission(vehicle)
     return out
 
 

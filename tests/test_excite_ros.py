@@ -1,0 +1,62 @@
+"""``uuvctl excite --ros``: the manoeuvre through the ArduSub bridge.
+
+Without a bridge it stops to neutral with the reason and keeps its (empty)
+log; on ArduSub SITL (skipped with the reason where the binary is absent)
+excitation, fit and table 4.1's steps predicted by the built-in simulator
+with the shipped and the fitted profile: the fitted one must be closer to
+SITL by at least half."""
+
+import json
+import os
+import subprocess
+import sys
+
+import pytest
+
+import sitl
+from ros_harness import unique_ns
+
+# The end-to-end SITL run's budget: the excitation at real time, one step.
+EXCITE_S, STEPS = 50.0, ("roll 90",)
+
+
+def test_without_a_bridge_it_stops_with_the_reason_and_keeps_the_log(tmp_path):
+    out = tmp_path / "ex"
+    run = subprocess.run([sys.executable, "-m", "uuvctl.cli", "excite", "--ros", "--duration", "5", "--wait", "2",
+                          "--out", str(out), "--ros-args", "-r", f"__ns:={unique_ns('excite')}"],
+                         capture_output=True, text=True, timeout=60, env=os.environ.copy())
+    assert run.returncode == 1, run.stderr
+    assert "stopped to neutral" in run.stderr and "odometry" in run.stderr and "Traceback" not in run.stderr
+    header = (out / "excite.csv").read_text().splitlines()
+    assert header[0].startswith("t,x,y,z,qw") and len(header) == 1  # nothing flown, nothing invented
+    meta = json.loads((out / "excite.json").read_text())
+    assert meta["complete"] is False and "odometry" in meta["stop"] and meta["plant"] == "ros"
+
+
+def test_the_offline_verb_refuses_ros_without_the_runtime_path(tmp_path):
+    from uuvctl.app import excite
+    import argparse
+
+    ap = argparse.ArgumentParser(prog="uuvctl")
+    excite.add_parser(ap.add_subparsers())
+    args = ap.parse_args(["excite", "--ros", "--out", str(tmp_path / "x")])
+    with pytest.raises(SystemExit):
+        excite.run(args, args.parser)
+    assert not (tmp_path / "x").exists()
+
+
+@pytest.mark.sitl
+@pytest.mark.xdist_group("ardusub-sitl")
+def test_fit_of_sitl_shrinks_the_prediction_error(tmp_path):
+    binary, _ = sitl.require_sitl()
+    from uuvctl.app.demo import STEPS as TABLE
+    from uuvctl.ros import fit_ardusub
+
+    steps = tuple(s for s in TABLE if s[0] in STEPS)
+    doc = fit_ardusub.fly(tmp_path / "fit", str(binary), EXCITE_S, steps, speedup=3.0,
+                          progress=lambda line: print(line, flush=True))
+    print(json.dumps({k: v for k, v in doc.items() if k != "fit"}, indent=2))
+    # The excitation really ran through the bridge: a log of its length, complete.
+    meta = json.loads((tmp_path / "fit" / "excite" / "excite.json").read_text())
+    assert meta["complete"] and meta["flown_s"] >= EXCITE_S - 0.1
+    assert doc["rms_fitted_deg"] <= 0.5 * doc["rms_shipped_deg"], doc
