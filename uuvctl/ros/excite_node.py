@@ -81,6 +81,7 @@ def main(argv: list[str] | None = None) -> int:
     runtime.init(["uuvctl excite", *ros_args])
     node = rclpy.create_node("uuvctl_excite")
     flight = Flight(node, vehicle, spec, args, log, n)
+    flight.start()
     code, stop = 0, None
     try:
         flight.run()
@@ -92,6 +93,7 @@ def main(argv: list[str] | None = None) -> int:
         flight.neutral()
         flight.flush()  # every row flown is kept
         log.close(**({"complete": True} if code == 0 else {"stop": stop}))
+        flight.stop_spinning()
         node.destroy_node()
         if rclpy.ok():
             rclpy.shutdown()
@@ -119,6 +121,7 @@ class Flight:
         self.node, self.vehicle, self.spec, self.args, self.log, self.n = node, vehicle, spec, args, log, n
         self.pub = node.create_publisher(Wrench, "desired_wrench", QoSProfile(depth=10))
         self.state = None  # (monotonic time received, x, q, nu)
+        self.received = 0  # odometry messages taken
         self.status: dict = {}
         self.status_at = None
         self.armed = False
@@ -134,6 +137,7 @@ class Flight:
 
         try:
             self.state = (time.monotonic(), *odometry_to_state(m, "ned"))
+            self.received += 1
         except InputError:
             pass  # a bad message is no state; staleness catches a stream of them
 
@@ -144,14 +148,35 @@ class Flight:
         except ValueError:
             pass
 
-    def spin(self, seconds: float) -> None:
-        import rclpy
+    def start(self) -> None:
+        """The callbacks on a thread of their own: a tick that runs late
+        never leaves odometry waiting in the queue."""
+        import threading
 
-        end = time.monotonic() + seconds
-        while True:
-            rclpy.spin_once(self.node, timeout_sec=max(0.0, min(0.005, end - time.monotonic())))
-            if time.monotonic() >= end:
-                return
+        from rclpy.executors import SingleThreadedExecutor
+
+        self._halt = False
+        self.executor = SingleThreadedExecutor()
+        self.executor.add_node(self.node)
+        self._spinning = threading.Thread(target=self._spin, daemon=True)
+        self._spinning.start()
+
+    def _spin(self) -> None:
+        try:
+            while not self._halt:
+                self.executor.spin_once(timeout_sec=0.05)
+        except Exception:  # noqa: BLE001 - shut down under it on the way out
+            pass
+
+    def stop_spinning(self) -> None:
+        """Stop the callbacks' thread, and wait for it (a thread left in
+        rclpy at exit aborts the process)."""
+        self._halt = True
+        self.executor.shutdown(timeout_sec=2.0)
+        self._spinning.join(3.0)
+
+    def spin(self, seconds: float) -> None:
+        time.sleep(max(0.0, seconds))
 
     def wait(self, predicate, timeout: float, what: str) -> None:
         end = time.monotonic() + timeout
@@ -174,7 +199,7 @@ class Flight:
             if self.armed:
                 from uuvctl.ros.arm import call_arm
 
-                call_arm(self.node, False, timeout=3.0, service="ardusub/arm")
+                call_arm(self.node, False, timeout=3.0, service="ardusub/arm", spin_once=lambda: self.spin(0.05))
                 self.armed = False
         except Exception:  # noqa: BLE001 - the context may be gone after Ctrl-C: the bridge's own failsafe stops it
             pass
@@ -212,7 +237,8 @@ class Flight:
         self.wait(lambda: self.state is not None and self.status, args.wait, "odometry and ardusub/status")
         if args.hold == "position":
             self.wait(lambda: self.status.get("position_known"), args.wait, "position from the bridge")
-        ok, message = call_arm(self.node, True, timeout=20, wait=20, service="ardusub/arm")
+        ok, message = call_arm(self.node, True, timeout=20, wait=20, service="ardusub/arm",
+                               spin_once=lambda: self.spin(0.05))
         if not ok:
             raise Stop(f"the bridge refused to arm: {message}")
         self.wait(lambda: self.status.get("autopilot_armed"), 15, "armed autopilot")
@@ -229,7 +255,7 @@ class Flight:
         print(f"exciting {', '.join(self.log.meta['dofs'])} of {self.vehicle.name} through the bridge for "
               f"{self.spec.duration:g} s after {args.lead:g} s of hold", flush=True)
         self.rows = rows = []
-        t0 = time.monotonic()
+        t0, seen = time.monotonic(), -1
         for k in range(-lead, ticks):
             due = t0 + (k + lead) * period
             self.spin(max(0.0, due - time.monotonic()))
@@ -241,7 +267,10 @@ class Flight:
                 tau = tau + self.law.compute(np.asarray(x), np.asarray(q), np.asarray(nu), x_d, q_d, period).tau
             applied, f, pwm = self.applied(tau)
             self.publish(tau)
-            if k >= 0:
+            # A row only on a new odometry: a state seen twice would claim the
+            # vehicle stood still; the gap splits the log for the fit instead.
+            fresh, seen = self.received != seen, self.received
+            if k >= 0 and fresh:
                 rows.append(np.concatenate([[k * period], s, applied, f, pwm]))
                 if len(rows) >= args.rate:  # a second at a time: an interruption loses at most that
                     self.flush()

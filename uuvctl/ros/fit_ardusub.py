@@ -33,6 +33,9 @@ from uuvctl.ros import demo_ardusub as da
 from uuvctl.ros.supervisor import run_on_ros
 
 EXCITE_DEPTH = 1.0  # m: the hold under the excitation, well under the surface
+# s: SITL on a loaded machine stalls for a second or two (its heartbeat
+# lapses); the rows of a stall are not logged and split the log instead.
+STALE = 3.0
 
 
 def _uuvctl(args: list[str], log: Path, timeout: float) -> int:
@@ -77,7 +80,7 @@ def fly(out: Path, binary: str | None, duration: float, steps, speedup: float, e
         progress(f"[fit] excite --ros for {duration:g} s at real time ...")
         t0 = time.monotonic()
         code = _uuvctl(["excite", "--ros", "--duration", f"{duration:g}", "--depth", f"{EXCITE_DEPTH:g}",
-                        "--out", str(excite_dir), *excite_args, "--ros-args", "-r", f"__ns:={plant.ns}"],
+                        "--out", str(excite_dir), "--stale", f"{STALE:g}", *excite_args, "--ros-args", "-r", f"__ns:={plant.ns}"],
                        out / "excite.log", duration + 400)
         if code != 0:
             raise DemoError(f"uuvctl excite --ros exited {code}; see {out / 'excite.log'}")
