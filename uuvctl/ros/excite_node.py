@@ -121,7 +121,6 @@ class Flight:
         self.node, self.vehicle, self.spec, self.args, self.log, self.n = node, vehicle, spec, args, log, n
         self.pub = node.create_publisher(Wrench, "desired_wrench", QoSProfile(depth=10))
         self.state = None  # (monotonic time received, x, q, nu)
-        self.received = 0  # odometry messages taken
         self.status: dict = {}
         self.status_at = None
         self.armed = False
@@ -137,7 +136,7 @@ class Flight:
 
         try:
             self.state = (time.monotonic(), *odometry_to_state(m, "ned"))
-            self.received += 1
+
         except InputError:
             pass  # a bad message is no state; staleness catches a stream of them
 
@@ -255,7 +254,7 @@ class Flight:
         print(f"exciting {', '.join(self.log.meta['dofs'])} of {self.vehicle.name} through the bridge for "
               f"{self.spec.duration:g} s after {args.lead:g} s of hold", flush=True)
         self.rows = rows = []
-        t0, seen = time.monotonic(), -1
+        t0 = time.monotonic()
         for k in range(-lead, ticks):
             due = t0 + (k + lead) * period
             self.spin(max(0.0, due - time.monotonic()))
@@ -267,10 +266,11 @@ class Flight:
                 tau = tau + self.law.compute(np.asarray(x), np.asarray(q), np.asarray(nu), x_d, q_d, period).tau
             applied, f, pwm = self.applied(tau)
             self.publish(tau)
-            # A row only on a new odometry: a state seen twice would claim the
-            # vehicle stood still; the gap splits the log for the fit instead.
-            fresh, seen = self.received != seen, self.received
-            if k >= 0 and fresh:
+            # A row only on an odometry of the last two ticks (it comes at the
+            # tick's rate, not in step with it): a stalled plant's state seen
+            # again and again would claim the vehicle stood still; the gap
+            # splits the log for the fit instead.
+            if k >= 0 and time.monotonic() - self.state[0] <= 2 * period:
                 rows.append(np.concatenate([[k * period], s, applied, f, pwm]))
                 if len(rows) >= args.rate:  # a second at a time: an interruption loses at most that
                     self.flush()
