@@ -17,7 +17,8 @@ import sitl
 from ros_harness import unique_ns
 
 # The end-to-end SITL run's budget: the excitation at real time, one step.
-EXCITE_S, STEPS = 50.0, ("roll 90",)
+# roll 90 is the step whose offset the shipped profile cannot predict.
+EXCITE_S, STEPS = 60.0, ("roll 90",)
 
 
 def test_without_a_bridge_it_stops_with_the_reason_and_keeps_the_log(tmp_path):
@@ -53,10 +54,13 @@ def test_fit_of_sitl_shrinks_the_prediction_error(tmp_path):
     from uuvctl.ros import fit_ardusub
 
     steps = tuple(s for s in TABLE if s[0] in STEPS)
-    doc = fit_ardusub.fly(tmp_path / "fit", str(binary), EXCITE_S, steps, speedup=3.0,
+    doc = fit_ardusub.fly(tmp_path / "fit", str(binary), EXCITE_S, steps, speedup=5.0, excite_args=["--lead", "5"],
                           progress=lambda line: print(line, flush=True))
     print(json.dumps({k: v for k, v in doc.items() if k != "fit"}, indent=2))
     # The excitation really ran through the bridge: a log of its length, complete.
     meta = json.loads((tmp_path / "fit" / "excite" / "excite.json").read_text())
     assert meta["complete"] and meta["flown_s"] >= EXCITE_S - 0.1
     assert doc["rms_fitted_deg"] <= 0.5 * doc["rms_shipped_deg"], doc
+    # The offset SITL holds roll 90 short by shows in the fitted prediction, not in the shipped one.
+    final = doc["steps"]["roll 90"]["final_error_deg"]
+    assert final["sitl"] > 5.0 and final["shipped"] < 1.0 and final["fitted"] > 0.4 * final["sitl"], final

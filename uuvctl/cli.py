@@ -17,7 +17,7 @@
 ``uuvctl fly``         fly the simulated ROV: simulator, controller, pad, live view
 ``uuvctl plot``        thesis-style figures of a log
 ``uuvctl compare``     replay a logged step in the simulator (realism test)
-``uuvctl excite``      fly an identification manoeuvre on the simulator, logged
+``uuvctl excite``      fly an identification manoeuvre (simulator, or --ros: the bridge), logged
 ``uuvctl identify``    fit a vehicle profile to logs (system identification)
 ``uuvctl vehicles``    list the shipped vehicle profiles
 ``uuvctl thrusters``   a profile's thruster matrix and attainable wrench
