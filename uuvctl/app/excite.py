@@ -2,7 +2,9 @@
 simulator (:mod:`uuvctl.sim.excitation`), with its measurement noise on,
 logged for ``uuvctl identify`` as excite.csv (time, the measured state,
 the applied wrench and, on thrusters, each thruster's thrust and PWM) and
-excite.json (how it was flown)."""
+excite.json (how it was flown). With ``--ros`` the same manoeuvre flies
+through the ArduSub bridge instead (:mod:`uuvctl.ros.excite_node`, which
+cli.py dispatches to), planned and logged by :func:`plan` and :class:`Log`."""
 
 from __future__ import annotations
 
@@ -55,6 +57,11 @@ def add_parser(sub) -> None:
                      "[--ros-args -r __ns:=/rov1]; see docs/identify.md")
     cmd.add_argument("--stale", type=positive, default=0.5,
                      help="with --ros: odometry older than this stops it to neutral, s [%(default)s]")
+    cmd.add_argument("--depth", type=float, help="with --ros: depth of the hold, m [the depth it starts at]")
+    cmd.add_argument("--lead", type=float, default=10.0,
+                     help="with --ros: seconds of hold alone before the excitation, not logged [%(default)s]")
+    cmd.add_argument("--wait", type=float, default=300.0,
+                     help="with --ros: seconds to wait for the bridge's odometry and position [%(default)s]")
     cmd.add_argument("--no-noise", action="store_true", help="log the true state (no measurement noise)")
     cmd.add_argument("--seed", type=int, default=0, help="seed of the signals and of the noise [%(default)s]")
     cmd.add_argument("--dt", type=positive, default=1e-3, help="RK4 step, s [%(default)s]")

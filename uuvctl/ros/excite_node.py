@@ -46,11 +46,6 @@ def _parser():
     excite.add_parser(sub)
     cmd = sub.choices["excite"]
     cmd.prog = "uuvctl excite --ros"
-    cmd.add_argument("--depth", type=float, help="with --ros: depth of the hold, m [the depth it starts at]")
-    cmd.add_argument("--lead", type=float, default=10.0,
-                     help="with --ros: seconds of hold alone before the excitation, not logged [%(default)s]")
-    cmd.add_argument("--wait", type=float, default=300.0,
-                     help="with --ros: seconds to wait for the bridge's odometry and position [%(default)s]")
     return ap
 
 
