@@ -159,7 +159,21 @@ class Log:
 
     def close(self, **more) -> None:
         self.fh.close()
+        # What the file holds: a Ctrl-C delivered to another thread may land
+        # between a piece's rows and the count of them.
+        self.flown = self._kept()
         self.close_meta(**more)
+
+    def _kept(self) -> float:
+        """The seconds the file holds: its last row's time plus a period."""
+        with open(self.out / LOG_NAME, "rb") as fh:
+            fh.seek(0, 2)
+            fh.seek(max(0, fh.tell() - 65536))
+            lines = fh.read().decode().strip().splitlines()
+        try:
+            return float(lines[-1].split(",")[0]) + 1.0 / self.rate
+        except (IndexError, ValueError):  # the header alone: nothing flown
+            return 0.0
 
 
 def run(args, parser) -> int:
