@@ -53,13 +53,19 @@ def test_the_offline_verb_refuses_ros_without_the_runtime_path(tmp_path):
 @pytest.mark.xdist_group("ardusub-sitl")
 def test_fit_of_sitl_shrinks_the_prediction_error(tmp_path):
     binary, _ = sitl.require_sitl()
-    from uuvctl.app.demo import STEPS as TABLE
-    from uuvctl.ros import fit_ardusub
-
-    steps = tuple(s for s in TABLE if s[0] in STEPS)
-    doc = fit_ardusub.fly(tmp_path / "fit", str(binary), EXCITE_S, steps, speedup=3.0, excite_args=["--lead", "5"],
-                          progress=lambda line: print(line, flush=True))
-    print(json.dumps({k: v for k, v in doc.items() if k != "fit"}, indent=2))
+    # In a process of its own: it initialises rclpy itself, which this test process may have done already.
+    script = (
+        "from pathlib import Path\n"
+        "from uuvctl.app.demo import STEPS\n"
+        "from uuvctl.ros import fit_ardusub\n"
+        f"steps = tuple(s for s in STEPS if s[0] in {STEPS!r})\n"
+        f"fit_ardusub.fly(Path({str(tmp_path / 'fit')!r}), {str(binary)!r}, {EXCITE_S!r}, steps, speedup=3.0,\n"
+        "                excite_args=['--lead', '5'], progress=lambda line: print(line, flush=True))\n")
+    run = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=400,
+                         env=os.environ.copy())
+    print(run.stdout[-3000:], run.stderr[-3000:])
+    assert run.returncode == 0, run.stderr[-3000:]
+    doc = json.loads((tmp_path / "fit" / "sitl_fit.json").read_text())
     # The excitation really ran through the bridge: a log of its length, complete.
     meta = json.loads((tmp_path / "fit" / "excite" / "excite.json").read_text())
     assert meta["complete"] and meta["flown_s"] >= EXCITE_S - 0.1

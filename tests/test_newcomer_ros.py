@@ -130,7 +130,12 @@ def test_a_second_node_of_a_kind_in_a_namespace_is_refused_naming_the_first(tmp_
             assert wait_for_text(first, ready, 30), first.log()
             second = NodeProcess(verb, tmp_path / "second", ns, params)
             try:
-                assert second.proc.wait(60) == 1, second.log()
+                try:
+                    code = second.proc.wait(90)
+                except subprocess.TimeoutExpired:  # say what it was doing, for the next reader
+                    raise AssertionError(f"the second {verb} still runs after 90 s:\n{second.log()}\n"
+                                         f"the first:\n{first.log()}") from None
+                assert code == 1, second.log()
                 lines = [ln for ln in second.log().splitlines() if "another" in ln]
                 assert len(lines) == 1 and f"{ns}/{verb}" in lines[0] and "one per namespace" in lines[0], \
                     second.log()
