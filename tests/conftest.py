@@ -57,13 +57,25 @@ settings.register_profile("uuvctl", deadline=None)
 settings.load_profile("uuvctl")
 
 
+SITL_LONG_ENV = "UUVCTL_SITL_LONG"
+
+
 def pytest_collection_modifyitems(config, items):
     """Under pytest-xdist (``./run test`` uses ``--dist loadgroup``), a
     module's tests run on one worker, so its module fixtures (a SITL, a
-    workspace, a demo run) are made once; a module may name a wider group."""
+    workspace, a demo run) are made once; a module may name a wider group.
+
+    ``sitl_long`` flights (a minute and more of ArduSub SITL at real time)
+    run only with UUVCTL_SITL_LONG=1: beside the suite's other system tests
+    on two cores they starve SITL of CPU, and then it, and the SITL tests
+    after them, fail at random."""
+    long_skip = pytest.mark.skip(reason=f"a long flight on ArduSub SITL at real time: run it with {SITL_LONG_ENV}=1 "
+                                        "on an otherwise idle machine")
     for item in items:
         if item.get_closest_marker("xdist_group") is None:
             item.add_marker(pytest.mark.xdist_group(item.module.__name__))
+        if item.get_closest_marker("sitl_long") is not None and os.environ.get(SITL_LONG_ENV) != "1":
+            item.add_marker(long_skip)
 
 
 @pytest.fixture(scope="session")

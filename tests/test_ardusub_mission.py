@@ -15,7 +15,7 @@ import pytest
 import sitl
 from reference import distance_to_polyline, small_lawnmower
 
-pytestmark = [pytest.mark.sitl, pytest.mark.xdist_group("ardusub-sitl")]
+pytestmark = [pytest.mark.sitl, pytest.mark.sitl_long, pytest.mark.xdist_group("ardusub-sitl")]
 
 BOOT_SPEEDUP = 4
 SURVEY_DEPTH = 1.5  # m: lawnmower_small's

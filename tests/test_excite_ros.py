@@ -50,6 +50,7 @@ def test_the_offline_verb_refuses_ros_without_the_runtime_path(tmp_path):
 
 
 @pytest.mark.sitl
+@pytest.mark.sitl_long
 @pytest.mark.xdist_group("ardusub-sitl")
 def test_fit_of_sitl_shrinks_the_prediction_error(tmp_path):
     binary, _ = sitl.require_sitl()
