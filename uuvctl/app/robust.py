@@ -101,15 +101,13 @@ def run(args, parser) -> int:
     if actuation == "thrusters":
         if not vehicle.thrusters:
             parser.error(f"vehicle {vehicle.name!r} has no thrusters in its profile: use --actuation wrench")
-        from uuvctl.app.thrusters import parse_failed
+        from uuvctl.app.step import thruster_keywords
 
         try:
-            failed = [i + 1 for i in parse_failed(args.failed, len(vehicle.thrusters))]
+            thrusters = thruster_keywords(args, vehicle, lag=0.1)
         except ValueError as exc:
-            parser.error(f"--failed: {exc}")
-        thrusters = {"voltage": args.voltage, "mode": args.allocation or "direction", "failed": failed,
-                     "time_constant": 0.1 if args.thruster_lag is None else args.thruster_lag,
-                     "slew_rate": np.inf if args.slew_rate is None else args.slew_rate}
+            parser.error(str(exc))  # names --failed
+        thrusters["slew_rate"] = np.inf if args.slew_rate is None else args.slew_rate
     plants = [vehicle] + rb.sample_vehicles(vehicle, unc, args.samples, args.seed)
     per_unit = max(1, args.batch // len(plants))
     settings = dict(duration=args.duration, dt=args.dt, control_rate=args.rate, thrusters=thrusters,

@@ -178,15 +178,23 @@ def flight_thrusters(args, parser, vehicle, always: bool = False):
         if given:
             parser.error(f"--{given[0].replace('_', '-')} is for flying on thrusters: add --actuation thrusters")
         return None
-    from uuvctl.app.thrusters import parse_failed
     from uuvctl.sim.thruster_plant import thrusters
 
     try:
-        failed = [i + 1 for i in parse_failed(args.failed, len(vehicle.thrusters))]
-        return thrusters(vehicle, voltage=args.voltage, mode=args.allocation or "direction",
-                         failed=failed, time_constant=args.thruster_lag or 0.0)
+        return thrusters(vehicle, **thruster_keywords(args, vehicle))
     except ValueError as exc:
         parser.error(f"thrusters: {exc}")
+
+
+def thruster_keywords(args, vehicle, lag: float = 0.0) -> dict:
+    """The keywords of :func:`uuvctl.sim.thruster_plant.thrusters` from the
+    thruster options (``lag``: the time constant when --thruster-lag is not
+    given). ValueError names a bad --failed."""
+    from uuvctl.app.thrusters import parse_failed
+
+    return {"voltage": args.voltage, "mode": args.allocation or "direction",
+            "failed": [i + 1 for i in parse_failed(args.failed, len(vehicle.thrusters))],
+            "time_constant": lag if args.thruster_lag is None else args.thruster_lag}
 
 
 def run(args, parser) -> int:
