@@ -143,6 +143,9 @@ class Instance:
         else:
             self.node.get_logger().warning(f"a second {self.kind or self.node.get_name()} ({who}) started in "
                                            f"{self.node.get_namespace()}; it is refused")
+            # Say it again, now that the newer one listens: on a loaded machine the transient-local
+            # copy can miss a late joiner (we heard it, it never heard us, and it ran on).
+            self.pub.publish(type(msg)(data=json.dumps(self.me)))  # std_msgs/String
 
 
 def exit_with(node, line: str, code: int = 1) -> None:
