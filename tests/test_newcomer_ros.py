@@ -122,9 +122,9 @@ def test_a_second_node_of_a_kind_in_a_namespace_is_refused_naming_the_first(tmp_
     simulator or bridge now exits 1 with one line naming the first, and the
     first runs on."""
     for verb, ready in (("controller", "controller ready"), ("simulator", "simulating"),
-                        ("ardusub", "ardusub bridge on")):
+                        ("ardusub", "ardusub bridge on"), ("guidance", "guidance ready")):
         ns = unique_ns("twin")
-        params = {"connection": "udpin:127.0.0.1:0"} if verb == "ardusub" else None
+        params = {"ardusub": {"connection": "udpin:127.0.0.1:0"}, "guidance": {"mission": "lawnmower"}}.get(verb)
         (tmp_path / "second").mkdir(exist_ok=True)  # its own log file
         with NodeProcess(verb, tmp_path, ns, params) as first:
             assert wait_for_text(first, ready, 30), first.log()
@@ -142,6 +142,51 @@ def test_a_second_node_of_a_kind_in_a_namespace_is_refused_naming_the_first(tmp_
             finally:
                 second.stop()
             assert first.proc.poll() is None, first.log()
+
+
+def _in_graph(node, name: str, ns: str) -> bool:
+    return (name, ns) in node.get_node_names_and_namespaces()
+
+
+def test_a_node_killed_with_sigkill_does_not_block_the_next_one_a_live_one_does(ros_node, tmp_path):
+    """A process that knew a controller keeps it in its ROS graph for the DDS
+    lease (about 20 s) after a kill -9: a controller started in that process
+    was refused as the dead one's twin. It must start, with a warning, once
+    the dead one fails to answer; a live twin is still refused."""
+    import pytest
+
+    from uuvctl.ros.controller_node import ControllerNode
+    from uuvctl.ros.runtime import CONFIRM, Refused
+
+    dead, live = unique_ns("ghost"), unique_ns("alive")
+    first = NodeProcess("controller", tmp_path, dead)
+    try:
+        assert wait_for_text(first, "controller ready", 30), first.log()
+        end = time.monotonic() + 10
+        while not _in_graph(ros_node, "controller", dead) and time.monotonic() < end:
+            time.sleep(0.05)
+        assert _in_graph(ros_node, "controller", dead), "the test process never saw the first controller"
+        first.proc.kill()
+        first.proc.wait(10)
+    finally:
+        first.stop()
+    t0 = time.monotonic()
+    ghosted = _in_graph(ros_node, "controller", dead)  # Fast DDS: yes; the test holds either way
+    node = ControllerNode(namespace=dead)
+    try:
+        assert time.monotonic() - t0 < CONFIRM + 5
+    finally:
+        node.destroy_node()
+    print(f"the killed controller was {'still' if ghosted else 'no longer'} in the graph at the restart")
+
+    with NodeProcess("controller", tmp_path, live) as other:
+        assert wait_for_text(other, "controller ready", 30), other.log()
+        end = time.monotonic() + 10
+        while not _in_graph(ros_node, "controller", live) and time.monotonic() < end:
+            time.sleep(0.05)
+        with pytest.raises(Refused, match=f"{live}/controller"):
+            ControllerNode(namespace=live)
+        assert other.proc.poll() is None, other.log()
 
 
 def test_restore_with_nothing_saved_says_what_it_looks_for_and_gives_up_in_5_s(tmp_path):

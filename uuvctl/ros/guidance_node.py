@@ -47,7 +47,7 @@ from uuvctl.core.guidance import WaypointFollower
 from uuvctl.core.mission import MissionError, load_mission, moved, nearest_on_segment, path_points
 from uuvctl.core.teleop import JoyDecoder, PadError, load_pad
 from uuvctl.ros import convert
-from uuvctl.ros.runtime import CheckedNode, Throttle, refuse_twin, refuse_unknown, run
+from uuvctl.ros.runtime import CheckedNode, Instance, Throttle, refuse_twin, refuse_unknown, run
 
 #: name: (default, meaning)
 PARAMETERS = {
@@ -119,6 +119,7 @@ class GuidanceNode(CheckedNode):
             self.create_service(Trigger, f"mission/{verb}", getattr(self, f"_srv_{verb}"))
         self._last_status, self._said, self._waypoint_said = -math.inf, None, None
         self.timer = self.create_timer(1.0 / self.rate, self._tick)
+        self._instance = Instance(self)  # a twin a slow discovery hid from refuse_twin
         self.get_logger().info(f"guidance ready: mission {self.mission_name} ({len(self.mission.waypoints)} "
                                f"waypoints); {'starts at the first odometry' if self.autostart else 'call mission/start'}")
 

@@ -82,16 +82,62 @@ class Refused(RuntimeError):
     """A node that must not run here (another of its kind in its namespace)."""
 
 
+#: s a twin seen in the graph has to say that it lives (its :class:`Instance`
+#: announcement, transient local: a live one answers in tens of ms). A node
+#: killed with SIGKILL stays in the graph of a process that knew it until its
+#: DDS lease runs out (about 20 s): that ghost never answers.
+CONFIRM = 3.0
+
+
 def refuse_twin(node, created: float, kind: str | None = None) -> None:
     """One node of a kind per namespace: raise Refused, naming the other,
     if a node of this name already runs in this namespace. ``created`` is
     the node's birth on the monotonic clock; the graph is read once
-    DISCOVERY has passed since (the node's own setup counts)."""
+    DISCOVERY has passed since (the node's own setup counts).
+
+    A twin that has an :class:`Instance` topic must also say that it lives,
+    within CONFIRM: one that does not is a node that died, and the new node
+    starts, with a warning. A twin without one (a node of another package
+    with our name) is refused at once."""
     time.sleep(max(0.0, created + DISCOVERY - time.monotonic()))
     name, ns = node.get_name(), node.get_namespace()
     twins = [n for n in node.get_node_names_and_namespaces() if n == (name, ns)]
-    if len(twins) > 1:  # ourselves, and another
-        raise Refused(_twin_line(node, kind))
+    if len(twins) <= 1:  # only ourselves
+        return
+    topic = node.resolve_topic_name(instance_topic(node))
+    ours = any((i.node_name, i.node_namespace) == (name, ns) for i in node.get_publishers_info_by_topic(topic))
+    if ours and not _heard(node, topic, CONFIRM):
+        node.get_logger().warning(f"{ns.rstrip('/')}/{name} is in the ROS graph but did not answer within "
+                                  f"{CONFIRM:g} s: taken for a {kind or name} that died (killed); starting")
+        return
+    raise Refused(_twin_line(node, kind))
+
+
+def instance_topic(node) -> str:
+    """The topic on which the nodes of a kind say that they run."""
+    return f"_uuvctl/{node.get_name()}/instance"
+
+
+def _instance_qos():
+    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+
+    return QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL, reliability=ReliabilityPolicy.RELIABLE)
+
+
+def _heard(node, topic: str, timeout: float) -> bool:
+    """Whether an Instance announcement arrives on ``topic`` within
+    ``timeout``: our own is not up yet, so any is the twin's."""
+    from rclpy.wait_for_message import wait_for_message
+    from std_msgs.msg import String
+
+    end = time.monotonic() + timeout
+    while (left := end - time.monotonic()) > 0:
+        ok, _ = wait_for_message(String, node, topic, qos_profile=_instance_qos(), time_to_wait=left)
+        if ok:
+            return True
+        if not node.context.ok():
+            break
+    return False
 
 
 def _twin_line(node, kind: str | None, who: str = "") -> str:
@@ -111,15 +157,13 @@ class Instance:
 
     def __init__(self, node, refuse: Callable[[str], None] | None = None, kind: str | None = None):
         from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
-        from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
         from std_msgs.msg import String
 
         self.node, self.kind = node, kind
         self.refuse = refuse or (lambda line: exit_with(node, line))
         self.me = {"started_ns": time.time_ns(), "pid": os.getpid(), "host": socket.gethostname(),
                    "nonce": secrets.token_hex(8)}
-        qos = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL, reliability=ReliabilityPolicy.RELIABLE)
-        topic = f"_uuvctl/{node.get_name()}/instance"
+        qos, topic = _instance_qos(), instance_topic(node)
         # No QoS-event handlers: each would be one more waitable on every wake-up of a 1 kHz node.
         self.pub = node.create_publisher(String, topic, qos,
                                          event_callbacks=PublisherEventCallbacks(use_default_callbacks=False))
