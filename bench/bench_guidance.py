@@ -8,14 +8,16 @@ the thesis' path following, 4.2: Kx = 20, c = 20, Kd = 20/5).
 Then the missions, on the same thruster plant: the shipped lawnmower
 (20 x 10 m, 2 m lanes, 0.5 m/s, 2 m depth) in a 0.2 m/s cross current, and
 a 20 m straight leg in that current with and without the cross-track
-integral (ILOS against plain LOS).
+integral (ILOS against plain LOS), and the shipped circle (5 m radius,
+0.4 m/s) flown as one arc, in still water and in the current.
 
 Goals (the guidance issue): the reference model <= 20 us per tick; the
 go-to through it overshoots <= 1 %, asks no thruster for more than 60 % of
 its limit, and arrives within 10 % of the time its speed limit allows; the
 lawnmower's cross-track error <= 5 cm RMS on the lanes and <= 20 cm at
 worst, its depth error <= 5 cm RMS, 0 s saturated; ILOS shrinks the steady
-offset of LOS at least tenfold.
+offset of LOS at least tenfold. The circle is held to the lawnmower's
+lane goal (<= 5 cm RMS on the circle, in still water).
 """
 
 from __future__ import annotations
@@ -117,6 +119,22 @@ def los_against_ilos(vehicle) -> dict:
     return out
 
 
+def circle(vehicle) -> dict:
+    """The shipped circle on thrusters, in still water and in the cross
+    current: the circle's cross-track error (from its second waypoint on:
+    the first is reached from the go-to) and its time."""
+    mission = load_mission(EXAMPLES / "circle.yaml")
+    out = {}
+    for name, current in (("still water", None), ("a 0.2 m/s cross current", [0.0, 0.2, 0.0])):
+        flight = fly(mission, vehicle, thrusters(vehicle, time_constant=0.1), current=current)
+        doc = metrics(mission, flight)
+        on = flight["waypoint"] >= 2
+        out[name] = {"finished": doc["finished"], "circle_time_s": doc["legs"][1]["time_s"],
+                     "cross_track_rms_m": float(np.sqrt(np.mean(flight["cross_track"][on] ** 2))),
+                     "cross_track_max_m": float(flight["cross_track"][on].max())}
+    return out
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--json", type=Path, default=Path(__file__).parent / "results" / "guidance.json")
@@ -126,7 +144,7 @@ def main() -> None:
     limits = ReferenceLimits()
     cost = reference_cost_us()
     raw, guided = go_to(vehicle, None), go_to(vehicle, limits)
-    survey, offsets = lawnmower(vehicle), los_against_ilos(vehicle)
+    survey, offsets, ring = lawnmower(vehicle), los_against_ilos(vehicle), circle(vehicle)
     allowed = DISTANCE / limits.v_max + limits.v_max / limits.a_max
     goals = {
         "reference_model_us_per_tick <= 20": cost <= 20.0,
@@ -139,6 +157,7 @@ def main() -> None:
         "lawnmower depth error <= 5 cm RMS": survey["depth_error_rms_m"] <= 0.05,
         "lawnmower 0 s saturated": survey["time_saturated_s"] == 0.0,
         "ILOS shrinks the LOS offset >= 10x": offsets["ilos_offset_m"] <= offsets["los_offset_m"] / 10,
+        "circle cross-track <= 5 cm RMS": ring["still water"]["cross_track_rms_m"] <= 0.05,
     }
     print(f"reference model: {cost:.1f} us per tick (CPU time, best of 7)")
     print(f"10 m go-to on thrusters (0.1 s lag), v_max {limits.v_max:g} m/s, a_max {limits.a_max:g} m/s^2; "
@@ -153,6 +172,10 @@ def main() -> None:
           f"depth {survey['depth_error_rms_m'] * 100:.1f} cm RMS, saturated {survey['time_saturated_s']:.2f} s")
     print(f"20 m leg in that current: LOS offset {offsets['los_offset_m'] * 100:.1f} cm, ILOS "
           f"{offsets['ilos_offset_m'] * 100:.2f} cm")
+    for name, doc in ring.items():
+        print(f"circle (5 m, 0.4 m/s) in {name}: {'finished' if doc['finished'] else 'NOT finished'}, "
+              f"{doc['circle_time_s']:.1f} s on the circle, cross-track {doc['cross_track_rms_m'] * 100:.1f} cm RMS, "
+              f"worst {doc['cross_track_max_m'] * 100:.1f} cm")
     for name, ok in goals.items():
         print(f"  {'met ' if ok else 'MISSED'} {name}")
     args.json.parent.mkdir(parents=True, exist_ok=True)
@@ -161,7 +184,7 @@ def main() -> None:
         "reference_model_us_per_tick": cost, "speed_limit_time_s": allowed,
         "limits": {"v_max": limits.v_max, "a_max": limits.a_max, "omega_n": limits.omega_n},
         "go_to_raw_step": raw, "go_to_reference": guided, "lawnmower": survey, "los_against_ilos": offsets,
-        "goals_met": goals,
+        "circle": ring, "goals_met": goals,
     }, indent=2) + "\n")
     print(f"wrote {args.json}")
 

@@ -9,7 +9,8 @@ import numpy as np
 import pytest
 import yaml
 
-from uuvctl.core.mission import MissionError, load_mission, moved, parse_mission, path_points
+from uuvctl.core.mission import (MissionError, leg_length, load_mission, moved, nearest_on_leg, on_leg,
+                                 parse_mission, path_points)
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "uuvctl" / "core" / "missions"
 
@@ -51,6 +52,53 @@ def test_the_circle_is_on_its_radius_clockwise_seen_from_above():
     assert p[1, 1] > 0  # from north of the centre towards the east: clockwise with north up
     chord = 2 * 5 * math.sin(math.radians(10) / 2)
     np.testing.assert_allclose(np.linalg.norm(np.diff(p, axis=0), axis=1), chord)
+
+
+def test_a_circles_waypoints_are_joined_by_its_arcs_not_by_chords():
+    """Between two of the circle's waypoints the way is the arc: every point
+    on the radius, the tangent a unit vector square to the radius and
+    clockwise, the curvature 1/R towards the centre, and the length R times
+    the 10 degrees swept (longer than the chord)."""
+    m = load_mission(EXAMPLES / "circle.yaml")
+    c = np.array([5.0, 0.0])
+    assert m.waypoints[1].arc is None and all(w.arc is not None for w in m.waypoints[2:])
+    arc = math.radians(10.0) * 5.0
+    for a, w in zip(_positions(m)[1:], m.waypoints[2:]):
+        assert leg_length(a, w) == pytest.approx(arc) and arc > np.linalg.norm(np.subtract(w.position, a))
+        for s in np.linspace(0.0, arc, 7):
+            x, t, k = on_leg(a, w, s)
+            r = x[:2] - c
+            assert np.linalg.norm(r) == pytest.approx(5.0) and x[2] == pytest.approx(2.0)
+            assert np.linalg.norm(t) == pytest.approx(1.0) and abs(t[:2] @ r) < 1e-9
+            assert r[0] * t[1] - r[1] * t[0] > 0  # north x east: clockwise seen from above
+            np.testing.assert_allclose(k[:2], -r / 25.0, atol=1e-12)  # |k| = 1/R, to the centre
+        np.testing.assert_allclose(on_leg(a, w, arc)[0], w.position, atol=1e-12)
+
+
+def test_a_spirals_arcs_are_a_helix_of_even_descent():
+    m = parse_mission({"legs": [{"spiral": {"center": [0, 0], "radius": 2, "depth": [1, 3], "turns": 2}}]})
+    a, w = m.waypoints[4].position, m.waypoints[5]
+    dz = 2.0 / 72
+    assert leg_length(a, w) == pytest.approx(math.hypot(2 * math.radians(10), dz))
+    x, t, _ = on_leg(a, w, leg_length(a, w) / 2)
+    assert x[2] == pytest.approx(a[2] + dz / 2) and t[2] == pytest.approx(dz / leg_length(a, w))
+
+
+def test_the_nearest_point_on_an_arc_is_the_nearest_on_its_circle():
+    """Against brute force: the circle sampled every 0.01 degree."""
+    m = load_mission(EXAMPLES / "circle.yaml")
+    a, w = m.waypoints[10].position, m.waypoints[11]
+    theta = np.radians(np.arange(0.0, 360.0, 0.01))
+    circle = np.column_stack([5.0 + 5.0 * np.cos(theta), 5.0 * np.sin(theta)])
+    rng = np.random.default_rng(3)
+    mid = on_leg(a, w, leg_length(a, w) / 2)[0]
+    x = mid + np.column_stack([rng.normal(0, 0.5, (50, 2)), np.full(50, 0.3)])
+    near, s = nearest_on_leg(x, a, w)
+    brute = np.linalg.norm(x[:, None, :2] - circle[None], axis=-1).min(axis=1)
+    np.testing.assert_allclose(np.linalg.norm(x[:, :2] - near[:, :2], axis=1), brute, atol=1e-3)
+    # How far along: R times the angle turned clockwise from the arc's start to x's radius.
+    turned = np.angle(np.exp(1j * (np.arctan2(x[:, 1], x[:, 0] - 5.0) - math.atan2(a[1], a[0] - 5.0))))
+    np.testing.assert_allclose(s, 5.0 * turned, atol=1e-9)
 
 
 def test_a_spiral_changes_depth_evenly_over_its_turns():
@@ -99,6 +147,10 @@ def test_a_moved_mission_is_the_same_shape_about_its_new_origin():
     np.testing.assert_allclose(_positions(there), _positions(m) + [10.0, -3.0, 0.5])
     assert [(w.speed, w.yaw, w.hold, w.leg) for w in there.waypoints] == \
         [(w.speed, w.yaw, w.hold, w.leg) for w in m.waypoints]
+    circle = moved(load_mission(EXAMPLES / "circle.yaml"), (10.0, -3.0, 0.5))
+    for w in circle.waypoints[2:]:  # the arcs' centre moves with them
+        assert w.arc[:2] == pytest.approx((15.0, -3.0))
+        assert math.hypot(w.position[0] - w.arc[0], w.position[1] - w.arc[1]) == pytest.approx(5.0)
     for bad in ((1.0, 2.0), (0.0, float("nan"), 0.0), (2e4, 0.0, 0.0), "north"):
         with pytest.raises(MissionError, match="origin: must be 3 finite numbers"):
             moved(m, bad)
@@ -226,6 +278,70 @@ def test_uuvctl_mission_refuses_a_bad_file_with_exit_code_2(tmp_path, capsys):
     with pytest.raises(SystemExit) as err:
         main(["mission", str(tmp_path / "none.yaml")])
     assert err.value.code == 2 and "cannot read it" in capsys.readouterr().err
+
+
+def test_the_circle_is_flown_as_an_arc_at_its_speed_without_slowing_at_its_waypoints():
+    """The reference on the circle (after the first quarter, once the
+    entry's offset has died out): on the radius, at the leg's 0.4 m/s
+    through every waypoint, its acceleration the centripetal v^2/R towards
+    the centre, turning at v/R with its heading on the tangent. On the
+    simulator the vehicle follows within a few cm; flown as 10 degree
+    chords, slowing at each corner, it was 11 cm RMS and took 151 s."""
+    from uuvctl.app.mission import fly, metrics
+    from uuvctl.base import quaternion as quat
+    from uuvctl.core.guidance import WaypointFollower
+    from uuvctl.model.vehicle import load_vehicle
+
+    m = load_mission(EXAMPLES / "circle.yaml")
+    start = np.array([10.0, 0.0, 2.0])
+    f = WaypointFollower(m, start, [1.0, 0, 0, 0])
+    rows, dt = [], 1 / 40
+    while not f.done and len(rows) < 40 * 400:
+        ref = f.step(np.asarray(f.model.reference.x_d), dt)  # a vehicle on its reference
+        rows.append((f.index, ref))
+    assert f.done
+    on = [ref for k, ref in rows if 10 <= k <= 32]
+    assert len(on) > 40 * 40
+    x, v, a = (np.array([getattr(r, n) for r in on]) for n in ("x_d", "v_d", "a_d"))
+    r = x[:, :2] - [5.0, 0.0]
+    np.testing.assert_allclose(np.linalg.norm(r, axis=1), 5.0, atol=1e-3)
+    np.testing.assert_allclose(np.linalg.norm(v, axis=1), 0.4, atol=1e-6)
+    np.testing.assert_allclose(a[:, :2], -r * 0.4 ** 2 / 25.0, atol=1e-4)
+    w = np.array([r_.w_d for r_ in on])
+    np.testing.assert_allclose(w[:, 2], 0.4 / 5.0, atol=1e-4)  # clockwise: +z (down) in NED
+    yaw = quat.to_euler(np.array([r_.q_d for r_ in on]))[:, 2]
+    tangent = np.arctan2(v[:, 1], v[:, 0])
+    assert np.degrees(np.abs(np.angle(np.exp(1j * (yaw - tangent))))).max() < 0.5
+
+    doc = metrics(m, fly(m, load_vehicle("bluerov2_heavy")))
+    leg = doc["legs"][1]
+    assert doc["finished"] and leg["cross_track_rms_m"] < 0.05 and leg["time_s"] < 2 * math.pi * 5 / 0.4 + 15
+
+
+def test_a_resume_in_the_middle_of_the_circle_goes_on_from_there():
+    """Paused mid-circle and resumed from where the pilot left the vehicle
+    (0.5 m outside the circle): the reference starts there, goes forward
+    round the circle, not back to its last waypoint, and finishes."""
+    from uuvctl.core.guidance import WaypointFollower
+
+    m = load_mission(EXAMPLES / "circle.yaml")
+    f = WaypointFollower(m, np.array([10.0, 0.0, 2.0]), [1.0, 0, 0, 0], kappa=0.0)  # the path alone
+    dt = 1 / 40
+    while f.index < 15:
+        f.step(np.asarray(f.model.reference.x_d), dt)
+    k, here = f.index, np.asarray(f.model.reference.x_d)
+    out = here + 0.5 * np.append((here[:2] - [5.0, 0.0]) / 5.0, 0.0)
+    f.reset(out, f.model.reference.q_d)
+    ref = f.step(out, dt)
+    assert np.linalg.norm(np.asarray(ref.x_d) - out) < 0.01 and f.index == k
+    track = [np.asarray(f.step(np.asarray(f.model.reference.x_d), dt).x_d) for _ in range(40 * 20)]
+    assert f.index > k
+    assert abs(np.linalg.norm(track[-1][:2] - [5.0, 0.0]) - 5.0) < 0.01  # back on the circle
+    for _ in range(40 * 200):
+        if f.done:
+            break
+        f.step(np.asarray(f.model.reference.x_d), dt)
+    assert f.done
 
 
 def test_ilos_removes_the_cross_track_offset_a_current_leaves():

@@ -30,7 +30,7 @@ from uuvctl.base import quaternion as quat
 from uuvctl.core.control import FULL, Gains, PDController
 from uuvctl.core.drive import Drive
 from uuvctl.core.guidance import ReferenceLimits, WaypointFollower, body_feedforward
-from uuvctl.core.mission import MissionError, load_mission, nearest_on_segment, path_points
+from uuvctl.core.mission import MissionError, leg_length, load_mission, nearest_on_leg, path_points
 from uuvctl.sim.dynamics import NU, Q, X, pack
 from uuvctl.sim.scenarios import PATH_GAINS
 from uuvctl.sim.simulator import Simulator
@@ -53,8 +53,8 @@ def duration_bound(mission, start) -> float:
     and the speeding up and slowing down at each waypoint."""
     p = path_points(mission, start)
     total = SETTLE + 30.0
-    for w, a, b in zip(mission.waypoints, p[:-1], p[1:]):
-        total += float(np.linalg.norm(b - a)) / w.speed + w.hold + w.speed / ReferenceLimits().a_max + 5.0
+    for w, a in zip(mission.waypoints, p[:-1]):
+        total += leg_length(a, w) / w.speed + w.hold + w.speed / ReferenceLimits().a_max + 5.0
     return min(total, 4 * 3600.0)
 
 
@@ -142,13 +142,11 @@ def metrics(mission, flight) -> dict:
         sel = k == i
         if not sel.any():
             continue
-        a, b = p[i], p[i + 1]
-        near = nearest_on_segment(x[sel], a, b)
+        a, w = p[i], mission.waypoints[i]
+        near, s = nearest_on_leg(x[sel], a, w)  # on the leg's segment or arc
         e = x[sel] - near
         cross[sel], depth[sel] = np.hypot(e[:, 0], e[:, 1]), e[:, 2]
-        d = b - a
-        unit = d / np.linalg.norm(d) if np.linalg.norm(d) > 0 else d
-        lag[sel] = (nearest_on_segment(x_d[sel], a, b) - near) @ unit
+        lag[sel] = nearest_on_leg(x_d[sel], a, w)[1] - s
     yaw, yaw_d = quat.to_euler(flight["q"])[:, 2], quat.to_euler(flight["q_d"])[:, 2]
     heading = np.degrees(np.angle(np.exp(1j * (yaw - yaw_d))))
 

@@ -23,10 +23,20 @@ v_max^2 / (2 a_max) plus the linear filter's lag at v_max.
 q~ = conj(q_d) q_t (the rotation still to go, in the reference's body
 frame; always the short way, |phi| <= pi),
 
-    w_d' = omega_n^2 phi - 2 zeta omega_n w_d,   q_d' = T(q_d) w_d (eq. 2.4),
+    w_d' = omega_n^2 phi + 2 zeta omega_n (w_t - w_d),   q_d' = T(q_d) w_d (eq. 2.4),
 
-with |w_d| <= w_max and |w_d'| <= alpha_max. The integration keeps q_d a
+with |w_d| <= w_max and |w_d'| <= alpha_max; w_t is the target's own rate
+(zero for a pose, the turn rate along an arc), so a steady turn is
+followed without lag. The integration keeps q_d a
 unit quaternion (it turns it by exp(w_d dt / 2)).
+
+**Arcs** (a circle's or spiral's waypoints, :class:`ArcRun`) need no
+filter: the reference moves along the arc itself, x_d = p(s), with the arc
+length s on a trapezoid of speed (the leg's speed, at most sqrt(a_max R / 2)
+so that the centripetal part s'^2 / R takes half of a_max) and stops at
+the arc's end; v_d = t s' and a_d = t s'' + kappa s'^2 (kappa the curvature
+vector). Where the reference was not on the arc when it began, that offset
+dies out as a critically damped (e0 + (e0' + omega_n e0) t) exp(-omega_n t).
 
 The reference gives x_d, q_d, nu_d and nu_dot_d; :func:`body_feedforward`
 puts its velocity and acceleration in the vehicle's body frame for the
@@ -42,6 +52,7 @@ import numpy as np
 
 from uuvctl.base import quaternion as quat
 from uuvctl.base.validate import check_pose
+from uuvctl.core.mission import leg_length, nearest_on_leg, on_leg
 
 
 @dataclasses.dataclass(frozen=True)
@@ -148,8 +159,26 @@ class ReferenceModel:
         self._a = [dv[i] / dt for i in range(3)]  # the acceleration the saturated velocity had
         self._v = v_new
         self._x = [x[i] + dt * v_new[i] for i in range(3)]
-        # Attitude: a second-order filter on the rotation still to go,
-        # q~ = conj(q_d) q_t taken the short way (eta~ >= 0).
+        self._turn(q_t, dt, None)
+        return self.reference
+
+    def follow(self, x_d, v_d, a_d, q_t, dt: float, w_t=None) -> Reference:
+        """The position given by a path (x_d, v_d, a_d: an arc's exact
+        motion, which no filter need smooth), the attitude filtered towards
+        q_t as in :meth:`step`, with the target turning at ``w_t`` (rad/s,
+        its body frame): the filter then follows a steady turn without lag."""
+        if not (math.isfinite(dt) and dt > 0):
+            raise ValueError(f"reference: dt must be positive, got {dt!r}")
+        x_d, q_t = _finite_pose(x_d, q_t, "the path's pose")
+        self._x, self._v, self._a = x_d, [float(c) for c in v_d], [float(c) for c in a_d]
+        self._turn(q_t, dt, w_t)
+        return self.reference
+
+    def _turn(self, q_t, dt: float, w_t) -> None:
+        """The attitude's step: a second-order filter on the rotation still
+        to go, q~ = conj(q_d) q_t taken the short way (eta~ >= 0), with the
+        target's rate w_t as the damping's reference (None: at rest)."""
+        lim = self.limits
         e = quat._product((self._q[0], -self._q[1], -self._q[2], -self._q[3]), q_t)
         if e[0] < 0.0:
             e = [-c for c in e]
@@ -157,7 +186,8 @@ class ReferenceModel:
         scale = 2.0 * math.atan2(s, e[0]) / s if s > 1e-12 else 2.0
         phi = [scale * e[i] for i in range(1, 4)]  # rotation vector, rad
         kp, kd = self._att
-        w_dot = _clip_norm([kp * phi[i] - kd * self._w[i] for i in range(3)], lim.alpha_max)
+        w_t = (0.0, 0.0, 0.0) if w_t is None else w_t
+        w_dot = _clip_norm([kp * phi[i] + kd * (w_t[i] - self._w[i]) for i in range(3)], lim.alpha_max)
         w_new = _clip_norm([self._w[i] + dt * w_dot[i] for i in range(3)], lim.w_max)
         self._w_dot = [(w_new[i] - self._w[i]) / dt for i in range(3)]
         self._w = w_new
@@ -168,7 +198,6 @@ class ReferenceModel:
             q = quat._product(self._q, (math.cos(half), w_new[0] * sh, w_new[1] * sh, w_new[2] * sh))
             n = math.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
             self._q = [c / n for c in q]
-        return self.reference
 
 
 def body_feedforward(ref: Reference, q) -> tuple[np.ndarray, np.ndarray]:
@@ -196,6 +225,9 @@ class WaypointFollower:
       or the waypoint's fixed yaw.
     - At the end the last pose is held, or with ``end: surface`` its
       horizontal position at depth 0.
+    - Waypoints reached by arcs (a circle, a spiral) are flown as one arc
+      (:class:`ArcRun`), through each without a stop; the last is then
+      reached and held as any waypoint.
     - Current compensation, the integral of integral line-of-sight guidance
       (ILOS, Fossen 2021, 12.4): the reference runs on the path, so the
       vehicle's position law does the line of sight's convergence; what a
@@ -220,9 +252,19 @@ class WaypointFollower:
         self._held = 0.0  # s spent within the radius of the current waypoint
         self.start = np.asarray(x0, dtype=float)  # where the planned path begins
         self._from = self.start
+        self.run: ArcRun | None = None  # the arcs being flown
+        self._flown = -1  # the last waypoint that an arc run reached
         q0 = quat.normalize(np.asarray(q0, dtype=float))
         self._yaw = float(quat.to_euler(q0)[2])
         self.model = ReferenceModel(x0, q0, self._limits_for(0))
+
+    def reset(self, x, q) -> None:
+        """Go on from rest at (x, q) (a resume after a pause or the pilot's
+        stick): the reference starts there, and an arc being flown is taken
+        up again from its point nearest x."""
+        self.model.reset(x, q)
+        if self.run is not None:
+            self.run = ArcRun(self, self.index)
 
     def _limits_for(self, k: int) -> ReferenceLimits:
         w = self.mission.waypoints[k]
@@ -249,9 +291,22 @@ class WaypointFollower:
 
     def step(self, x, dt: float) -> Reference:
         """The reference for the next ``dt`` s, with the vehicle at ``x`` (NED)."""
+        if (self.run is None and not self.done and self.index > self._flown
+                and self.mission.waypoints[self.index].arc is not None):
+            self.run = ArcRun(self, self.index)
+        if self.run is not None:
+            ref, point, tangent = self.run.step(dt)
+            self.index = self.run.index
+            if self.run.finished:  # the last arc's waypoint is reached and held as any, facing along the arc
+                self.run, self._flown = None, self.index
+                self._from = np.asarray(self.mission.waypoints[self.index].position, dtype=float)
+                if math.hypot(tangent[0], tangent[1]) > 1e-6:
+                    self._yaw = math.atan2(tangent[1], tangent[0])
+            return self._compensated(ref, x, point, tangent, dt)
         x_t, q_t = self._target()
         ref = self.model.step(x_t, q_t, dt)
-        out = self._compensated(ref, x, x_t, dt)
+        origin = x_t if self.done else self._from
+        out = self._compensated(ref, x, origin, x_t - origin, dt)
         if not self.done:
             radius = self.mission.acceptance_radius
             here = (np.linalg.norm(np.asarray(x, dtype=float) - x_t) <= radius
@@ -267,21 +322,19 @@ class WaypointFollower:
                     self.done = True
         return out
 
-    def _compensated(self, ref: Reference, x, x_t, dt: float) -> Reference:
-        """``ref`` moved across the leg by the cross-track integral (ILOS).
-        On a vertical leg, and holding at the end, every horizontal
-        direction is across."""
+    def _compensated(self, ref: Reference, x, point, tangent, dt: float) -> Reference:
+        """``ref`` moved across the path by the cross-track integral (ILOS).
+        ``point`` is on the path and ``tangent`` its direction there; where
+        that has no horizontal part (a vertical leg, a hold) every
+        horizontal direction is across."""
         if self.kappa == 0.0:
             return ref
-        x_t = np.asarray(x_t, dtype=float)
-        origin = x_t if self.done else self._from
-        leg = x_t - origin
-        h = math.hypot(leg[0], leg[1])
+        h = math.hypot(tangent[0], tangent[1])
         P = np.diag([1.0, 1.0, 0.0])  # the horizontal plane
         if h > 1e-9:
-            t = np.array([leg[0] / h, leg[1] / h, 0.0])
-            P -= np.outer(t, t)  # across the leg only
-        e = P @ (np.asarray(x, dtype=float) - origin)  # the cross-track error, a horizontal vector
+            t = np.array([tangent[0] / h, tangent[1] / h, 0.0])
+            P -= np.outer(t, t)  # across the path only
+        e = P @ (np.asarray(x, dtype=float) - np.asarray(point, dtype=float))  # the cross-track error
         self.y_int = self.y_int - dt * e
         across = P @ self.y_int
         size = float(np.linalg.norm(across))
@@ -289,3 +342,70 @@ class WaypointFollower:
             self.y_int = self.y_int - across * (1.0 - self.max_shift / (self.kappa * size))
             across = P @ self.y_int
         return dataclasses.replace(ref, x_d=tuple(np.asarray(ref.x_d) + self.kappa * across))
+
+
+class ArcRun:
+    """A follower's consecutive arc waypoints (of one leg: a circle, a
+    spiral) flown as one path from the reference's state when it began
+    (the module's doc, "Arcs"). ``index`` is the waypoint whose arc holds
+    the reference; ``finished`` once it has stopped at the last."""
+
+    def __init__(self, follower: WaypointFollower, k: int):
+        wps = follower.mission.waypoints
+        a = np.asarray(wps[k - 1].position if k > 0 else follower.start, dtype=float)
+        self.pieces = []  # (waypoint index, start, waypoint, length along the run at the start, length)
+        s0, j = 0.0, k
+        while j < len(wps) and wps[j].arc is not None and wps[j].leg == wps[k].leg:
+            n = leg_length(a, wps[j])
+            self.pieces.append((j, a, wps[j], s0, n))
+            s0, a, j = s0 + n, np.asarray(wps[j].position, dtype=float), j + 1
+        self.length = s0
+        self.model = follower.model
+        lim = follower._limits_for(k)
+        radius = min(math.hypot(p[1][0] - p[2].arc[0], p[1][1] - p[2].arc[1]) for p in self.pieces)
+        self.v = min(lim.v_max, math.sqrt(0.5 * lim.a_max * radius))  # the centripetal part: a_max / 2
+        self.a_t = lim.a_max * math.sqrt(0.75)  # the along-path part: |a_d| <= a_max with both
+        self.omega = lim.omega_n
+        ref = self.model.reference
+        # From the arc's point nearest the reference (its start, or where a resume begins).
+        s = float(np.clip(nearest_on_leg(np.asarray(ref.x_d), *self.pieces[0][1:3])[1], 0.0, self.pieces[0][4]))
+        p, t, _ = on_leg(self.pieces[0][1], self.pieces[0][2], s)
+        self.s, self.s_dot, self.tau = s, min(max(float(np.dot(ref.v_d, t)), 0.0), self.v), 0.0
+        self.e0 = np.asarray(ref.x_d) - p  # the reference's offset from the arc, and its rate, at the start
+        self.e_dot0 = np.asarray(ref.v_d) - self.s_dot * t
+        self.index, self.finished = k, False
+
+    def step(self, dt: float) -> tuple[Reference, np.ndarray, np.ndarray]:
+        """Advance ``dt``: the reference, and the arc's point and tangent."""
+        if not (math.isfinite(dt) and dt > 0):
+            raise ValueError(f"reference: dt must be positive, got {dt!r}")
+        left = self.length - self.s
+        wanted = min(self.v, math.sqrt(2.0 * self.a_t * max(left, 0.0)))  # stop at the end, at a_t
+        s_ddot = min(max((wanted - self.s_dot) / dt, -self.a_t), self.a_t)
+        s_dot = max(self.s_dot + dt * s_ddot, 0.0)
+        if left <= s_dot * dt:  # there
+            self.s, s_dot, self.finished = self.length, 0.0, True
+        else:
+            self.s += dt * s_dot
+        s_ddot, self.s_dot = (s_dot - self.s_dot) / dt, s_dot
+        self.tau += dt
+        k, a, w, s0, _ = next((p for p in self.pieces if self.s < p[3] + p[4]), self.pieces[-1])
+        self.index = k
+        p, t, kappa = on_leg(a, w, self.s - s0)
+        # The offset at the start, dying out critically damped (position and rate continuous).
+        wt, c = self.omega * self.tau, self.e_dot0 + self.omega * self.e0
+        decay = math.exp(-wt)
+        e = (self.e0 + c * self.tau) * decay
+        e_dot = (self.e_dot0 - self.omega * self.tau * c) * decay
+        e_ddot = (-2.0 * self.omega * self.e_dot0 - self.omega ** 2 * self.e0 + self.omega ** 2 * self.tau * c) * decay
+        x_d, v_d = p + e, t * s_dot + e_dot
+        a_d = t * s_ddot + kappa * s_dot ** 2 + e_ddot
+        h2 = t[0] * t[0] + t[1] * t[1]
+        if w.yaw is not None:
+            yaw, rate = w.yaw, 0.0
+        elif h2 > 1e-12:  # along the path: the tangent's heading, turning at d psi / ds s'
+            yaw, rate = math.atan2(t[1], t[0]), (t[0] * kappa[1] - t[1] * kappa[0]) / h2 * s_dot
+        else:
+            yaw, rate = float(quat.to_euler(np.asarray(self.model.reference.q_d))[2]), 0.0
+        ref = self.model.follow(x_d, v_d, a_d, quat.from_euler(0.0, 0.0, yaw), dt, (0.0, 0.0, rate))
+        return ref, p, t

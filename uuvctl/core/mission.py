@@ -17,8 +17,11 @@ A mission (every length in m, speed in m/s, angle in degrees, time in s)::
 
 A lawnmower runs its lanes along ``yaw`` (0: north), ``spacing`` apart
 across a ``length`` x ``width`` area from its ``origin`` corner, turning to
-starboard first. A circle or spiral is flown as a polygon of
-:data:`ARC_STEP` degree chords; ``cw`` is clockwise seen from above.
+starboard first. A circle or spiral is an arc about its centre (``cw``:
+clockwise seen from above), cut into waypoints :data:`ARC_STEP` degrees
+apart for the status and the metrics, and flown as one arc: each of those
+waypoints carries the centre and the angle swept on the way to it
+(:func:`on_leg`).
 Positions, origins, centres and yaws are in the mission's frame (ENU: x
 east, y north, z up, yaw from east counter-clockwise); a pattern's
 ``depth`` is a depth (down) in either. :func:`load_mission` gives the
@@ -37,7 +40,7 @@ import yaml
 FRAMES = ("ned", "enu")
 ENDS = ("hold", "surface")
 PATTERNS = ("goto", "lawnmower", "circle", "spiral", "poses")
-ARC_STEP = 10.0  # deg of arc per chord of a circle or spiral
+ARC_STEP = 10.0  # deg of arc between two waypoints of a circle or spiral
 MAX_EXTENT = 1e4  # m: farther is a typo, not a mission
 MAX_SPEED = 5.0  # m/s
 MAX_WAYPOINTS = 100_000
@@ -55,6 +58,7 @@ class Waypoint:
     hold: float = 0.0  # s to stay once there
     leg: int = 0  # which leg of the file it comes from
     time: float | None = None  # s from the mission's start, for a pose with a time
+    arc: tuple | None = None  # (north, east, sweep rad): the way here is an arc about that centre; None: straight
 
 
 @dataclasses.dataclass(frozen=True)
@@ -120,15 +124,19 @@ def _yaw_to_ned(yaw: float | None, frame: str) -> float | None:
 
 
 def _arc(center, radius: float, depths: tuple, turns: float, direction: str) -> list:
-    """Points of a circle (constant depth) or spiral (depth from first to last),
-    NED-style: angle from north, clockwise seen from above for 'cw'."""
+    """(point, arc) of a circle (constant depth) or spiral (depth from first
+    to last), NED: angle from north, clockwise seen from above for 'cw'.
+    The first point is reached straight (arc None), each other one by an
+    arc about ``center`` (``arc``: the centre and the signed angle swept)."""
     n = max(1, int(math.ceil(turns * 360.0 / ARC_STEP)))
     sign = 1.0 if direction == "cw" else -1.0
+    sweep = sign * math.radians(turns * 360.0) / n
     points = []
     for k in range(n + 1):
-        angle = sign * math.radians(turns * 360.0 * k / n)
+        angle = sweep * k
         depth = depths[0] + (depths[1] - depths[0]) * k / n
-        points.append((center[0] + radius * math.cos(angle), center[1] + radius * math.sin(angle), depth))
+        points.append(((center[0] + radius * math.cos(angle), center[1] + radius * math.sin(angle), depth),
+                       None if k == 0 else (float(center[0]), float(center[1]), sweep)))
     return points
 
 
@@ -204,10 +212,11 @@ def parse_mission(doc) -> Mission:
             if width / spacing > 10_000:
                 raise MissionError(f"{where}.spacing: {spacing:g} m lanes over {width:g} m are too many")
             yaw = math.radians(_number(body.get("yaw", 0.0), f"{where}.yaw", -360.0, 360.0))
-            points = _lawnmower(_horizontal_to_ned(_vector(body["origin"], 2, f"{where}.origin"), frame),
-                                _number(body["length"], f"{where}.length", 0.0, MAX_EXTENT, positive=True),
-                                width, spacing, _number(body["depth"], f"{where}.depth", -MAX_EXTENT, MAX_EXTENT),
-                                _yaw_to_ned(yaw, frame))
+            lanes = _lawnmower(_horizontal_to_ned(_vector(body["origin"], 2, f"{where}.origin"), frame),
+                               _number(body["length"], f"{where}.length", 0.0, MAX_EXTENT, positive=True),
+                               width, spacing, _number(body["depth"], f"{where}.depth", -MAX_EXTENT, MAX_EXTENT),
+                               _yaw_to_ned(yaw, frame))
+            points = [(p, None) for p in lanes]  # straight lanes
         else:  # circle, spiral
             body = _fields(body, where, ("center", "radius", "depth"), ("turns", "direction", "speed"))
             depth = body["depth"]
@@ -222,7 +231,8 @@ def parse_mission(doc) -> Mission:
                           _number(body["radius"], f"{where}.radius", 0.0, MAX_EXTENT, positive=True), depths,
                           _number(body.get("turns", 1.0), f"{where}.turns", 0.0, 100.0, positive=True), direction)
         leg_speed = _number(body.get("speed", speed), f"{where}.speed", 0.0, MAX_SPEED, positive=True)
-        waypoints += [Waypoint(p, leg_speed, _yaw_to_ned(heading, frame), 0.0, k) for p in points]  # NED already
+        waypoints += [Waypoint(p, leg_speed, _yaw_to_ned(heading, frame), 0.0, k, arc=arc)
+                      for p, arc in points]  # NED already
         if len(waypoints) > MAX_WAYPOINTS:
             raise MissionError(f"{where}: more than {MAX_WAYPOINTS} waypoints")
     return Mission(frame, speed, radius, end, tuple(waypoints))
@@ -252,6 +262,68 @@ def nearest_on_segment(x, a, b) -> np.ndarray:
     return a + np.asarray(s)[..., None] * d
 
 
+def _arc_of(a, w):
+    """(centre (2,), radius, start angle, sweep, start depth, depth change,
+    length) of the arc from ``a`` to waypoint ``w``."""
+    cn, ce, sweep = w.arc
+    a = np.asarray(a, dtype=float)
+    radius = math.hypot(a[0] - cn, a[1] - ce)
+    dz = float(w.position[2] - a[2])
+    return (np.array([cn, ce]), radius, math.atan2(a[1] - ce, a[0] - cn), sweep, float(a[2]), dz,
+            math.hypot(radius * sweep, dz))
+
+
+def leg_length(a, w) -> float:
+    """The length of the way from ``a`` to waypoint ``w`` (m): straight, or
+    along its arc (a helix where the depth changes)."""
+    if w.arc is None:
+        return float(np.linalg.norm(np.subtract(w.position, a)))
+    return _arc_of(a, w)[-1]
+
+
+def on_leg(a, w, s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The point ``s`` m along the way from ``a`` to waypoint ``w``, the
+    unit tangent there, and the curvature vector dt/ds (zero on a straight
+    leg; -r/R^2 horizontally on an arc of radius R, r from the centre)."""
+    a = np.asarray(a, dtype=float)
+    if w.arc is None:
+        d = np.subtract(w.position, a)
+        n = float(np.linalg.norm(d))
+        t = d / n if n > 0 else np.zeros(3)
+        return a + t * min(max(s, 0.0), n), t, np.zeros(3)
+    c, radius, theta0, sweep, z0, dz, length = _arc_of(a, w)
+    u = min(max(s, 0.0), length) / length if length > 0 else 0.0
+    theta, rate = theta0 + sweep * u, (sweep / length if length > 0 else 0.0)  # d theta / ds
+    cos, sin = math.cos(theta), math.sin(theta)
+    p = np.array([c[0] + radius * cos, c[1] + radius * sin, z0 + dz * u])
+    t = np.array([-radius * sin * rate, radius * cos * rate, dz / length if length > 0 else 0.0])
+    k = np.array([-radius * cos * rate * rate, -radius * sin * rate * rate, 0.0])
+    return p, t, k
+
+
+def nearest_on_leg(x, a, w) -> tuple[np.ndarray, np.ndarray]:
+    """For points ``x`` (3, or k x 3): the nearest point of the way from
+    ``a`` to waypoint ``w`` and how far along it that is (m). On an arc the
+    point is at x's angle about the centre (the nearest horizontally), on
+    the arc's circle (or helix) within half a turn of the arc's middle: a
+    vehicle a little behind or ahead of its piece of a circle is on the
+    circle, not off it."""
+    x = np.asarray(x, dtype=float)
+    if w.arc is None:
+        near = nearest_on_segment(x, a, w.position)
+        d = np.subtract(w.position, a)
+        n = float(np.linalg.norm(d))
+        return near, (near - np.asarray(a, dtype=float)) @ (d / n) if n > 0 else np.zeros(x.shape[:-1])
+    c, radius, theta0, sweep, z0, dz, length = _arc_of(a, w)
+    phi = np.arctan2(x[..., 1] - c[1], x[..., 0] - c[0])
+    mid = theta0 + 0.5 * sweep
+    off = np.angle(np.exp(1j * (phi - mid)))  # (-pi, pi] about the arc's middle
+    u = 0.5 + off / sweep if sweep != 0 else np.zeros_like(off)
+    theta = theta0 + sweep * u
+    near = np.stack([c[0] + radius * np.cos(theta), c[1] + radius * np.sin(theta), z0 + dz * u], axis=-1)
+    return near, u * length
+
+
 def path_points(mission: Mission, start) -> np.ndarray:
     """The planned path, NED: the start, then every waypoint (k + 1 x 3)."""
     return np.array([tuple(start)] + [w.position for w in mission.waypoints], dtype=float)
@@ -269,4 +341,6 @@ def moved(mission: Mission, origin) -> Mission:
         raise MissionError(f"origin: must be 3 finite numbers within +-{MAX_EXTENT:g} m, got "
                            f"{o.tolist() if o.shape == (3,) else origin!r}")
     return dataclasses.replace(mission, waypoints=tuple(
-        dataclasses.replace(w, position=tuple(float(p) for p in np.add(w.position, o))) for w in mission.waypoints))
+        dataclasses.replace(w, position=tuple(float(p) for p in np.add(w.position, o)),
+                            arc=None if w.arc is None else (w.arc[0] + float(o[0]), w.arc[1] + float(o[1]), w.arc[2]))
+        for w in mission.waypoints))

@@ -44,7 +44,7 @@ from uuvctl.base.validate import InputError
 from uuvctl.core import frames
 from uuvctl.core.config import boolean, choice, number, vector
 from uuvctl.core.guidance import WaypointFollower
-from uuvctl.core.mission import MissionError, load_mission, moved, nearest_on_segment, path_points
+from uuvctl.core.mission import MissionError, load_mission, moved, nearest_on_leg, path_points
 from uuvctl.core.teleop import JoyDecoder, PadError, load_pad
 from uuvctl.ros import convert
 from uuvctl.ros.runtime import CheckedNode, Instance, Throttle, refuse_twin, refuse_unknown, run
@@ -164,7 +164,7 @@ class GuidanceNode(CheckedNode):
 
     def _resume_from_vehicle(self) -> None:
         x, q = self.vehicle
-        self.follower.model.reset(x, q)
+        self.follower.reset(x, q)
         self.state = "running"
 
     def _answer(self, response, result: tuple[bool, str]):
@@ -187,7 +187,7 @@ class GuidanceNode(CheckedNode):
         if self.state not in ("paused", "joystick") or self.follower is None:
             return self._answer(response, (False, f"not paused ({self.state})"))
         x, q = self.hold if self.state == "paused" and self.hold is not None else self.vehicle
-        self.follower.model.reset(x, q)
+        self.follower.reset(x, q)
         self.state = "running"
         return self._answer(response, (True, "resumed"))
 
@@ -252,7 +252,7 @@ class GuidanceNode(CheckedNode):
             if self.vehicle is not None:
                 p = path_points(self.mission, self.follower.start)
                 b, x = p[k + 1], self.vehicle[0]
-                e = x - nearest_on_segment(x, p[k], b)
+                e = x - nearest_on_leg(x, p[k], self.mission.waypoints[k])[0]
                 doc.update({"distance_to_waypoint_m": round(float(np.linalg.norm(b - x)), 3),
                             "cross_track_m": round(float(math.hypot(e[0], e[1])), 3)})
         self.pub_status.publish(String(data=json.dumps(doc)))
