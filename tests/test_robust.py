@@ -129,6 +129,34 @@ def test_the_grid_search_picks_the_lowest_score_and_flags_an_edge():
     assert flagged == {n for n in ("Kx", "c", "Kd_angular") if best[n] in (min(SPACE.values[n]), max(SPACE.values[n]))}
 
 
+def test_ctrl_c_mid_search_keeps_the_candidates_flown_to_the_end():
+    """A Ctrl-C in the third batch of a grid search: Interrupted carries the
+    first two batches' candidates, scored as the full search scores them,
+    and the best among those; nothing of the third."""
+    from uuvctl.sim.executor import InProcess
+
+    plants = [ROV] + rb.sample_vehicles(ROV, rb.Uncertainty.parse("30%"), 2, seed=5)
+    flights = _flights(InProcess(), plants, (YAW90,), batch=2)
+    calls = []
+
+    def interrupted_in_the_third(gains):
+        calls.append(len(gains))
+        if len(calls) == 3:
+            raise KeyboardInterrupt
+        return flights(gains)
+
+    with pytest.raises(rb.Interrupted) as info:
+        rb.search(SPACE, interrupted_in_the_third, method="grid", batch=2, generation=1)
+    part = info.value.partial
+    assert len(part.candidates) == 4  # two batches of two, of the eight
+    direct = flights(part.candidates)
+    np.testing.assert_allclose(part.robust_score, np.percentile(direct["cost"][:, :, 1:], 95, axis=2).sum(0))
+    assert part.robust_best == int(np.argmin(part.robust_score))
+    with pytest.raises(rb.Interrupted) as info:  # before any batch is whole: nothing to keep
+        rb.search(SPACE, lambda g: (_ for _ in ()).throw(KeyboardInterrupt), method="grid", batch=2, generation=1)
+    assert info.value.partial is None
+
+
 def test_the_tpe_search_is_seeded():
     from uuvctl.sim.executor import InProcess
 
@@ -220,6 +248,56 @@ def test_tune_robust_writes_gains_the_controller_loads(tmp_path, capsys):
     assert doc["candidates"] == 8 and doc["scenarios"] == ["yaw 90", "depth 1 m"]
     assert set(doc["robust_best"]["validation"]["settling_p95_s_per_scenario"]) == {"yaw 90", "depth 1 m"}
     assert (out / "robust.png").stat().st_size > 10_000
+
+
+def test_ctrl_c_in_tune_robust_keeps_the_best_so_far_and_writes_no_gains(tmp_path, monkeypatch, capsys):
+    """Ctrl-C in the third of four calls of 8 candidates: exit 130, one line naming what was
+    kept; robust.json says it was interrupted and holds the best of the
+    candidates flown; no gains.yaml, which a controller would take as done."""
+    from uuvctl.cli import main
+
+    gather, calls = rb.gather, []
+
+    def gather_until_the_third(*a, **k):
+        calls.append(1)
+        if len(calls) == 3:
+            raise KeyboardInterrupt
+        return gather(*a, **k)
+
+    monkeypatch.setattr(rb, "gather", gather_until_the_third)
+    out = tmp_path / "robust"
+    code = main(["tune", "--robust", "--actuation", "wrench", "--scenarios", "yaw 90", "--samples", "2",
+                 "--search", "grid", "--kx", "10,15,20,25", "--c", "20,40,60,80", "--kd", "20", "--kd-angular",
+                 "2,6", "--duration", "3", "--dt", "0.0025", "--batch", "6", "--out", str(out)])
+    err = capsys.readouterr().err
+    assert code == 130 and "Traceback" not in err
+    lines = [ln for ln in err.splitlines() if "uuvctl tune" in ln]
+    assert len(lines) == 1 and "interrupted (Ctrl-C) after 16 of 32 candidates" in lines[0], err
+    doc = json.loads((out / "robust.json").read_text())
+    assert doc["interrupted"] and doc["candidates_flown"] == 16 and doc["candidates_planned"] == 32
+    assert set(doc["robust_best_so_far"]["gains"]) == set(rb.NAMES)
+    assert not (out / "gains.yaml").exists()
+
+
+def test_ctrl_c_in_tune_as_a_terminal_sends_it_exits_130_without_a_traceback(tmp_path):
+    """SIGINT to the process group of `uuvctl tune --robust` mid-search, and
+    of a plain `uuvctl tune`: exit 130, a line saying so, no traceback, and
+    no gains.yaml."""
+    import sys
+
+    sys.path.insert(0, os.path.dirname(__file__))
+    from ros_harness import ctrl_c_after
+
+    out = tmp_path / "robust"
+    code, _, err = ctrl_c_after(["tune", "--robust", "--actuation", "wrench", "--samples", "4", "--trials", "400",
+                                 "--out", str(out)], "robust tuning of", delay=3.0)
+    assert code == 130 and "Traceback" not in err and "interrupted (Ctrl-C)" in err, err
+    assert not (out / "gains.yaml").exists()
+    out = tmp_path / "grid"
+    code, _, err = ctrl_c_after(["tune", "--yaw", "90", "--c", "5:40:30", "--kd", "1:15:30", "--out", str(out)],
+                                "flying 900 combinations", delay=1.0)
+    assert code == 130 and "Traceback" not in err and "interrupted (Ctrl-C) before the sweep ended" in err, err
+    assert not out.exists()
 
 
 @pytest.mark.parametrize("argv, message", [

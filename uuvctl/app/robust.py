@@ -127,7 +127,13 @@ def run(args, parser) -> int:
         us = rb.units(gains, plants, vehicle, scenarios, per_unit, **settings)
         return rb.gather(pool.map(rb.evaluate, us), len(scenarios))
 
-    started = time.monotonic()
+    about = {"vehicle": vehicle.name, "samples": args.samples, "seed": args.seed, "uncertainty": unc.rel,
+             "search": args.search, "scenarios": [s.name for s in scenarios], "duration_s": args.duration,
+             "actuation": actuation, "thrusters": _jsonable(thrusters),
+             "score": "worst" if percentile is None else f"percentile {percentile:g}",
+             "validation_samples": args.validate, "run": pool.description}
+    out = args.out or Path("runs") / time.strftime("robust-%Y%m%d-%H%M%S")
+    started, result = time.monotonic(), None
     try:
         result = rb.search(space, flights, method=args.search, trials=args.trials, seed=args.seed, batch=per_unit,
                            percentile=percentile, progress=bar.update)
@@ -137,20 +143,14 @@ def run(args, parser) -> int:
         picks = result.candidates[[result.nominal_best, result.robust_best]]
         us = rb.units(picks, fresh, vehicle, scenarios, max(1, args.batch // len(fresh)), **settings)
         check = rb.gather(pool.map(rb.evaluate, us), len(scenarios))
-    except KeyboardInterrupt:
+    except KeyboardInterrupt as exc:
         bar.close()
-        print("uuvctl tune: interrupted (Ctrl-C); nothing was written", file=sys.stderr)
-        return 130
+        return keep_interrupted(out, getattr(exc, "partial", None) or result, total, about)
     finally:
         pool.close()
     elapsed = time.monotonic() - started
     doc = summary(result, check, scenarios, args.duration)
-    doc.update({"vehicle": vehicle.name, "samples": args.samples, "seed": args.seed, "uncertainty": unc.rel,
-                "search": args.search, "candidates": len(result.candidates), "scenarios": [s.name for s in scenarios],
-                "duration_s": args.duration, "actuation": actuation, "thrusters": _jsonable(thrusters),
-                "score": "worst" if percentile is None else f"percentile {percentile:g}",
-                "validation_samples": args.validate, "elapsed_s": elapsed, "run": pool.description})
-    out = args.out or Path("runs") / time.strftime("robust-%Y%m%d-%H%M%S")
+    doc.update({**about, "candidates": len(result.candidates), "elapsed_s": elapsed})
     try:
         out.mkdir(parents=True, exist_ok=True)
         (out / "gains.yaml").write_text(gains_yaml(result.candidates[result.robust_best], doc))
@@ -170,6 +170,38 @@ def run(args, parser) -> int:
         print(f"at the edge: widen the range: {line}")
     print(f"wrote {out} ({elapsed:.0f} s)")
     return 0
+
+
+def keep_interrupted(out: Path, partial, total: int, about: dict) -> int:
+    """Ctrl-C: robust.json of the candidates flown to the end (the best so
+    far, not validated; no gains.yaml, which a controller would take as
+    done), one line saying so, exit code 130."""
+    from uuvctl.sim.robust import NAMES
+
+    if partial is None:
+        print("uuvctl tune: interrupted (Ctrl-C) before any candidate was flown on every sample; nothing was written",
+              file=sys.stderr)
+        return 130
+
+    def best(i: int) -> dict:
+        return {"gains": dict(zip(NAMES, map(float, partial.candidates[i]))),
+                "robust_score": float(partial.robust_score[i]), "nominal_score": float(partial.nominal_score[i])}
+
+    n = len(partial.candidates)
+    doc = {"interrupted": True, "candidates_flown": n, "candidates_planned": total,
+           "robust_best_so_far": best(partial.robust_best), "nominal_best_so_far": best(partial.nominal_best),
+           "at_edge": partial.at_edge, **about}
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        (out / "robust.json").write_text(json.dumps(doc, indent=2) + "\n")
+    except OSError as exc:
+        print(f"uuvctl tune: interrupted (Ctrl-C) after {n} of {total} candidates; cannot write to {out}: {exc}",
+              file=sys.stderr)
+        return 130
+    print(f"uuvctl tune: interrupted (Ctrl-C) after {n} of {total} candidates; kept {out / 'robust.json'}: the best "
+          f"so far ({_gains_text(doc['robust_best_so_far']['gains'])}), not validated, and no gains.yaml",
+          file=sys.stderr)
+    return 130
 
 
 def _range_text(values, default: str) -> str:

@@ -258,6 +258,15 @@ class Result:
     at_edge: list
 
 
+class Interrupted(KeyboardInterrupt):
+    """Ctrl-C during :func:`search`: ``partial`` is the :class:`Result` of
+    the candidates flown to the end before it (None if none was)."""
+
+    def __init__(self, partial: Result | None):
+        super().__init__()
+        self.partial = partial
+
+
 def search(space: Space, flights: Callable[[np.ndarray], dict], *, method: str = "tpe", trials: int = 200,
            seed: int = 0, batch: int = 16, generation: int = 4, percentile: float | None = 95.0,
            progress: Callable[[int, int, float], None] | None = None) -> Result:
@@ -281,25 +290,36 @@ def search(space: Space, flights: Callable[[np.ndarray], dict], *, method: str =
             progress(len(gains), sum(map(len, chosen)), float(np.min(np.concatenate(robust))))
         return robust[-1]
 
-    if method == "grid":
-        grid = np.array(list(itertools.product(*(space.values[n] for n in NAMES))), dtype=float)
-        for start in range(0, len(grid), per_call):
-            run(grid[start:start + per_call])
-    elif method == "tpe":
-        import optuna
-
-        optuna.logging.set_verbosity(optuna.logging.WARNING)
-        study = optuna.create_study(sampler=optuna.samplers.TPESampler(seed=seed, n_startup_trials=min(per_call, 32)))
-        dists = {n: optuna.distributions.FloatDistribution(*space.bounds(n)) for n in NAMES}
-        done = 0
-        while done < trials:
-            asked = [study.ask(dists) for _ in range(min(per_call, trials - done))]
-            gains = np.array([[t.params[n] for n in NAMES] for t in asked])
-            for t, value in zip(asked, run(gains)):
-                study.tell(t, float(value))
-            done += len(asked)
-    else:
+    if method not in ("grid", "tpe"):
         raise ValueError(f"search: method must be grid or tpe, got {method!r}")
+    try:
+        if method == "grid":
+            grid = np.array(list(itertools.product(*(space.values[n] for n in NAMES))), dtype=float)
+            for start in range(0, len(grid), per_call):
+                run(grid[start:start + per_call])
+        else:
+            import optuna
+
+            optuna.logging.set_verbosity(optuna.logging.WARNING)
+            study = optuna.create_study(
+                sampler=optuna.samplers.TPESampler(seed=seed, n_startup_trials=min(per_call, 32)))
+            dists = {n: optuna.distributions.FloatDistribution(*space.bounds(n)) for n in NAMES}
+            done = 0
+            while done < trials:
+                asked = [study.ask(dists) for _ in range(min(per_call, trials - done))]
+                gains = np.array([[t.params[n] for n in NAMES] for t in asked])
+                for t, value in zip(asked, run(gains)):
+                    study.tell(t, float(value))
+                done += len(asked)
+    except KeyboardInterrupt:  # keep what was flown to the end: a long search is not lost to a Ctrl-C
+        n = min(len(chosen), len(robust), len(nominal), len(unstable))
+        raise Interrupted(_result(space, method, chosen[:n], robust[:n], nominal[:n], unstable[:n]) if n else None) \
+            from None
+    return _result(space, method, chosen, robust, nominal, unstable)
+
+
+def _result(space: Space, method: str, chosen: list, robust: list, nominal: list, unstable: list) -> Result:
+    """The :class:`Result` of the candidates evaluated (lists of batches)."""
     cands = np.concatenate(chosen)
     rs, ns = np.concatenate(robust), np.concatenate(nominal)
     # Ties (equal scores) go to the first evaluated: deterministic.
