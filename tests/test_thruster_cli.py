@@ -123,6 +123,9 @@ def test_with_the_verticals_failed_rank_3_the_lost_directions_and_the_projection
     into the limits, and the residual."""
     import json
 
+    assert main(["thrusters", "bluerov2_heavy", "--failed", "5,6,7,8"]) == 0
+    limits = [ln for ln in capsys.readouterr().out.splitlines() if " channel " in ln]
+    assert [ln.split()[0] for ln in limits if "FAILED" in ln] == ["5", "6", "7", "8"] and len(limits) == 8
     assert main(["thrusters", "bluerov2_heavy", "--failed", "5,6,7,8", "--json"]) == 0
     doc = json.loads(capsys.readouterr().out)
     Ta = HEAVY.T[:, :4]

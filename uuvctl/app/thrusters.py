@@ -89,8 +89,10 @@ def format_report(doc: dict) -> str:
                       "as its least-squares projection onto what is left:"]
         lines += ["  [" + " ".join(f"{v:7.3f}" for v in d) + " ]" for d in doc["lost_directions"]] + [""]
     lines.append(f"thrust limits at {doc['voltage']:g} V (N):")
-    for name, ch, rev, (lo, hi) in zip(names, doc["channels"], doc["reversed"], doc["limits"]):
-        lines.append(f"  {name:>4s} channel {ch:2d}  [{lo:7.2f}, {hi:7.2f}]" + ("  reversed" if rev else ""))
+    failed = set(doc.get("failed", ()))
+    for k, (name, ch, rev, (lo, hi)) in enumerate(zip(names, doc["channels"], doc["reversed"], doc["limits"]), 1):
+        lines.append(f"  {name:>4s} channel {ch:2d}  [{lo:7.2f}, {hi:7.2f}]" + ("  reversed" if rev else "")
+                     + ("  FAILED: gives nothing" if k in failed else ""))
     lines += ["", "attainable wrench per axis (the other five components zero):"]
     lost = doc.get("lost_authority")
     for axis, unit in zip(AXES, UNITS):
