@@ -8,6 +8,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from uuvctl.core.mission import (MissionError, leg_length, load_mission, moved, nearest_on_leg, on_leg,
                                  parse_mission, path_points)
@@ -316,6 +318,37 @@ def test_the_circle_is_flown_as_an_arc_at_its_speed_without_slowing_at_its_waypo
     doc = metrics(m, fly(m, load_vehicle("bluerov2_heavy")))
     leg = doc["legs"][1]
     assert doc["finished"] and leg["cross_track_rms_m"] < 0.05 and leg["time_s"] < 2 * math.pi * 5 / 0.4 + 15
+
+
+@settings(max_examples=25)
+@given(radius=st.floats(0.3, 20.0), speed=st.floats(0.05, 1.5), turns=st.floats(0.05, 1.5),
+       descent=st.floats(-3.0, 3.0), cw=st.booleans())
+def test_on_any_arc_the_reference_keeps_to_the_helix_and_its_limits_and_arrives(radius, speed, turns, descent, cw):
+    """A circle or spiral started at rest on its first point: the reference
+    stays on the helix, within the leg's speed and a_max, and stops at its
+    end within the time a trapezoid of speed at a_max / 2 allows."""
+    from uuvctl.core.guidance import ReferenceLimits, WaypointFollower
+
+    m = parse_mission({"speed": speed, "legs": [{"spiral": {
+        "center": [0, 0], "radius": radius, "depth": [2.0, 2.0 + descent], "turns": turns,
+        "direction": "cw" if cw else "ccw"}}]})
+    lim = ReferenceLimits()
+    start = np.array(m.waypoints[0].position)
+    f = WaypointFollower(m, start, [1.0, 0, 0, 0], kappa=0.0)
+    length = math.hypot(2 * math.pi * radius * turns, descent)
+    bound = length / min(speed, math.sqrt(0.5 * lim.a_max * radius)) + 4 * speed / lim.a_max + 20.0
+    t, dt = 0.0, 1 / 40
+    while not f.done and t < bound:
+        ref = f.step(np.asarray(f.model.reference.x_d), dt)
+        t += dt
+        x = np.asarray(ref.x_d)
+        u = (x[2] - 2.0) / descent if abs(descent) > 1e-9 else None
+        assert abs(math.hypot(x[0], x[1]) - radius) < 1e-6
+        if u is not None:
+            assert -1e-9 <= u <= 1 + 1e-9
+        assert np.linalg.norm(ref.v_d) <= speed + 1e-9 and np.linalg.norm(ref.a_d) <= lim.a_max * (1 + 1e-9)
+    assert f.done, f"not there after {bound:.0f} s"
+    np.testing.assert_allclose(f.model.reference.x_d, m.waypoints[-1].position, atol=1e-6)
 
 
 def test_a_resume_in_the_middle_of_the_circle_goes_on_from_there():

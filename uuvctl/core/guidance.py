@@ -363,7 +363,8 @@ class ArcRun:
         self.model = follower.model
         lim = follower._limits_for(k)
         radius = min(math.hypot(p[1][0] - p[2].arc[0], p[1][1] - p[2].arc[1]) for p in self.pieces)
-        self.v = min(lim.v_max, math.sqrt(0.5 * lim.a_max * radius))  # the centripetal part: a_max / 2
+        # The centripetal part takes a_max / 2 (a helix of no radius: none).
+        self.v = min(lim.v_max, math.sqrt(0.5 * lim.a_max * radius)) if radius > 1e-9 else lim.v_max
         self.a_t = lim.a_max * math.sqrt(0.75)  # the along-path part: |a_d| <= a_max with both
         self.omega = lim.omega_n
         ref = self.model.reference
@@ -387,7 +388,9 @@ class ArcRun:
             self.s, s_dot, self.finished = self.length, 0.0, True
         else:
             self.s += dt * s_dot
-        s_ddot, self.s_dot = (s_dot - self.s_dot) / dt, s_dot
+        # The along-path acceleration; at the end, at rest (the model goes on from there without a drift).
+        s_ddot = 0.0 if self.finished else min(max((s_dot - self.s_dot) / dt, -self.a_t), self.a_t)
+        self.s_dot = s_dot
         self.tau += dt
         k, a, w, s0, _ = next((p for p in self.pieces if self.s < p[3] + p[4]), self.pieces[-1])
         self.index = k
