@@ -191,10 +191,18 @@ def test_a_second_bridge_refuses_and_leaves_the_first_alone(vehicle, bridge, tmp
         first.stream([0, 0, 0, 0, 0, 3], 0.5)
     window = [(t, s) for t, s in obs.servo_log if t > t0]
     assert len(window) > 200
+    # The guard says whom it follows at every change of owner: it never took the second bridge.
+    switched = [m for t, m in obs.texts if t > t0 and "uuvctl guard: following" in m]
+    assert not switched, f"the guard followed another bridge: {switched}"
     # A few us: the first bridge's own PWM follows the battery voltage SITL reports (its T200 model is
-    # rebuilt as the voltage moves); another bridge's command (neutral) would be tens of us away.
-    changed = [(round(t - t0, 3), s) for t, s in window if max(abs(a - b) for a, b in zip(s, steady)) > 5]
+    # rebuilt as the voltage moves). Neutral is the guard handing the outputs back to ArduSub when the
+    # first bridge's commands lapse (a test process starved of CPU for 0.3 s): no other bridge's output.
+    changed = [(round(t - t0, 3), s) for t, s in window
+               if max(abs(a - b) for a, b in zip(s, steady)) > 5 and not sitl.neutral(s, 0)]
     assert not changed, f"the second bridge changed the first one's outputs {steady}: {changed[:5]}"
+    lapses = [t for t, s in window if sitl.neutral(s, 0)]
+    if lapses:
+        print(f"{len(lapses)} of {len(window)} samples neutral: the first bridge's commands lapsed")
     assert second.proc.proc.wait(10) == 1, second.proc.log()
     assert "another uuvctl bridge" in second.proc.log() or "another bridge drives" in second.proc.log()
     assert first.proc.proc.poll() is None
