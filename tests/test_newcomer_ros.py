@@ -152,7 +152,8 @@ def test_a_node_killed_with_sigkill_does_not_block_the_next_one_a_live_one_does(
     """A process that knew a controller keeps it in its ROS graph for the DDS
     lease (about 20 s) after a kill -9: a controller started in that process
     was refused as the dead one's twin. It must start, with a warning, once
-    the dead one fails to answer; a live twin is still refused."""
+    the dead one, which never answers, has left the graph; a live twin is
+    still refused."""
     import pytest
 
     from uuvctl.ros.controller_node import ControllerNode
@@ -171,13 +172,15 @@ def test_a_node_killed_with_sigkill_does_not_block_the_next_one_a_live_one_does(
     finally:
         first.stop()
     t0 = time.monotonic()
-    ghosted = _in_graph(ros_node, "controller", dead)  # Fast DDS: yes; the test holds either way
-    node = ControllerNode(namespace=dead)
+    ghosted = _in_graph(ros_node, "controller", dead)  # Fast DDS: yes, for its 20 s lease
+    node = ControllerNode(namespace=dead)  # waits for the ghost to answer or to leave the graph
     try:
-        assert time.monotonic() - t0 < CONFIRM + 5
+        took = time.monotonic() - t0
+        assert took < CONFIRM, took
     finally:
         node.destroy_node()
-    print(f"the killed controller was {'still' if ghosted else 'no longer'} in the graph at the restart")
+    print(f"the killed controller was {'still' if ghosted else 'no longer'} in the graph at the restart; "
+          f"the new one started {took:.1f} s later")
 
     with NodeProcess("controller", tmp_path, live) as other:
         assert wait_for_text(other, "controller ready", 30), other.log()
@@ -187,6 +190,37 @@ def test_a_node_killed_with_sigkill_does_not_block_the_next_one_a_live_one_does(
         with pytest.raises(Refused, match=f"{live}/controller"):
             ControllerNode(namespace=live)
         assert other.proc.poll() is None, other.log()
+
+
+def test_a_foreign_node_of_our_name_is_refused_at_once_and_a_silent_twin_in_the_end(ros_node, monkeypatch):
+    """A node named controller that is not ours (no instance topic) is
+    refused at once. One that has the topic but never answers and never
+    leaves the graph (a live twin whose data we cannot hear) is refused
+    once CONFIRM has passed, saying so: it must not get a second driver."""
+    import pytest
+    import rclpy
+    from std_msgs.msg import String
+
+    from uuvctl.ros import runtime
+    from uuvctl.ros.controller_node import ControllerNode
+
+    ns = unique_ns("foreign")
+    other = rclpy.create_node("controller", namespace=ns)
+    try:
+        end = time.monotonic() + 10
+        while not _in_graph(ros_node, "controller", ns) and time.monotonic() < end:
+            time.sleep(0.05)
+        t0 = time.monotonic()
+        with pytest.raises(runtime.Refused, match=f"{ns}/controller"):
+            ControllerNode(namespace=ns)
+        assert time.monotonic() - t0 < 5.0
+        monkeypatch.setattr(runtime, "CONFIRM", 2.0)
+        other.create_publisher(String, "_uuvctl/controller/instance", runtime._instance_qos())  # never says a word
+        time.sleep(0.5)
+        with pytest.raises(runtime.Refused, match="did not answer within 2 s"):
+            ControllerNode(namespace=ns)
+    finally:
+        other.destroy_node()
 
 
 def test_restore_with_nothing_saved_says_what_it_looks_for_and_gives_up_in_5_s(tmp_path):

@@ -83,10 +83,10 @@ class Refused(RuntimeError):
 
 
 #: s a twin seen in the graph has to say that it lives (its :class:`Instance`
-#: announcement, transient local: a live one answers in tens of ms). A node
-#: killed with SIGKILL stays in the graph of a process that knew it until its
-#: DDS lease runs out (about 20 s): that ghost never answers.
-CONFIRM = 3.0
+#: announcement, transient local: a live one answers in tens of ms), or leave
+#: the graph. A node killed with SIGKILL stays in the graph of a process that
+#: knew it until its DDS lease runs out (Fast DDS: 20 s), and never answers.
+CONFIRM = 30.0
 
 
 def refuse_twin(node, created: float, kind: str | None = None) -> None:
@@ -95,22 +95,63 @@ def refuse_twin(node, created: float, kind: str | None = None) -> None:
     the node's birth on the monotonic clock; the graph is read once
     DISCOVERY has passed since (the node's own setup counts).
 
-    A twin that has an :class:`Instance` topic must also say that it lives,
-    within CONFIRM: one that does not is a node that died, and the new node
-    starts, with a warning. A twin without one (a node of another package
-    with our name) is refused at once."""
+    A twin with an :class:`Instance` topic is refused once it answers on
+    it; if instead it leaves the graph, it was a node that died, and this
+    one starts. One that does neither within CONFIRM is refused too (a live
+    twin we cannot hear must not get a second driver). A twin without that
+    topic (a node of another package with our name) is refused at once."""
     time.sleep(max(0.0, created + DISCOVERY - time.monotonic()))
     name, ns = node.get_name(), node.get_namespace()
-    twins = [n for n in node.get_node_names_and_namespaces() if n == (name, ns)]
-    if len(twins) <= 1:  # only ourselves
+    if _twins(node) <= 1:  # only ourselves
         return
     topic = node.resolve_topic_name(instance_topic(node))
     ours = any((i.node_name, i.node_namespace) == (name, ns) for i in node.get_publishers_info_by_topic(topic))
-    if ours and not _heard(node, topic, CONFIRM):
-        node.get_logger().warning(f"{ns.rstrip('/')}/{name} is in the ROS graph but did not answer within "
-                                  f"{CONFIRM:g} s: taken for a {kind or name} that died (killed); starting")
+    if not ours:
+        raise Refused(_twin_line(node, kind))
+    node.get_logger().info(f"{ns.rstrip('/')}/{name} is in the ROS graph: waiting up to {CONFIRM:g} s for it to "
+                           "answer, or to leave the graph (a node killed with kill -9 stays there a while)")
+    verdict = _alive_or_gone(node, topic, CONFIRM)
+    if verdict == "gone":
+        node.get_logger().warning(f"{ns.rstrip('/')}/{name} never answered and has left the ROS graph: it was a "
+                                  f"{kind or name} that died; starting")
         return
-    raise Refused(_twin_line(node, kind))
+    line = _twin_line(node, kind)
+    if verdict == "silent":
+        line += (f"; it did not answer within {CONFIRM:g} s: if it was killed, start again once it has left "
+                 "the ROS graph")
+    raise Refused(line)
+
+
+def _twins(node) -> int:
+    """How many nodes of this one's name and namespace the graph holds (this one included)."""
+    me = (node.get_name(), node.get_namespace())
+    return sum(1 for n in node.get_node_names_and_namespaces() if n == me)
+
+
+def _alive_or_gone(node, topic: str, timeout: float) -> str:
+    """"alive" once an Instance announcement arrives on ``topic`` (our own
+    is not up yet, so it is the twin's), "gone" once the twin has left the
+    graph, "silent" if neither happens within ``timeout``."""
+    from rclpy.executors import SingleThreadedExecutor
+    from std_msgs.msg import String
+
+    heard = []
+    sub = node.create_subscription(String, topic, heard.append, _instance_qos())
+    executor = SingleThreadedExecutor(context=node.context)
+    executor.add_node(node)
+    try:
+        end = time.monotonic() + timeout
+        while time.monotonic() < end:
+            executor.spin_once(timeout_sec=0.1)
+            if heard:
+                return "alive"
+            if _twins(node) <= 1:
+                return "gone"
+        return "silent"
+    finally:
+        executor.remove_node(node)
+        executor.shutdown()
+        node.destroy_subscription(sub)
 
 
 def instance_topic(node) -> str:
@@ -122,22 +163,6 @@ def _instance_qos():
     from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
     return QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL, reliability=ReliabilityPolicy.RELIABLE)
-
-
-def _heard(node, topic: str, timeout: float) -> bool:
-    """Whether an Instance announcement arrives on ``topic`` within
-    ``timeout``: our own is not up yet, so any is the twin's."""
-    from rclpy.wait_for_message import wait_for_message
-    from std_msgs.msg import String
-
-    end = time.monotonic() + timeout
-    while (left := end - time.monotonic()) > 0:
-        ok, _ = wait_for_message(String, node, topic, qos_profile=_instance_qos(), time_to_wait=left)
-        if ok:
-            return True
-        if not node.context.ok():
-            break
-    return False
 
 
 def _twin_line(node, kind: str | None, who: str = "") -> str:
