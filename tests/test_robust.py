@@ -266,9 +266,10 @@ def test_ctrl_c_in_tune_robust_keeps_the_best_so_far_and_writes_no_gains(tmp_pat
 
     monkeypatch.setattr(rb, "gather", gather_until_the_third)
     out = tmp_path / "robust"
-    code = main(["tune", "--robust", "--actuation", "wrench", "--scenarios", "yaw 90", "--samples", "2",
-                 "--search", "grid", "--kx", "10,15,20,25", "--c", "20,40,60,80", "--kd", "20", "--kd-angular",
-                 "2,6", "--duration", "3", "--dt", "0.0025", "--batch", "6", "--out", str(out)])
+    argv = ["tune", "--robust", "--actuation", "wrench", "--scenarios", "yaw 90", "--samples", "2", "--search",
+            "grid", "--kx", "10,15,20,25", "--c", "20,40,60,80", "--kd", "20", "--kd-angular", "2,6", "--duration",
+            "3", "--dt", "0.0025", "--batch", "6", "--out", str(out)]
+    code = main(argv)
     err = capsys.readouterr().err
     assert code == 130 and "Traceback" not in err
     lines = [ln for ln in err.splitlines() if "uuvctl tune" in ln]
@@ -277,6 +278,14 @@ def test_ctrl_c_in_tune_robust_keeps_the_best_so_far_and_writes_no_gains(tmp_pat
     assert doc["interrupted"] and doc["candidates_flown"] == 16 and doc["candidates_planned"] == 32
     assert set(doc["robust_best_so_far"]["gains"]) == set(rb.NAMES)
     assert not (out / "gains.yaml").exists()
+    # Into the folder of a finished run: that run stays as it was, this part goes beside it.
+    (out / "gains.yaml").write_text("earlier\n")
+    (out / "robust.json").write_text("earlier\n")
+    calls.clear()
+    assert main(argv) == 130
+    assert "robust.interrupted.json" in capsys.readouterr().err
+    assert (out / "gains.yaml").read_text() == (out / "robust.json").read_text() == "earlier\n"
+    assert json.loads((out / "robust.interrupted.json").read_text())["candidates_flown"] == 16
 
 
 def test_ctrl_c_in_tune_as_a_terminal_sends_it_exits_130_without_a_traceback(tmp_path):

@@ -175,7 +175,8 @@ def run(args, parser) -> int:
 def keep_interrupted(out: Path, partial, total: int, about: dict) -> int:
     """Ctrl-C: robust.json of the candidates flown to the end (the best so
     far, not validated; no gains.yaml, which a controller would take as
-    done), one line saying so, exit code 130."""
+    done; robust.interrupted.json where ``out`` holds a finished run, which
+    stays as it was), one line saying so, exit code 130."""
     from uuvctl.sim.robust import NAMES
 
     if partial is None:
@@ -188,17 +189,19 @@ def keep_interrupted(out: Path, partial, total: int, about: dict) -> int:
                 "robust_score": float(partial.robust_score[i]), "nominal_score": float(partial.nominal_score[i])}
 
     n = len(partial.candidates)
+    # A folder that holds a finished run keeps it: this one's part goes beside it.
+    name = "robust.interrupted.json" if (out / "gains.yaml").exists() else "robust.json"
     doc = {"interrupted": True, "candidates_flown": n, "candidates_planned": total,
            "robust_best_so_far": best(partial.robust_best), "nominal_best_so_far": best(partial.nominal_best),
            "at_edge": partial.at_edge, **about}
     try:
         out.mkdir(parents=True, exist_ok=True)
-        (out / "robust.json").write_text(json.dumps(doc, indent=2) + "\n")
+        (out / name).write_text(json.dumps(doc, indent=2) + "\n")
     except OSError as exc:
         print(f"uuvctl tune: interrupted (Ctrl-C) after {n} of {total} candidates; cannot write to {out}: {exc}",
               file=sys.stderr)
         return 130
-    print(f"uuvctl tune: interrupted (Ctrl-C) after {n} of {total} candidates; kept {out / 'robust.json'}: the best "
+    print(f"uuvctl tune: interrupted (Ctrl-C) after {n} of {total} candidates; kept {out / name}: the best "
           f"so far ({_gains_text(doc['robust_best_so_far']['gains'])}), not validated, and no gains.yaml",
           file=sys.stderr)
     return 130
