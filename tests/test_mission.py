@@ -321,12 +321,14 @@ def test_the_circle_is_flown_as_an_arc_at_its_speed_without_slowing_at_its_waypo
 
 
 @settings(max_examples=25)
-@given(radius=st.floats(0.3, 20.0), speed=st.floats(0.05, 1.5), turns=st.floats(0.05, 1.5),
+@given(radius=st.floats(0.1, 20.0), speed=st.floats(0.05, 1.5), turns=st.floats(0.05, 1.5),
        descent=st.floats(-3.0, 3.0), cw=st.booleans())
 def test_on_any_arc_the_reference_keeps_to_the_helix_and_its_limits_and_arrives(radius, speed, turns, descent, cw):
     """A circle or spiral started at rest on its first point: the reference
-    stays on the helix, within the leg's speed and a_max, and stops at its
-    end within the time a trapezoid of speed at a_max / 2 allows."""
+    stays on the helix, within the leg's speed and a_max, its heading on
+    the tangent however tight the circle (the turn v/R within w_max), and
+    it stops at the end in time."""
+    from uuvctl.base import quaternion as quat
     from uuvctl.core.guidance import ReferenceLimits, WaypointFollower
 
     m = parse_mission({"speed": speed, "legs": [{"spiral": {
@@ -336,8 +338,8 @@ def test_on_any_arc_the_reference_keeps_to_the_helix_and_its_limits_and_arrives(
     start = np.array(m.waypoints[0].position)
     f = WaypointFollower(m, start, [1.0, 0, 0, 0], kappa=0.0)
     length = math.hypot(2 * math.pi * radius * turns, descent)
-    bound = length / min(speed, math.sqrt(0.5 * lim.a_max * radius)) + 4 * speed / lim.a_max + 20.0
-    t, dt = 0.0, 1 / 40
+    bound = length / min(speed, math.sqrt(0.5 * lim.a_max * radius), 0.9 * lim.w_max * radius) + 4 * speed / lim.a_max + 20
+    t, dt, heading = 0.0, 1 / 40, []
     while not f.done and t < bound:
         ref = f.step(np.asarray(f.model.reference.x_d), dt)
         t += dt
@@ -347,7 +349,17 @@ def test_on_any_arc_the_reference_keeps_to_the_helix_and_its_limits_and_arrives(
         if u is not None:
             assert -1e-9 <= u <= 1 + 1e-9
         assert np.linalg.norm(ref.v_d) <= speed + 1e-9 and np.linalg.norm(ref.a_d) <= lim.a_max * (1 + 1e-9)
+        v = np.asarray(ref.v_d)
+        if math.hypot(v[0], v[1]) > 0.5 * min(speed, math.sqrt(0.5 * lim.a_max * radius)):  # cruising
+            yaw = quat.to_euler(np.asarray(ref.q_d))[2]
+            heading.append((t, abs(math.degrees(np.angle(np.exp(1j * (yaw - math.atan2(v[1], v[0]))))))))
     assert f.done, f"not there after {bound:.0f} s"
+    # The start faces north, up to 90 degrees off the tangent: the heading falls little farther behind,
+    # never near 180 degrees, where the short way turns round (v/R within w_max), and on a long enough
+    # arc it is on the tangent by the end.
+    assert not heading or max(e for _, e in heading) < 120.0, max(e for _, e in heading)
+    if heading and heading[-1][0] - heading[0][0] > 45.0:
+        assert heading[-1][1] < 3.0, heading[-1]
     np.testing.assert_allclose(f.model.reference.x_d, m.waypoints[-1].position, atol=1e-6)
 
 
@@ -375,6 +387,40 @@ def test_a_resume_in_the_middle_of_the_circle_goes_on_from_there():
             break
         f.step(np.asarray(f.model.reference.x_d), dt)
     assert f.done
+
+
+@pytest.mark.parametrize("where", ["2 m outside", "5 m outside", "2 m back along it", "a wide acceptance radius"])
+def test_joining_a_circle_from_off_it_keeps_the_references_limits(where):
+    """A resume where the pilot left the vehicle off the circle, or an entry
+    accepted 2 m short: the reference goes to the circle's nearest point
+    within its speed and acceleration limits, then round, and finishes."""
+    from uuvctl.core.guidance import ReferenceLimits, WaypointFollower
+
+    doc = yaml.safe_load((EXAMPLES / "circle.yaml").read_text())
+    if where == "a wide acceptance radius":
+        doc["acceptance_radius"] = 2.0
+    m = parse_mission(doc)
+    lim, dt = ReferenceLimits(), 1 / 40
+    f = WaypointFollower(m, np.zeros(3), [1.0, 0, 0, 0], kappa=0.0)
+    if where != "a wide acceptance radius":
+        while f.index < 15:
+            f.step(np.asarray(f.model.reference.x_d), dt)
+        here = np.asarray(f.model.reference.x_d)
+        r = (here[:2] - [5.0, 0.0]) / 5.0
+        if where == "2 m back along it":
+            back = math.atan2(r[1], r[0]) - 2.0 / 5.0  # clockwise is + about the centre
+            out = np.array([5.0 + 5.0 * math.cos(back), 5.0 * math.sin(back), here[2]])
+        else:
+            out = here + float(where.split()[0]) * np.append(r, 0.0)
+        f.reset(out, f.model.reference.q_d)
+    worst_v = worst_a = 0.0
+    for _ in range(40 * 400):
+        if f.done:
+            break
+        ref = f.step(np.asarray(f.model.reference.x_d), dt)
+        worst_v, worst_a = max(worst_v, np.linalg.norm(ref.v_d)), max(worst_a, np.linalg.norm(ref.a_d))
+    assert f.done
+    assert worst_v <= 0.4 * 1.01 and worst_a <= lim.a_max * 1.01, (worst_v, worst_a)
 
 
 def test_ilos_removes_the_cross_track_offset_a_current_leaves():

@@ -52,7 +52,7 @@ import numpy as np
 
 from uuvctl.base import quaternion as quat
 from uuvctl.base.validate import check_pose
-from uuvctl.core.mission import leg_length, nearest_on_leg, on_leg
+from uuvctl.core.mission import arc_radius, leg_length, nearest_on_leg, on_leg
 
 
 @dataclasses.dataclass(frozen=True)
@@ -263,8 +263,7 @@ class WaypointFollower:
         stick): the reference starts there, and an arc being flown is taken
         up again from its point nearest x."""
         self.model.reset(x, q)
-        if self.run is not None:
-            self.run = ArcRun(self, self.index)
+        self.run = None  # an arc being flown is joined again from its point nearest x
 
     def _limits_for(self, k: int) -> ReferenceLimits:
         w = self.mission.waypoints[k]
@@ -293,16 +292,20 @@ class WaypointFollower:
         """The reference for the next ``dt`` s, with the vehicle at ``x`` (NED)."""
         if (self.run is None and not self.done and self.index > self._flown
                 and self.mission.waypoints[self.index].arc is not None):
+            joined = self._join(x, dt)
+            if joined is not None:
+                return joined
             self.run = ArcRun(self, self.index)
         if self.run is not None:
-            ref, point, tangent = self.run.step(dt)
+            ref, _, tangent = self.run.step(dt)
             self.index = self.run.index
+            point, across = self.run.across(x)
             if self.run.finished:  # the last arc's waypoint is reached and held as any, facing along the arc
                 self.run, self._flown = None, self.index
                 self._from = np.asarray(self.mission.waypoints[self.index].position, dtype=float)
                 if math.hypot(tangent[0], tangent[1]) > 1e-6:
                     self._yaw = math.atan2(tangent[1], tangent[0])
-            return self._compensated(ref, x, point, tangent, dt)
+            return self._compensated(ref, x, point, across, dt)
         x_t, q_t = self._target()
         ref = self.model.step(x_t, q_t, dt)
         origin = x_t if self.done else self._from
@@ -321,6 +324,24 @@ class WaypointFollower:
                 else:
                     self.done = True
         return out
+
+    def _join(self, x, dt: float) -> Reference | None:
+        """Before an arc run: unless the reference is near the arcs and slow
+        enough across them for the run's blend to stay within a_max / 2
+        (:meth:`ArcRun.gentle`), it goes to their nearest point through the
+        filter, within its limits (a resume where the pilot left the
+        vehicle, a wide acceptance radius), and this gives that step; None
+        once the run can begin."""
+        run = ArcRun(self, self.index)
+        if run.gentle():
+            return None
+        self.index = run.index
+        p, t, _ = on_leg(*run.piece()[1:3], run.s - run.piece()[3])
+        w = self.mission.waypoints[self.index]
+        yaw = w.yaw if w.yaw is not None else (math.atan2(t[1], t[0]) if math.hypot(t[0], t[1]) > 1e-9
+                                               else self._yaw)
+        ref = self.model.step(p, quat.from_euler(0.0, 0.0, yaw), dt)
+        return self._compensated(ref, x, p, t, dt)
 
     def _compensated(self, ref: Reference, x, point, tangent, dt: float) -> Reference:
         """``ref`` moved across the path by the cross-track integral (ILOS).
@@ -344,63 +365,110 @@ class WaypointFollower:
         return dataclasses.replace(ref, x_d=tuple(np.asarray(ref.x_d) + self.kappa * across))
 
 
+def arc_pieces(mission, start, k: int) -> list:
+    """The arc waypoints from ``k`` on that one leg (a circle, a spiral)
+    flies in a row: (waypoint index, where its arc starts, the waypoint,
+    the length along them to that start, its own length)."""
+    wps = mission.waypoints
+    a = np.asarray(wps[k - 1].position if k > 0 else start, dtype=float)
+    pieces, s0, j = [], 0.0, k
+    while j < len(wps) and wps[j].arc is not None and wps[j].leg == wps[k].leg:
+        n = leg_length(a, wps[j])
+        pieces.append((j, a, wps[j], s0, n))
+        s0, a, j = s0 + n, np.asarray(wps[j].position, dtype=float), j + 1
+    return pieces
+
+
+def nearest_on_pieces(pieces: list, x) -> tuple[int, float, np.ndarray, np.ndarray]:
+    """The point of the arcs ``pieces`` nearest ``x``: (its piece's place
+    in the list, its length along them, the point, the tangent there)."""
+    best, turned = None, 0.0
+    for i, (_, a, w, s0, n) in enumerate(pieces):
+        if turned > 2.0 * math.pi:  # a spiral's next turns are farther along than this one's
+            break
+        turned += abs(w.arc[2])
+        s = float(np.clip(nearest_on_leg(x, a, w)[1], 0.0, n))
+        p, t, _ = on_leg(a, w, s)
+        d = float(np.linalg.norm(np.asarray(x, dtype=float) - p))
+        if best is None or d < best[0] - 1e-12:
+            best = (d, i, s0 + s, p, t)
+    return best[1:]
+
+
 class ArcRun:
     """A follower's consecutive arc waypoints (of one leg: a circle, a
     spiral) flown as one path from the reference's state when it began
-    (the module's doc, "Arcs"). ``index`` is the waypoint whose arc holds
-    the reference; ``finished`` once it has stopped at the last."""
+    (the module's doc, "Arcs"), from the arcs' point nearest it.
+    ``index`` is the waypoint whose arc holds the reference; ``finished``
+    once it has stopped at the last."""
 
     def __init__(self, follower: WaypointFollower, k: int):
-        wps = follower.mission.waypoints
-        a = np.asarray(wps[k - 1].position if k > 0 else follower.start, dtype=float)
-        self.pieces = []  # (waypoint index, start, waypoint, length along the run at the start, length)
-        s0, j = 0.0, k
-        while j < len(wps) and wps[j].arc is not None and wps[j].leg == wps[k].leg:
-            n = leg_length(a, wps[j])
-            self.pieces.append((j, a, wps[j], s0, n))
-            s0, a, j = s0 + n, np.asarray(wps[j].position, dtype=float), j + 1
-        self.length = s0
+        self.pieces = arc_pieces(follower.mission, follower.start, k)
+        self.length = self.pieces[-1][3] + self.pieces[-1][4]
         self.model = follower.model
         lim = follower._limits_for(k)
-        radius = min(math.hypot(p[1][0] - p[2].arc[0], p[1][1] - p[2].arc[1]) for p in self.pieces)
-        # The centripetal part takes a_max / 2 (a helix of no radius: none).
-        self.v = min(lim.v_max, math.sqrt(0.5 * lim.a_max * radius)) if radius > 1e-9 else lim.v_max
+        radius = min(arc_radius(a, w) for _, a, w, _, _ in self.pieces)
+        # The centripetal part takes a_max / 2, and the turn v / R at most 0.9 w_max, so that the heading
+        # keeps up (a helix of no radius: neither).
+        self.v = (min(lim.v_max, math.sqrt(0.5 * lim.a_max * radius), 0.9 * lim.w_max * radius)
+                  if radius > 1e-9 else lim.v_max)
         self.a_t = lim.a_max * math.sqrt(0.75)  # the along-path part: |a_d| <= a_max with both
         self.omega = lim.omega_n
         ref = self.model.reference
-        # From the arc's point nearest the reference (its start, or where a resume begins).
-        s = float(np.clip(nearest_on_leg(np.asarray(ref.x_d), *self.pieces[0][1:3])[1], 0.0, self.pieces[0][4]))
-        p, t, _ = on_leg(self.pieces[0][1], self.pieces[0][2], s)
+        i, s, p, t = nearest_on_pieces(self.pieces, np.asarray(ref.x_d))
         self.s, self.s_dot, self.tau = s, min(max(float(np.dot(ref.v_d, t)), 0.0), self.v), 0.0
         self.e0 = np.asarray(ref.x_d) - p  # the reference's offset from the arc, and its rate, at the start
         self.e_dot0 = np.asarray(ref.v_d) - self.s_dot * t
-        self.index, self.finished = k, False
+        self.index, self.finished = self.pieces[i][0], False
+
+    def gentle(self) -> bool:
+        """Whether the blend of the start's offset e0 and its rate e0' stays
+        within a_max / 2: its largest acceleration, at the start, is
+        |2 omega e0' + omega^2 e0|."""
+        w = self.omega
+        return w * w * float(np.linalg.norm(self.e0)) + 2.0 * w * float(np.linalg.norm(self.e_dot0)) \
+            <= 0.5 * self.model.limits.a_max
+
+    def piece(self) -> tuple:
+        """The piece (as in :func:`arc_pieces`) of the waypoint flown to."""
+        return next(p for p in self.pieces if p[0] == self.index)
+
+    def across(self, x) -> tuple[np.ndarray, np.ndarray]:
+        """The point of the arc being flown nearest the vehicle at ``x``, and
+        the tangent there: whence the cross-track error (ILOS)."""
+        _, a, w, _, _ = self.piece()
+        s = nearest_on_leg(np.asarray(x, dtype=float), a, w)[1]
+        p, t, _ = on_leg(a, w, float(s))
+        return p, t
 
     def step(self, dt: float) -> tuple[Reference, np.ndarray, np.ndarray]:
         """Advance ``dt``: the reference, and the arc's point and tangent."""
         if not (math.isfinite(dt) and dt > 0):
             raise ValueError(f"reference: dt must be positive, got {dt!r}")
+        # The start's offset, dying out critically damped (position and rate continuous), at the new time.
+        self.tau += dt
+        wt, c = self.omega * self.tau, self.e_dot0 + self.omega * self.e0
+        decay = math.exp(-wt)
+        e = (self.e0 + c * self.tau) * decay
+        e_dot = (self.e_dot0 - self.omega * self.tau * c) * decay
+        e_ddot = (-2.0 * self.omega * self.e_dot0 - self.omega ** 2 * self.e0 + self.omega ** 2 * self.tau * c) * decay
+        # Speeding up leaves the blend its share of a_max (braking is never held back).
+        up = max(0.0, self.a_t - 2.0 * float(np.linalg.norm(e_ddot)))
         left = self.length - self.s
-        wanted = min(self.v, math.sqrt(2.0 * self.a_t * max(left, 0.0)))  # stop at the end, at a_t
-        s_ddot = min(max((wanted - self.s_dot) / dt, -self.a_t), self.a_t)
+        # The leg's speed less the blend's (so |v_d| stays within it); stop at the end, at a_t.
+        wanted = min(max(self.v - float(np.linalg.norm(e_dot)), 0.0), math.sqrt(2.0 * self.a_t * max(left, 0.0)))
+        s_ddot = min(max((wanted - self.s_dot) / dt, -self.a_t), up)
         s_dot = max(self.s_dot + dt * s_ddot, 0.0)
         if left <= s_dot * dt:  # there
             self.s, s_dot, self.finished = self.length, 0.0, True
         else:
             self.s += dt * s_dot
         # The along-path acceleration; at the end, at rest (the model goes on from there without a drift).
-        s_ddot = 0.0 if self.finished else min(max((s_dot - self.s_dot) / dt, -self.a_t), self.a_t)
+        s_ddot = 0.0 if self.finished else min(max((s_dot - self.s_dot) / dt, -self.a_t), up)
         self.s_dot = s_dot
-        self.tau += dt
         k, a, w, s0, _ = next((p for p in self.pieces if self.s < p[3] + p[4]), self.pieces[-1])
         self.index = k
         p, t, kappa = on_leg(a, w, self.s - s0)
-        # The offset at the start, dying out critically damped (position and rate continuous).
-        wt, c = self.omega * self.tau, self.e_dot0 + self.omega * self.e0
-        decay = math.exp(-wt)
-        e = (self.e0 + c * self.tau) * decay
-        e_dot = (self.e_dot0 - self.omega * self.tau * c) * decay
-        e_ddot = (-2.0 * self.omega * self.e_dot0 - self.omega ** 2 * self.e0 + self.omega ** 2 * self.tau * c) * decay
         x_d, v_d = p + e, t * s_dot + e_dot
         a_d = t * s_ddot + kappa * s_dot ** 2 + e_ddot
         h2 = t[0] * t[0] + t[1] * t[1]

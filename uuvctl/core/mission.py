@@ -19,7 +19,7 @@ A lawnmower runs its lanes along ``yaw`` (0: north), ``spacing`` apart
 across a ``length`` x ``width`` area from its ``origin`` corner, turning to
 starboard first. A circle or spiral is an arc about its centre (``cw``:
 clockwise seen from above), cut into waypoints :data:`ARC_STEP` degrees
-apart for the status and the metrics, and flown as one arc: each of those
+apart at most, for the status and the metrics, and flown as one arc: each of those
 waypoints carries the centre and the angle swept on the way to it
 (:func:`on_leg`).
 Positions, origins, centres and yaws are in the mission's frame (ENU: x
@@ -271,6 +271,11 @@ def _arc_of(a, w):
     dz = float(w.position[2] - a[2])
     return (np.array([cn, ce]), radius, math.atan2(a[1] - ce, a[0] - cn), sweep, float(a[2]), dz,
             math.hypot(radius * sweep, dz))
+
+
+def arc_radius(a, w) -> float:
+    """The horizontal radius of the arc from ``a`` to waypoint ``w`` (m)."""
+    return _arc_of(a, w)[1]
 
 
 def leg_length(a, w) -> float:
