@@ -77,11 +77,12 @@ def run(args, parser) -> int:
     thr = flight_thrusters(args, parser, vehicle)
     if thr is not None and limits.active:
         parser.error("--max-force/--max-torque are for the ideal wrench; on thrusters the thrusters set the limits")
-    n = len(kx) * len(args.c) * len(args.kd)
-    print(f"flying {n} combinations of {step.name}, {args.duration:g} s each ...", flush=True)
+    def announce(n: int) -> None:
+        print(f"flying {n} combinations of {step.name}, {args.duration:g} s each ...", flush=True)
+
     try:
         result = tuning.sweep(vehicle, step, args.c, args.kd, kx, mode, args.duration, args.dt, args.rate,
-                              limits, args.max_overshoot, thrusters=thr)
+                              limits, args.max_overshoot, thrusters=thr, announce=announce)
     except ValueError as exc:
         parser.error(str(exc))
     except KeyboardInterrupt:  # the grid flies as one batch: there is nothing partial to keep

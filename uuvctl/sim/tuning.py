@@ -13,6 +13,7 @@ from __future__ import annotations
 import dataclasses
 import itertools
 import math
+from typing import Callable
 
 import numpy as np
 
@@ -95,11 +96,14 @@ def sweep(
     max_overshoot_pct: float = 2.0,
     controller_vehicle: Vehicle | None = None,
     thrusters: Thrusters | None = None,
+    announce: Callable[[int], None] | None = None,
 ) -> Sweep:
     """Fly ``step`` from rest with every (Kx, c, Kd) of the grid. The pick
     settles (2 % band) soonest among those whose overshoot is at most
     ``max_overshoot_pct``; ties go to the smaller gains. ``thrusters`` flies
-    every combination on thrusters instead of the ideal wrench."""
+    every combination on thrusters instead of the ideal wrench.
+    ``announce(n)`` is told the number of combinations once the grid is
+    checked, before they fly."""
     axes = [_values(v, name) for v, name in ((kx_values, "Kx"), (c_values, "c"), (kd_values, "Kd"))]
     if not math.isfinite(max_overshoot_pct) or max_overshoot_pct < 0:
         raise ValueError(f"max_overshoot_pct: must be >= 0, got {max_overshoot_pct}")
@@ -107,6 +111,8 @@ def sweep(
     if n * duration * control_rate > MAX_VEHICLE_TICKS:  # before anything of that size is built
         raise ValueError(f"{n} combinations x {duration * control_rate:.0f} ticks is more than "
                          f"{MAX_VEHICLE_TICKS:,}; use a coarser grid or a shorter --duration")
+    if announce is not None:
+        announce(n)
     grid = list(itertools.product(*axes))
     mode = mode or (ATTITUDE if step.is_attitude else FULL)
     kx, c, kd = (np.array([g[i] for g in grid]) for i in range(3))
