@@ -253,6 +253,7 @@ class WaypointFollower:
         self.start = np.asarray(x0, dtype=float)  # where the planned path begins
         self._from = self.start
         self.run: ArcRun | None = None  # the arcs being flown
+        self._pieces: dict[int, list] = {}  # arc_pieces from each waypoint, made once
         self._flown = -1  # the last waypoint that an arc run reached
         q0 = quat.normalize(np.asarray(q0, dtype=float))
         self._yaw = float(quat.to_euler(q0)[2])
@@ -264,6 +265,13 @@ class WaypointFollower:
         up again from its point nearest x."""
         self.model.reset(x, q)
         self.run = None  # an arc being flown is joined again from its point nearest x
+
+    def arc_pieces(self, k: int) -> list:
+        """:func:`arc_pieces` from waypoint ``k``, made once (a joining
+        reference asks for them every tick)."""
+        if k not in self._pieces:
+            self._pieces[k] = arc_pieces(self.mission, self.start, k)
+        return self._pieces[k]
 
     def _limits_for(self, k: int) -> ReferenceLimits:
         w = self.mission.waypoints[k]
@@ -403,7 +411,7 @@ class ArcRun:
     once it has stopped at the last."""
 
     def __init__(self, follower: WaypointFollower, k: int):
-        self.pieces = arc_pieces(follower.mission, follower.start, k)
+        self.pieces = follower.arc_pieces(k)
         self.length = self.pieces[-1][3] + self.pieces[-1][4]
         self.model = follower.model
         lim = follower._limits_for(k)
