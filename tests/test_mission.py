@@ -423,6 +423,48 @@ def test_joining_a_circle_from_off_it_keeps_the_references_limits(where):
     assert worst_v <= 0.4 * 1.01 and worst_a <= lim.a_max * 1.01, (worst_v, worst_a)
 
 
+@pytest.mark.parametrize("start", [(0.0, -0.5, 0.0), (0.0, -3.0, 2.0), (9.0, -1.0, 2.0)])
+def test_a_circle_approached_from_behind_its_start_is_flown_whole(start):
+    """A full turn ends where it begins: a reference accepted a little
+    behind the start (west of it, for this clockwise circle) is nearer the
+    piece that closes the turn than the start, and the circle was skipped
+    (done in 30 s, its index jumping from the first piece to the last). It
+    must fly every piece in turn, for at least 2 pi R / v."""
+    from uuvctl.core.guidance import WaypointFollower
+
+    m = load_mission(EXAMPLES / "circle.yaml")
+    f = WaypointFollower(m, np.array(start), [1.0, 0, 0, 0], kappa=0.0)
+    dt, seen, t_circle = 1 / 40, [], 0.0
+    while not f.done and len(seen) < 40 * 600:
+        f.step(np.asarray(f.model.reference.x_d), dt)
+        seen.append(f.index)
+        t_circle += dt if f.index >= 2 else 0.0
+    assert f.done
+    order = [k for i, k in enumerate(seen) if i == 0 or k != seen[i - 1]]
+    assert order == sorted(order) and set(range(order[0], len(m.waypoints))) <= set(order), order
+    assert t_circle >= 2 * math.pi * 5.0 / 0.4
+
+
+def test_a_resume_behind_the_arc_skips_none_of_the_circle_left():
+    """Resumed near the end of the circle with the vehicle left far back
+    along it (at 100 degrees of 360): the reference joins at the piece it
+    was on, not at the circle's end, and flies every waypoint left."""
+    from uuvctl.core.guidance import WaypointFollower
+
+    m = load_mission(EXAMPLES / "circle.yaml")
+    f = WaypointFollower(m, np.array([10.0, 0.0, 2.0]), [1.0, 0, 0, 0], kappa=0.0)
+    dt = 1 / 40
+    while f.index < 30:
+        f.step(np.asarray(f.model.reference.x_d), dt)
+    angle = math.radians(100.0)
+    f.reset(np.array([5.0 + 5.0 * math.cos(angle), 5.0 * math.sin(angle), 2.0]), f.model.reference.q_d)
+    seen = []
+    while not f.done and len(seen) < 40 * 600:
+        f.step(np.asarray(f.model.reference.x_d), dt)
+        seen.append(f.index)
+    assert f.done and set(range(30, len(m.waypoints))) <= set(seen), sorted(set(seen))
+
+
 def test_ilos_removes_the_cross_track_offset_a_current_leaves():
     """A 20 m leg north in a 0.2 m/s current from the west: the position law
     alone (plain LOS) settles beside the path by the current's drag over Kx;

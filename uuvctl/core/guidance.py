@@ -349,7 +349,7 @@ class WaypointFollower:
         yaw = w.yaw if w.yaw is not None else (math.atan2(t[1], t[0]) if math.hypot(t[0], t[1]) > 1e-9
                                                else self._yaw)
         ref = self.model.step(p, quat.from_euler(0.0, 0.0, yaw), dt)
-        return self._compensated(ref, x, p, t, dt)
+        return self._compensated(ref, x, p, p - np.asarray(ref.x_d), dt)  # across the way there
 
     def _compensated(self, ref: Reference, x, point, tangent, dt: float) -> Reference:
         """``ref`` moved across the path by the cross-track integral (ILOS).
@@ -387,26 +387,36 @@ def arc_pieces(mission, start, k: int) -> list:
     return pieces
 
 
-def nearest_on_pieces(pieces: list, x) -> tuple[int, float, np.ndarray, np.ndarray]:
-    """The point of the arcs ``pieces`` nearest ``x``: (its piece's place
-    in the list, its length along them, the point, the tangent there)."""
+def join_on_pieces(pieces: list, x, near: float) -> tuple[int, float, np.ndarray, np.ndarray]:
+    """Where a reference at ``x`` joins the arcs ``pieces``: (the piece's
+    place in the list, the length along them, the point, the tangent
+    there). The nearest point of the first pieces within ``near`` of x
+    (the pilot took the vehicle along the arc), searched less than a whole
+    turn ahead, so that the piece closing a circle never wins over its
+    start; if none is that near, the first piece's start (nothing skipped)."""
     best, turned = None, 0.0
+    x = np.asarray(x, dtype=float)
     for i, (_, a, w, s0, n) in enumerate(pieces):
-        if turned > 2.0 * math.pi:  # a spiral's next turns are farther along than this one's
-            break
         turned += abs(w.arc[2])
+        if i > 0 and turned > 2.0 * math.pi - 1e-9:  # this piece ends a turn where the first began
+            break
         s = float(np.clip(nearest_on_leg(x, a, w)[1], 0.0, n))
         p, t, _ = on_leg(a, w, s)
-        d = float(np.linalg.norm(np.asarray(x, dtype=float) - p))
-        if best is None or d < best[0] - 1e-12:
+        d = float(np.linalg.norm(x - p))
+        if d <= near and (best is None or d < best[0]):
             best = (d, i, s0 + s, p, t)
+        elif best is not None:  # past the first stretch near x
+            break
+    if best is None:
+        p, t, _ = on_leg(pieces[0][1], pieces[0][2], 0.0)
+        return 0, 0.0, p, t
     return best[1:]
 
 
 class ArcRun:
     """A follower's consecutive arc waypoints (of one leg: a circle, a
     spiral) flown as one path from the reference's state when it began
-    (the module's doc, "Arcs"), from the arcs' point nearest it.
+    (the module's doc, "Arcs"), from where it joins them (:func:`join_on_pieces`).
     ``index`` is the waypoint whose arc holds the reference; ``finished``
     once it has stopped at the last."""
 
@@ -415,15 +425,24 @@ class ArcRun:
         self.length = self.pieces[-1][3] + self.pieces[-1][4]
         self.model = follower.model
         lim = follower._limits_for(k)
-        radius = min(arc_radius(a, w) for _, a, w, _, _ in self.pieces)
-        # The centripetal part takes a_max / 2, and the turn v / R at most 0.9 w_max, so that the heading
-        # keeps up (a helix of no radius: neither).
-        self.v = (min(lim.v_max, math.sqrt(0.5 * lim.a_max * radius), 0.9 * lim.w_max * radius)
-                  if radius > 1e-9 else lim.v_max)
+        _, a, w, _, n = self.pieces[0]  # one circle or spiral: one radius and one pitch
+        radius = arc_radius(a, w)
+        # The horizontal speed (a helix's cos gamma = R |sweep| / length of it): its centripetal part
+        # takes a_max / 2, and its turn v / R, where the heading follows the path, at most 0.9 w_max
+        # (a helix of no radius: neither).
+        horizontal = radius * abs(w.arc[2]) / n if n > 0 else 1.0
+        caps = [lim.v_max]
+        if radius > 1e-9 and horizontal > 1e-9:
+            caps.append(math.sqrt(0.5 * lim.a_max * radius) / horizontal)
+            if w.yaw is None:
+                caps.append(0.9 * lim.w_max * radius / horizontal)
+        self.v = min(caps)
         self.a_t = lim.a_max * math.sqrt(0.75)  # the along-path part: |a_d| <= a_max with both
         self.omega = lim.omega_n
         ref = self.model.reference
-        i, s, p, t = nearest_on_pieces(self.pieces, np.asarray(ref.x_d))
+        # "Near" the arc: within the acceptance radius, and never half the radius (no short cut across).
+        near = min(follower.mission.acceptance_radius, 0.5 * radius)
+        i, s, p, t = join_on_pieces(self.pieces, np.asarray(ref.x_d), near)
         self.s, self.s_dot, self.tau = s, min(max(float(np.dot(ref.v_d, t)), 0.0), self.v), 0.0
         self.e0 = np.asarray(ref.x_d) - p  # the reference's offset from the arc, and its rate, at the start
         self.e_dot0 = np.asarray(ref.v_d) - self.s_dot * t
