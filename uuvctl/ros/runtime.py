@@ -131,26 +131,27 @@ def _twins(node) -> int:
 def _alive_or_gone(node, topic: str, timeout: float) -> str:
     """"alive" once an Instance announcement arrives on ``topic`` (our own
     is not up yet, so it is the twin's), "gone" once the twin has left the
-    graph, "silent" if neither happens within ``timeout``."""
-    from rclpy.executors import SingleThreadedExecutor
+    graph, "silent" if neither happens within ``timeout``. The wait is on
+    that one subscription (as rclpy's wait_for_message waits): the half-made
+    node's other services (its parameters) are not served yet."""
+    from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
     from std_msgs.msg import String
 
-    heard = []
-    sub = node.create_subscription(String, topic, heard.append, _instance_qos())
-    executor = SingleThreadedExecutor(context=node.context)
-    executor.add_node(node)
+    sub = node.create_subscription(String, topic, lambda _: None, _instance_qos())
     try:
         end = time.monotonic() + timeout
         while time.monotonic() < end:
-            executor.spin_once(timeout_sec=0.1)
-            if heard:
+            wait_set = _rclpy.WaitSet(1, 0, 0, 0, 0, 0, node.context.handle)
+            wait_set.clear_entities()
+            wait_set.add_subscription(sub.handle)
+            wait_set.wait(100_000_000)  # ns: the graph is read again every 0.1 s
+            if sub.handle.pointer in wait_set.get_ready_entities("subscription") and \
+                    sub.handle.take_message(sub.msg_type, sub.raw) is not None:
                 return "alive"
             if _twins(node) <= 1:
                 return "gone"
         return "silent"
     finally:
-        executor.remove_node(node)
-        executor.shutdown()
         node.destroy_subscription(sub)
 
 
