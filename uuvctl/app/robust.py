@@ -153,6 +153,7 @@ def run(args, parser) -> int:
     doc.update({**about, "candidates": len(result.candidates), "elapsed_s": elapsed})
     try:
         out.mkdir(parents=True, exist_ok=True)
+        (out / "robust.interrupted.json").unlink(missing_ok=True)  # an earlier interrupted run's part: superseded
         (out / "gains.yaml").write_text(gains_yaml(result.candidates[result.robust_best], doc))
         (out / "robust.json").write_text(json.dumps(doc, indent=2) + "\n")
         plots.save_robust(out / "robust.png", check["cost"][:, 0, 1:].sum(axis=0), check["cost"][:, 1, 1:].sum(axis=0),

@@ -111,14 +111,16 @@ def sweep(
     if n * duration * control_rate > MAX_VEHICLE_TICKS:  # before anything of that size is built
         raise ValueError(f"{n} combinations x {duration * control_rate:.0f} ticks is more than "
                          f"{MAX_VEHICLE_TICKS:,}; use a coarser grid or a shorter --duration")
-    if announce is not None:
-        announce(n)
     grid = list(itertools.product(*axes))
     mode = mode or (ATTITUDE if step.is_attitude else FULL)
     kx, c, kd = (np.array([g[i] for g in grid]) for i in range(3))
     gains = Gains(Kx=np.repeat(kx[:, None], 3, 1), c=np.repeat(c[:, None], 3, 1), Kd=np.repeat(kd[:, None], 6, 1))
     # open water, as run_step
-    sim = Simulator(vehicle, dt, control_rate, thrust_limits, thrusters=thrusters, surface=None)
+    sim = Simulator(vehicle, dt, control_rate, thrust_limits, thrusters=thrusters, surface=None)  # checks dt
+    if not (math.isfinite(duration) and duration >= 1.0 / control_rate):
+        raise ValueError(f"duration: must be at least one control period ({1.0 / control_rate:g} s), got {duration:g}")
+    if announce is not None:
+        announce(n)
     ctl = batch_pd_controller(controller_vehicle or vehicle, gains, step.x_d, step.q_d, mode)
     peak_f, peak_t, saturated = np.zeros(n), np.zeros(n), np.zeros(n, dtype=bool)
 
