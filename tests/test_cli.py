@@ -60,6 +60,7 @@ def test_scenario_writes_a_summary(tmp_path):
         (["--rate", "30"], "whole number"),
         (["--scenario", "table3.2", "--yaw", "10"], "--scenario"),
         (["--yaw", "0"], "empty"),
+        (["--dt", "1e-9"], "dt must be at least 1e-06 s"),  # 25 million RK4 steps per tick: days
     ],
 )
 def test_bad_arguments_exit_2_with_a_message(args, message, capsys, tmp_path):

@@ -92,10 +92,15 @@ class Trajectory:
         return self.s[..., NU]
 
 
+MIN_DT = 1e-6  # s: RK4 on this model gains nothing below it, and a typo (1e-9) would run for days
+
+
 def substeps(dt: float, control_rate: float) -> int:
     """Integration steps per control period; refuses a period that is not a whole number of steps."""
     if not (np.isfinite(dt) and dt > 0):
         raise ValueError(f"dt must be positive, got {dt}")
+    if dt < MIN_DT:
+        raise ValueError(f"dt must be at least {MIN_DT:g} s, got {dt:g}")
     if not (np.isfinite(control_rate) and control_rate > 0):
         raise ValueError(f"control_rate must be positive, got {control_rate}")
     n = int(round(1.0 / (control_rate * dt)))
