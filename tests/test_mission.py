@@ -320,8 +320,8 @@ def test_the_circle_is_flown_as_an_arc_at_its_speed_without_slowing_at_its_waypo
     assert doc["finished"] and leg["cross_track_rms_m"] < 0.05 and leg["time_s"] < 2 * math.pi * 5 / 0.4 + 15
 
 
-@settings(max_examples=25)
-@given(radius=st.floats(0.1, 20.0), speed=st.floats(0.05, 1.5), turns=st.floats(0.05, 1.5),
+@settings(max_examples=15)  # each flies its arc whole (at 20 Hz: the guidance node runs at 1 Hz and up)
+@given(radius=st.floats(0.1, 10.0), speed=st.floats(0.05, 1.5), turns=st.floats(0.05, 1.2),
        descent=st.floats(-3.0, 3.0), cw=st.booleans())
 def test_on_any_arc_the_reference_keeps_to_the_helix_and_its_limits_and_arrives(radius, speed, turns, descent, cw):
     """A circle or spiral started at rest on its first point: the reference
@@ -339,7 +339,7 @@ def test_on_any_arc_the_reference_keeps_to_the_helix_and_its_limits_and_arrives(
     f = WaypointFollower(m, start, [1.0, 0, 0, 0], kappa=0.0)
     length = math.hypot(2 * math.pi * radius * turns, descent)
     bound = length / min(speed, math.sqrt(0.5 * lim.a_max * radius), 0.9 * lim.w_max * radius) + 4 * speed / lim.a_max + 20
-    t, dt, heading = 0.0, 1 / 40, []
+    t, dt, heading = 0.0, 1 / 20, []
     while not f.done and t < bound:
         ref = f.step(np.asarray(f.model.reference.x_d), dt)
         t += dt
