@@ -261,10 +261,10 @@ class WaypointFollower:
 
     def reset(self, x, q) -> None:
         """Go on from rest at (x, q) (a resume after a pause or the pilot's
-        stick): the reference starts there, and an arc being flown is taken
-        up again from its point nearest x."""
+        stick): the reference starts there, and an arc being flown is
+        joined again from there (:func:`join_on_pieces`)."""
         self.model.reset(x, q)
-        self.run = None  # an arc being flown is joined again from its point nearest x
+        self.run = None
 
     def arc_pieces(self, k: int) -> list:
         """:func:`arc_pieces` from waypoint ``k``, made once (a joining
@@ -300,19 +300,18 @@ class WaypointFollower:
         """The reference for the next ``dt`` s, with the vehicle at ``x`` (NED)."""
         if (self.run is None and not self.done and self.index > self._flown
                 and self.mission.waypoints[self.index].arc is not None):
-            joined = self._join(x, dt)
-            if joined is not None:
-                return joined
-            self.run = ArcRun(self, self.index)
+            run = ArcRun(self, self.index)
+            if not run.gentle():
+                return self._join(run, x, dt)
+            self.run = run
         if self.run is not None:
-            ref, _, tangent = self.run.step(dt)
+            ref, tangent = self.run.step(dt)
             self.index = self.run.index
             point, across = self.run.across(x)
             if self.run.finished:  # the last arc's waypoint is reached and held as any, facing along the arc
                 self.run, self._flown = None, self.index
                 self._from = np.asarray(self.mission.waypoints[self.index].position, dtype=float)
-                if math.hypot(tangent[0], tangent[1]) > 1e-6:
-                    self._yaw = math.atan2(tangent[1], tangent[0])
+                self._yaw = _heading(tangent, self._yaw)
             return self._compensated(ref, x, point, across, dt)
         x_t, q_t = self._target()
         ref = self.model.step(x_t, q_t, dt)
@@ -333,21 +332,17 @@ class WaypointFollower:
                     self.done = True
         return out
 
-    def _join(self, x, dt: float) -> Reference | None:
-        """Before an arc run: unless the reference is near the arcs and slow
-        enough across them for the run's blend to stay within a_max / 2
-        (:meth:`ArcRun.gentle`), it goes to their nearest point through the
-        filter, within its limits (a resume where the pilot left the
-        vehicle, a wide acceptance radius), and this gives that step; None
-        once the run can begin."""
-        run = ArcRun(self, self.index)
-        if run.gentle():
-            return None
+    def _join(self, run: ArcRun, x, dt: float) -> Reference:
+        """A step towards the arcs ``run`` would fly, before it begins: the
+        reference is too far from them, or too fast across them, for the
+        run's blend to stay within a_max / 2 (:meth:`ArcRun.gentle`; a
+        resume where the pilot left the vehicle, a wide acceptance radius),
+        so it goes to where it joins them through the filter, within its
+        limits."""
         self.index = run.index
-        p, t, _ = on_leg(*run.piece()[1:3], run.s - run.piece()[3])
+        p, t = run.start_point, run.start_tangent
         w = self.mission.waypoints[self.index]
-        yaw = w.yaw if w.yaw is not None else (math.atan2(t[1], t[0]) if math.hypot(t[0], t[1]) > 1e-9
-                                               else self._yaw)
+        yaw = w.yaw if w.yaw is not None else _heading(t, self._yaw)
         ref = self.model.step(p, quat.from_euler(0.0, 0.0, yaw), dt)
         return self._compensated(ref, x, p, p - np.asarray(ref.x_d), dt)  # across the way there
 
@@ -371,6 +366,11 @@ class WaypointFollower:
             self.y_int = self.y_int - across * (1.0 - self.max_shift / (self.kappa * size))
             across = P @ self.y_int
         return dataclasses.replace(ref, x_d=tuple(np.asarray(ref.x_d) + self.kappa * across))
+
+
+def _heading(t, otherwise: float) -> float:
+    """The heading of direction ``t`` (NED), or ``otherwise`` where it is vertical."""
+    return math.atan2(t[1], t[0]) if math.hypot(t[0], t[1]) > 1e-9 else otherwise
 
 
 def arc_pieces(mission, start, k: int) -> list:
@@ -444,6 +444,7 @@ class ArcRun:
         near = min(follower.mission.acceptance_radius, 0.5 * radius)
         i, s, p, t = join_on_pieces(self.pieces, np.asarray(ref.x_d), near)
         self.s, self.s_dot, self.tau = s, min(max(float(np.dot(ref.v_d, t)), 0.0), self.v), 0.0
+        self.start_point, self.start_tangent = p, t  # where the reference joins the arcs
         self.e0 = np.asarray(ref.x_d) - p  # the reference's offset from the arc, and its rate, at the start
         self.e_dot0 = np.asarray(ref.v_d) - self.s_dot * t
         self.index, self.finished = self.pieces[i][0], False
@@ -468,8 +469,8 @@ class ArcRun:
         p, t, _ = on_leg(a, w, float(s))
         return p, t
 
-    def step(self, dt: float) -> tuple[Reference, np.ndarray, np.ndarray]:
-        """Advance ``dt``: the reference, and the arc's point and tangent."""
+    def step(self, dt: float) -> tuple[Reference, np.ndarray]:
+        """Advance ``dt``: the reference, and the arc's tangent there."""
         if not (math.isfinite(dt) and dt > 0):
             raise ValueError(f"reference: dt must be positive, got {dt!r}")
         # The start's offset, dying out critically damped (position and rate continuous), at the new time.
@@ -502,8 +503,8 @@ class ArcRun:
         if w.yaw is not None:
             yaw, rate = w.yaw, 0.0
         elif h2 > 1e-12:  # along the path: the tangent's heading, turning at d psi / ds s'
-            yaw, rate = math.atan2(t[1], t[0]), (t[0] * kappa[1] - t[1] * kappa[0]) / h2 * s_dot
+            yaw, rate = _heading(t, 0.0), (t[0] * kappa[1] - t[1] * kappa[0]) / h2 * s_dot
         else:
             yaw, rate = float(quat.to_euler(np.asarray(self.model.reference.q_d))[2]), 0.0
         ref = self.model.follow(x_d, v_d, a_d, quat.from_euler(0.0, 0.0, yaw), dt, (0.0, 0.0, rate))
-        return ref, p, t
+        return ref, t
