@@ -178,22 +178,17 @@ def keep_interrupted(out: Path, partial, total: int, about: dict) -> int:
     far, not validated; no gains.yaml, which a controller would take as
     done; robust.interrupted.json where ``out`` holds a finished run, which
     stays as it was), one line saying so, exit code 130."""
-    from uuvctl.sim.robust import NAMES
-
     if partial is None:
         print("uuvctl tune: interrupted (Ctrl-C) before any candidate was flown on every sample; nothing was written",
               file=sys.stderr)
         return 130
 
-    def best(i: int) -> dict:
-        return {"gains": dict(zip(NAMES, map(float, partial.candidates[i]))),
-                "robust_score": float(partial.robust_score[i]), "nominal_score": float(partial.nominal_score[i])}
-
     n = len(partial.candidates)
     # A folder that holds a finished run keeps it: this one's part goes beside it.
     name = "robust.interrupted.json" if (out / "gains.yaml").exists() else "robust.json"
     doc = {"interrupted": True, "candidates_flown": n, "candidates_planned": total,
-           "robust_best_so_far": best(partial.robust_best), "nominal_best_so_far": best(partial.nominal_best),
+           "robust_best_so_far": scores(partial, partial.robust_best),
+           "nominal_best_so_far": scores(partial, partial.nominal_best),
            "at_edge": partial.at_edge, **about}
     try:
         out.mkdir(parents=True, exist_ok=True)
@@ -220,19 +215,23 @@ def _gains_text(g: dict) -> str:
     return ", ".join(f"{k} = {v:.3g}" for k, v in g.items())
 
 
+def scores(result, index: int) -> dict:
+    """A candidate's gains and its search scores."""
+    from uuvctl.sim.robust import NAMES
+
+    return {"gains": dict(zip(NAMES, map(float, result.candidates[index]))),
+            "robust_score": float(result.robust_score[index]), "nominal_score": float(result.nominal_score[index])}
+
+
 def summary(result, check, scenarios, duration: float) -> dict:
     """robust.json's figures: both picks, their search scores, and their
     settling times on the fresh samples (per scenario and over all)."""
-    from uuvctl.sim.robust import NAMES
-
     def pick(index: int, row: int) -> dict:
         settle = check["settling_s"][:, row, 1:]
         unstable = check["unstable"][:, row, 1:]
         # A flight that never settles counts as the whole run (its settling time is at least that).
         p95 = np.percentile(np.where(np.isfinite(settle), settle, duration), 95, axis=1)
-        return {"gains": dict(zip(NAMES, map(float, result.candidates[index]))),
-                "robust_score": float(result.robust_score[index]),
-                "nominal_score": float(result.nominal_score[index]),
+        return {**scores(result, index),
                 # The 95th percentile over the samples, averaged over the scenarios.
                 "validation": {"settling_p95_s": float(p95.mean()),
                                "settling_p95_s_per_scenario": {s.name: float(v) for s, v in zip(scenarios, p95)},
