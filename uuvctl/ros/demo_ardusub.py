@@ -241,6 +241,16 @@ def fly_mission(pilot: Pilot, origin, progress) -> dict:
     return doc
 
 
+def closer(plant, pilots: list):
+    """The cleanup for :func:`run_on_ros`: the ``pilots`` (made while it
+    ran) closed, then the ``plant`` stopped."""
+    def cleanup():
+        for pilot in pilots:
+            pilot.close()
+        plant.stop()
+    return cleanup
+
+
 def fly_steps(pilot: Pilot, x_hold, level, progress, steps=STEPS) -> dict:
     """Table 4.1's ``steps`` from ``level`` with depth held at ``x_hold``;
     each one's metrics, with its truth (t, q, q_d) under ``trajectory``."""
@@ -375,12 +385,7 @@ def run(out: Path, speedup: float, binary: str | None, progress=print) -> int:
         pilots.append(Pilot(plant))
         return scenario(pilots[0], progress)
 
-    def cleanup():
-        for pilot in pilots:
-            pilot.close()
-        plant.stop()
-
-    code, results = run_on_ros(fly, cleanup)
+    code, results = run_on_ros(fly, closer(plant, pilots))
     if code:
         return code
     progress("[demo] the same steps and mission on the built-in simulator ...")

@@ -96,12 +96,7 @@ def fly(out: Path, binary: str | None, duration: float, steps, speedup: float, e
         pilot.hold(x_hold, level, da.LEVEL_TIME)
         return {"excite_wall_s": excite_wall, "steps": da.fly_steps(pilot, x_hold, level, progress, steps)}
 
-    def cleanup():
-        for p in pilots:
-            p.close()
-        plant.stop()
-
-    code, sitl = run_on_ros(body, cleanup)
+    code, sitl = run_on_ros(body, da.closer(plant, pilots))
     if code:
         raise DemoError(f"the SITL part failed (exit {code}); see {out}")
     progress("[fit] identify ...")
