@@ -131,7 +131,6 @@ class Flight:
 
         try:
             self.state = (time.monotonic(), *odometry_to_state(m, "ned"))
-
         except InputError:
             pass  # a bad message is no state; staleness catches a stream of them
 
@@ -248,7 +247,7 @@ class Flight:
         lead = int(round(args.lead * args.rate))
         print(f"exciting {', '.join(self.log.meta['dofs'])} of {self.vehicle.name} through the bridge for "
               f"{self.spec.duration:g} s after {args.lead:g} s of hold", flush=True)
-        self.rows = rows = []
+        self.rows = []
         t0 = time.monotonic()
         for k in range(-lead, ticks):
             due = t0 + (k + lead) * period
@@ -266,10 +265,9 @@ class Flight:
             # again and again would claim the vehicle stood still; the gap
             # splits the log for the fit instead.
             if k >= 0 and time.monotonic() - self.state[0] <= 2 * period:
-                rows.append(np.concatenate([[k * period], s, applied, f, pwm]))
-                if len(rows) >= args.rate:  # a second at a time: an interruption loses at most that
+                self.rows.append(np.concatenate([[k * period], s, applied, f, pwm]))
+                if len(self.rows) >= args.rate:  # a second at a time: an interruption loses at most that
                     self.flush()
-                    rows = self.rows
         self.flush()
 
     def flush(self) -> None:
