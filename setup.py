@@ -64,7 +64,9 @@ setup(
                  # the docs site (mkdocs.yml) the README links to; tests/test_docs.py builds it strictly
                  "mkdocs>=1.6", "mkdocs-material>=9.5",
                  # tune --robust on a LocalCluster, and a worker killed mid-run (tests/test_robust.py)
-                 "dask[distributed,diagnostics]>=2024.1"],
+                 "dask[distributed,diagnostics]>=2024.1",
+                 # Lua 5.3, ArduPilot's Lua: the guard script run with stand-in bindings (tests/guard_lua.py)
+                 "lupa>=2.0"],
         # tune --robust --workers N / --scheduler ADDR: Dask's distributed scheduler,
         # and its dashboard (diagnostics brings bokeh, which serves it).
         "cluster": ["dask[distributed,diagnostics]>=2024.1"],

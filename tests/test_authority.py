@@ -9,8 +9,6 @@ the bridge did not ask for, no arm command goes out until an explicit arm
 request made after it.
 """
 
-import struct
-
 import pytest
 from hypothesis import settings
 from hypothesis import strategies as st
@@ -143,59 +141,13 @@ def test_a_restart_and_a_mode_change_are_reported():
     assert events == [("warn", "autopilot mode changed to STABILIZE (not by this bridge)")]
 
 
-def _frame(sys_id, comp, msgid, payload: bytes) -> bytes:
-    """ArduPilot's mavlink_message_t as a script receives it: checksum,
-    magic, len, flags, seq, sysid, compid, 24-bit msgid, then the payload."""
-    return struct.pack("<HBBBBBBB", 0, 0xFD, len(payload), 0, 0, 0, sys_id, comp) + \
-        msgid.to_bytes(3, "little") + payload
-
-
-def test_guard_command_is_what_the_script_reads_at_its_offsets():
-    """The script reads the sender at bytes 8 and 9, the token and MAGIC at
-    13 and 15, controls at 21 and the mode at 53 (1-based, Lua's
-    string.unpack): encode a real ACTUATOR_CONTROL_TARGET with pymavlink and
-    read it back at those offsets."""
-    from pymavlink.dialects.v20 import common
-
-    t, controls, mode = guard.command(4321, [1600, 1400, 0, 1500, 1900, 1100, 1500, 1500], True)
-    msg = common.MAVLink_actuator_control_target_message(t, mode, controls)
-    mav = common.MAVLink(None, srcSystem=255, srcComponent=190)
-    payload = msg.pack(mav)[10:-2]  # MAVLink 2 header of 10 bytes, the CRC
-    raw = _frame(255, 190, 140, payload.ljust(41, b"\0"))  # a receiver zero-fills a truncated payload
-    lua = lambda fmt, pos: struct.unpack_from("<" + fmt, raw, pos - 1)  # noqa: E731
-    assert lua("BB", 8) == (255, 190)
-    assert int.from_bytes(raw[9:12], "little") == 140
-    assert lua("HH", 13) == (4321, guard.MAGIC)
-    assert lua("8f", 21) == (1600, 1400, 0, 1500, 1900, 1100, 1500, 1500)
-    assert lua("B", 53) == (1,)
-    with pytest.raises(ValueError):
-        guard.command(0, [1500] * 8, True)
-
-
-def test_guard_report_and_problems():
-    r = guard.Report()
-    own = (255 * 256 + 190, 77)
-    assert guard.problem(r, 0.0, own) == "the guard does not answer"
-    for name, value in [("UVG_VER", guard.VERSION), ("UVG_OWN", 255 * 256 + 191), ("UVG_TOK", 12),
-                        ("UVG_DSQ", 2), ("UVG_DIS", 254 * 256 + 190)]:
-        assert r.take(name + "\x00" * 3, float(value), 1.0)
-    assert not r.take("CamTilt", 0.5, 1.0) and not r.take("UVG_OWN", 0.5, 1.0)
-    assert r.disarms == 2 and r.disarmed_by == 254 * 256 + 190
-    assert "the guard follows 255/191 (session 12)" in guard.problem(r, 1.2, own)
-    r.take("UVG_TOK", 77.0, 1.3)
-    r.take("UVG_OWN", float(own[0]), 1.3)
-    assert guard.problem(r, 1.3, own) is None
-    r.take("UVG_VER", guard.VERSION + 1.0, 1.4)
-    assert "version" in guard.problem(r, 1.4, own)
-    assert guard.problem(r, 1.4 + 10 * guard.REPORT_PERIOD, own) == "the guard does not answer"
-
-
 def test_a_bridges_heartbeat_is_told_from_a_ground_stations():
     class Hb:
         def __init__(self, type_, mode):
             self.type, self.custom_mode = type_, mode
 
-    assert guard.bridge_token(Hb(6, guard.heartbeat_mode(99))) == 99
+    assert guard.bridge_token(Hb(18, guard.heartbeat_mode(99))) == 99  # an onboard controller
+    assert guard.bridge_token(Hb(6, guard.heartbeat_mode(99))) == 99  # a bridge that speaks as the GCS
     assert guard.bridge_token(Hb(6, 0)) is None  # QGroundControl
     assert guard.bridge_token(Hb(12, guard.heartbeat_mode(99))) is None  # a vehicle
 
@@ -208,3 +160,32 @@ def test_a_disarm_that_only_drops_the_wish_sends_nothing_to_a_pilots_vehicle():
     a.request(False, 1.0, command=False)
     assert [a.action(t) for t in (1.0, 2.5, 4.0, 6.0)] == [None] * 4
     assert a.latch is None
+
+
+def test_a_mode_other_than_the_asked_one_latches_once_confirmed():
+    """Armed in the asked mode (MANUAL), a SURFACE from anyone latches like
+    a foreign disarm; the guard's report then names the cause; no arm
+    command goes out until a new request."""
+    a = Authority(mode="MANUAL")
+    a.heartbeat(False, "STABILIZE", 0.0)
+    a.request(True, 1.0)
+    a.mode_asked(1.0)
+    assert a.heartbeat(False, "MANUAL", 1.2) == [("info", "autopilot mode set to MANUAL for arming")]
+    a.heartbeat(True, "MANUAL", 1.5)
+    assert a.mode_confirmed and a.latch is None
+    events = a.heartbeat(True, "SURFACE", 3.0)
+    assert a.latch == "mode changed to SURFACE" and not a.want_armed and events
+    assert a.guard_yield("failsafe: leak (mode SURFACE)") == []  # already latched: the text is refined
+    assert a.latch == "failsafe: leak (mode SURFACE)"
+    assert [a.action(t) for t in (4.0, 6.0, 8.0)] == [None] * 3
+    a.request(True, 9.0)
+    assert a.latch is None and a.want_armed
+
+
+def test_a_guard_fault_latches_and_asks_for_a_check():
+    a = Authority()
+    a.heartbeat(True, "MANUAL", 0.0)
+    a.request(True, 0.5)
+    events = a.fault("the guard does not answer")
+    assert a.latch == "the guard does not answer" and a.recheck and not a.want_armed
+    assert "no drive until a new arm request" in events[0][1]

@@ -51,7 +51,7 @@ ROS_VERBS = {
 }
 
 #: The few options of its own a node verb takes besides --ros-args.
-NODE_OPTIONS = {"ardusub": ("--restore", "--install-guard")}
+NODE_OPTIONS = {"ardusub": ("--restore", "--install-guard", "--setup-signing", "--clear-signing")}
 
 #: ROS tools that parse their own arguments: (module in uuvctl.ros, help).
 ROS_TOOLS = {

@@ -15,7 +15,13 @@ The rules (the pilot's disarm wins, from any source):
    the guard and the parameters again (``recheck``).
 4. The bridge's own disarm is repeated until the autopilot reports it; the
    bridge never disarms a vehicle that someone else armed later.
-5. A mode change is never the bridge's (it sends none): it is reported.
+5. ArduSub's mode wins. The bridge asks for one mode (``mode``) when it
+   arms; once ArduSub has confirmed it, any other mode (a station, an RC
+   switch, a failsafe: SURFACE on a leak or a low battery) latches as a
+   disarm does. The guard's report names the cause (:meth:`guard_yield`).
+   A mode change while the bridge does not drive is only reported.
+6. A fault of the guard (silent, restarted, following someone else)
+   latches and asks for the guard to be checked again (:meth:`fault`).
 
 :class:`Authority` is driven by the bridge's link thread and by a
 stateful property test alike.
@@ -27,13 +33,17 @@ import math
 
 BOOT_STEP_BACK = 1.0  # s: the boot clock going back by more than this is a restart
 OWN_DISARM_WINDOW = 3.0  # s: a disarm this soon after our own request is ours
+OWN_MODE_WINDOW = 3.0  # s: the asked mode this soon after we asked for it is our change
+MODE_LATCH = "mode changed to "  # a mode latch the guard's report has not yet explained
 UNKNOWN_DISARM = "disarmed by another source (a ground station, an RC switch or a failsafe)"
 
 
 class Authority:
-    def __init__(self, retry: float = 1.0, tries: int = 3):
+    def __init__(self, retry: float = 1.0, tries: int = 3, mode: str = "MANUAL"):
         self.retry = retry
         self.tries = tries
+        self.wanted_mode = mode  # the mode the bridge arms and drives in
+        self.mode_confirmed = False  # ArduSub armed in wanted_mode since the request
         self.want_armed = False  # the operator's explicit wish, as far as it still holds
         self.latch: str | None = None  # why the bridge will not arm until asked again
         self.latches = 0  # how many times it latched: a new latch for the controller
@@ -44,6 +54,7 @@ class Authority:
         self._last_try = -math.inf
         self._tried = 0
         self._boot: float | None = None
+        self._mode_asked = -math.inf
 
     # -- the operator -------------------------------------------------------------
     def request(self, arm: bool, now: float, command: bool = True) -> None:
@@ -51,6 +62,7 @@ class Authority:
         request clears the latch: it was made after the disarm. A disarm with
         ``command`` false only drops the wish (the bridge had not armed the
         vehicle): no disarm goes out."""
+        self.mode_confirmed = False
         if arm:
             self.want_armed, self.latch = True, None
             self._tried, self._last_try = 0, -math.inf
@@ -78,9 +90,39 @@ class Authority:
         if before is False and armed and not self.want_armed:
             events.append(("warn", "ArduSub armed by another source: this bridge stays neutral"))
         if self.mode is not None and mode != self.mode:
-            events.append(("warn", f"autopilot mode changed to {mode} (not by this bridge)"))
+            if mode == self.wanted_mode and now - self._mode_asked <= OWN_MODE_WINDOW:
+                events.append(("info", f"autopilot mode set to {mode} for arming"))
+            else:
+                events.append(("warn", f"autopilot mode changed to {mode} (not by this bridge)"))
         self.mode = mode
+        if self.want_armed and armed and mode == self.wanted_mode:
+            self.mode_confirmed = True
+        elif self.want_armed and self.mode_confirmed and mode != self.wanted_mode:
+            self._latch(MODE_LATCH + mode)
+            events.append(("warn", f"ArduSub {self.latch}: no drive until a new arm request"))
         return events
+
+    def mode_asked(self, now: float) -> None:
+        """The bridge sent DO_SET_MODE for its wanted mode."""
+        self._mode_asked = now
+
+    def guard_yield(self, why: str) -> list[tuple[str, str]]:
+        """The guard handed the outputs back for a mode; ``why`` names the
+        cause ("failsafe: leak (mode SURFACE)"). It may come before or after
+        the heartbeat that shows the mode."""
+        if self.want_armed:
+            self._latch(why)
+            return [("warn", f"ArduSub {why}: no drive until a new arm request")]
+        if self.latch is not None and self.latch.startswith(MODE_LATCH):
+            self.latch = why
+        return []
+
+    def fault(self, why: str, recheck: bool = True) -> list[tuple[str, str]]:
+        """Something the bridge drives through failed (the guard went silent,
+        restarted, or follows another sender): latch, and check it again."""
+        was = self.want_armed
+        self._latch(why, recheck=recheck)
+        return [("warn", f"{why}: neutral" + (", no drive until a new arm request" if was else ""))]
 
     def guard_disarm(self, by: int, now: float) -> list[tuple[str, str]]:
         """The guard saw a disarm; ``by`` is the sender of the disarm command
@@ -117,6 +159,7 @@ class Authority:
 
     def _latch(self, why: str, recheck: bool = False) -> None:
         self.want_armed, self.latch = False, why
+        self.mode_confirmed = False
         self.latches += 1
         self.recheck = self.recheck or recheck
         self._tried = self.tries  # no arming retries

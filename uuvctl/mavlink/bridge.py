@@ -1,9 +1,16 @@
 """The ArduSub bridge's MAVLink side (pymavlink), without ROS.
 
-One thread owns the link: it reads every message, keeps the GCS heartbeat
-(system id 255, 2 Hz), streams the output at ``rate`` Hz and runs the
-failsafes on the monotonic clock, so they act even if the caller (the ROS
-node) stalls. Other threads call :meth:`Bridge.command`, :meth:`Bridge.arm`
+One thread owns the link: it reads every message, keeps the bridge's
+heartbeat (2 Hz), streams the output at ``rate`` Hz and runs the failsafes
+on the monotonic clock, so they act even if the caller (the ROS node)
+stalls.
+
+Who the bridge is on MAVLink: with the guard, a companion computer (the
+vehicle's system id, component 191, MAV_COMP_ID_ONBOARD_COMPUTER), so the
+pilot's station stays ArduSub's GCS (MAV_GCS_SYSID) and ArduSub's GCS
+failsafe watches the pilot's link. ArduSub takes RC_CHANNELS_OVERRIDE and
+MANUAL_CONTROL only from its GCS, so pass-through and manual control speak
+as the GCS, and say so. Other threads call :meth:`Bridge.command`, :meth:`Bridge.arm`
 and :meth:`Bridge.stop`. Arming follows :mod:`uuvctl.mavlink.authority`: the
 pilot's disarm wins, from any source, and latches.
 
@@ -12,10 +19,12 @@ Direct thruster control has two ways in:
 * ``output="thrusters"`` (the default): through the guard, a Lua script on
   the autopilot (:mod:`uuvctl.mavlink.guard`). The bridge streams each
   thruster's PWM in ACTUATOR_CONTROL_TARGET; the guard writes it with a
-  short timeout, only while ArduSub is armed, for one bridge at a time. No
-  parameter is changed, so a dead bridge leaves nothing to undo. At start
-  the bridge checks that the guard runs, is this package's version and
-  follows nobody else, and refuses to drive otherwise.
+  short timeout, only within an arming this bridge commanded and in the
+  mode it asked for, for one bridge at a time. No parameter is changed, so
+  a dead bridge leaves nothing to undo. At start the bridge checks that the
+  guard runs, is the very script this package ships (its SHA-256, read back
+  by MAVLink FTP) and follows nobody else, and refuses to drive otherwise;
+  while it runs, a silent, restarted or foreign-following guard latches.
 * ``output="passthrough"``, the fallback for autopilots without scripting:
   ArduSub's RC input pass-through. At start the bridge saves
   SERVOn_FUNCTION and RC_OVERRIDE_TIME to disk
@@ -58,10 +67,53 @@ LISTEN = 1.1  # s at start: two heartbeats of another bridge (2 Hz), two reports
 GUARD_WAIT = 3.0  # s for the guard's first report
 TELEMETRY_GAP = 1.0  # s without attitude (heartbeat alive): the telemetry is asked for again
 OUTPUTS = ("thrusters", "passthrough", "manual_control")
+#: The modes the bridge may arm and drive in (where the outputs go when the guard hands them back).
+ARM_MODES = ("MANUAL", "STABILIZE", "ALT_HOLD")
+MAV_COMP_ID_ONBOARD_COMPUTER = 191
+MAV_COMP_ID_MISSIONPLANNER = 190
+DEFAULT_GCS_SYSID = 255  # ArduSub's MAV_GCS_SYSID unless set
+RECHECK_GAP = 1.0  # s between checks of a guard that failed one
+#: Where ArduSub takes the bridge's output only from its GCS (GCS_MAVLINK_Sub: "Only accept control from our gcs").
+GCS_ONLY = {"passthrough": "RC_CHANNELS_OVERRIDE", "manual_control": "MANUAL_CONTROL"}
+MODE_NUMBERS = {name: number for number, name in mav.SUB_MODES.items()}
+MAV_CMD_DO_SET_MODE = 176
+MAV_MODE_FLAG_CUSTOM_MODE_ENABLED = 1
 
 
 class BridgeError(RuntimeError):
     pass
+
+
+def _new_session(old: int) -> int:
+    """A guard session in 1..65535, not ``old``."""
+    while True:
+        session = secrets.randbelow(0xFFFF) + 1
+        if session != old:
+            return session
+
+
+def load_key(path: str) -> bytes:
+    """The 32-byte MAVLink 2 signing key from a file of 64 hex digits;
+    raises ConfigError naming the problem (missing, unreadable, malformed,
+    readable by others)."""
+    from uuvctl.core.config import ConfigError
+
+    p = os.path.expanduser(path)
+    try:
+        with open(p) as f:
+            text = f.read().strip()
+        mode = os.stat(p).st_mode
+    except OSError as exc:
+        raise ConfigError("signing_key", f"cannot read {p}: {exc.strerror}") from None
+    if mode & 0o077:
+        raise ConfigError("signing_key", f"{p} is readable by others (mode {mode & 0o777:o}): chmod 600 {p}")
+    try:
+        key = bytes.fromhex(text)
+    except ValueError:
+        key = b""
+    if len(key) != 32:
+        raise ConfigError("signing_key", f"{p} must hold 64 hex digits (a 32-byte key)")
+    return key
 
 
 @dataclasses.dataclass(frozen=True)
@@ -76,8 +128,12 @@ class BridgeSettings:
     voltage: float = 16.0  # V, until the autopilot reports its battery
     target_system: int = 0  # 0: the first submarine heard
     saved_params: str = DEFAULT_SAVED_PARAMS
-    source_system: int = 255
-    source_component: int = 190  # MAV_COMP_ID_MISSIONPLANNER
+    # 0: the vehicle's own system id with the guard (a companion computer),
+    # ArduSub's MAV_GCS_SYSID for pass-through and manual control
+    source_system: int = 0
+    source_component: int = 0  # 0: 191 (onboard computer) with the guard, 190 as the GCS
+    mode: str = "MANUAL"  # the ArduSub mode the bridge arms and drives in
+    signing_key: str = ""  # a file with the MAVLink 2 signing key (64 hex digits); "" = unsigned
 
 
 class Bridge:
@@ -102,17 +158,27 @@ class Bridge:
         self.on_state = on_state or (lambda est: None)
         self.on_event = on_event or (lambda level, text: None)
         self.clock = clock
+        # The identity is taken once the vehicle is known (_take_identity); until then nothing is sent.
         self._connect = connect or (lambda dev: mavutil.mavlink_connection(
-            dev, source_system=settings.source_system, source_component=settings.source_component,
+            dev, source_system=settings.source_system or 1,
+            source_component=settings.source_component or MAV_COMP_ID_ONBOARD_COMPUTER,
             robust_parsing=True, autoreconnect=True))
+        self.key = load_key(settings.signing_key) if settings.signing_key else None
         self.conn = None
         self.tracker = mav.StateTracker()
         self.saved = mav.SavedParams(settings.saved_params)
-        self.token = secrets.randbelow(0xFFFF) + 1  # this run's session, for the guard and other bridges
-        self.own = (settings.source_system * 256 + settings.source_component, self.token)
-        self.authority = auth.Authority(retry=ARM_RETRY)
+        self.token = secrets.randbelow(0xFFFF) + 1  # this run, in the heartbeat: other bridges know it
+        self.identity: int | None = None  # system * 256 + component, once taken
+        self.session = _new_session(0)  # the guard's session, renewed at each arm request
+        self._arm_session = self.session
+        self.seq = 0  # the last sequence sent to the guard (increases across sessions)
+        self.authority = auth.Authority(retry=ARM_RETRY, mode=settings.mode)
         self.report = guard.Report()
+        self.guard_problem: str | None = None  # why the guard cannot be driven through now
+        self._guard_run: int | None = None  # the run of the guard that was checked
+        self._next_check = -1e9
         self._disarms_seen: int | None = None  # the guard's disarm count already taken
+        self._yields_seen: int | None = None
         self.others: dict[tuple[int, int, int], float] = {}  # other bridges (system, component, token): last seen
         self.conflict: str | None = None
         self.texts: list[tuple[float, str]] = []  # the autopilot's latest STATUSTEXTs (receipt, text)
@@ -205,12 +271,15 @@ class Bridge:
             return True, "disarmed"
         if not self.link_ok:
             return False, "refused: no heartbeat from the autopilot"
+        if self.guard_problem is not None:
+            return False, f"refused: {self.guard_problem}"
         self._arm_result.clear()
         with self._arm_lock:
             self.authority.request(True, now)
+        self._arm_session = _new_session(self.session)  # a new arm, a new session: older commands are stale
         self._send_arm(True)
-        deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline and not self.vehicle_armed:
+        deadline = self.clock() + timeout
+        while self.clock() < deadline and not self.vehicle_armed:
             if self._arm_result.wait(0.05) and not self.want_armed:
                 return False, "refused by the autopilot"
         if self.vehicle_armed:
@@ -230,8 +299,9 @@ class Bridge:
             "latched": self.authority.latch,  # why it will not arm until asked again
             "latches": self.authority.latches,
             "output": self.settings.output,
-            "source": f"{self.settings.source_system}/{self.settings.source_component}",
-            "session": self.token,
+            "mode": self.settings.mode,
+            "source": None if self.identity is None else guard.ident(self.identity),
+            "signing": self.key is not None,
             "guard": self._guard_status(now),
             "conflict": self.conflict,
             "active": self.active,
@@ -257,19 +327,22 @@ class Bridge:
             return None
         r = self.report
         return {"answers": r.fresh(now), "version": r.version,
-                "follows": None if r.follows() is None else f"{guard.ident(r.owner)} session {r.token}"}
+                "follows": None if not r.owner else guard.ident(r.owner), "licensed": r.licensed,
+                "problem": self.guard_problem}
 
     # -- the link thread ---------------------------------------------------------
     def _run(self) -> None:
         try:
             self._open()
             if self._wait(lambda: self.system is not None, None, "the autopilot's heartbeat"):
+                self._take_identity(drives=True)
                 self._request_streams(self.clock())
                 self._prepare(again=False)
                 self.active = True
-                self.on_event("info", f"streaming {self.settings.output} to system {self.system}")
+                self.on_event("info", f"streaming {self.settings.output} to system {self.system} as "
+                                      f"{guard.ident(self.identity)}")
                 while not self._stop.is_set():
-                    if self.authority.recheck and self.link_ok:
+                    if self.authority.recheck and self.link_ok and self.clock() >= self._next_check:
                         self.authority.recheck = False
                         self._prepare(again=True)
                     self._poll(self._idle_time())
@@ -292,6 +365,8 @@ class Bridge:
                 self._stop.wait(1.0)
         if self.conn is None:
             return
+        if self.key is not None:
+            self.conn.setup_signing(self.key, sign_outgoing=True)
         if isinstance(self.conn, mavutil.mavudp):
             recv, server = self.conn.recv, self.conn.udp_server
 
@@ -318,6 +393,32 @@ class Bridge:
                 return data
 
             self.conn.recv = datagram_recv
+
+    def _take_identity(self, drives: bool) -> None:
+        """Who the bridge is, once the vehicle is known. With the guard (and
+        for the offline tools): a companion computer on the vehicle, so the
+        pilot's station stays ArduSub's GCS. Pass-through and manual control
+        must be the GCS: ArduSub takes their messages from nobody else."""
+        out, s = self.settings.output, self.settings
+        if drives and out in GCS_ONLY:
+            gcs = self._read_param_or_none("MAV_GCS_SYSID")
+            if gcs is None:
+                gcs = self._read_param_or_none("SYSID_MYGCS")  # its name before ArduSub 4.7
+            gcs = DEFAULT_GCS_SYSID if gcs is None else int(gcs)
+            sysid = s.source_system or gcs
+            if sysid != gcs:
+                raise BridgeError(f"output {out}: ArduSub takes {GCS_ONLY[out]} only from its ground station "
+                                  f"(MAV_GCS_SYSID {gcs}), and this bridge would be system {sysid}: set "
+                                  f"source_system:={gcs} (or 0), or fly through the guard (output:=thrusters)")
+            comp = s.source_component or MAV_COMP_ID_MISSIONPLANNER
+            self.on_event("warn", f"output {out}: ArduSub takes {GCS_ONLY[out]} only from its GCS, so this bridge "
+                                  f"speaks as {sysid}/{comp}: ArduSub's GCS failsafe (FS_GCS_ENABLE) watches this "
+                                  "bridge, not the pilot's station")
+        else:
+            sysid, comp = s.source_system or self.system, s.source_component or MAV_COMP_ID_ONBOARD_COMPUTER
+        self.identity = sysid * 256 + comp
+        self.conn.source_system, self.conn.source_component = sysid, comp
+        self.conn.mav.srcSystem, self.conn.mav.srcComponent = sysid, comp
 
     def _wait(self, done: Callable[[], bool], timeout: float | None, what: str) -> bool:
         """Poll the link until ``done()``; False if stopped. A timeout raises."""
@@ -425,7 +526,7 @@ class Bridge:
         if token is None:
             return False
         key = (msg.get_srcSystem(), msg.get_srcComponent(), token)
-        if key[0] * 256 + key[1] == self.own[0] and token == self.token:
+        if token == self.token and key[0] * 256 + key[1] == self.identity:
             return True  # our own, echoed by a router
         if key not in self.others and self.active:
             self.conflict = f"another uuvctl bridge ({key[0]}/{key[1]}, session {token}) is on this autopilot"
@@ -434,25 +535,52 @@ class Bridge:
         return True
 
     def _guard_reported(self, now: float) -> None:
-        """A whole report from the guard: its disarm count, whom it follows."""
+        """A whole report from the guard: its disarms and mode yields, its
+        run, whom it follows."""
         r = self.report
-        if self._disarms_seen is not None and r.disarms > self._disarms_seen:
-            with self._arm_lock:
-                events = self.authority.guard_disarm(r.disarmed_by, now)
-            for level, text in events:
-                self.on_event(level, text)
-        self._disarms_seen = r.disarms
-        follows = r.follows()
-        if self.active and self.settings.output == "thrusters" and follows not in (None, self.own):
-            raise BridgeError(f"the guard now follows {guard.ident(follows[0])} (session {follows[1]}): "
-                              "another bridge took this vehicle; this one stops")
+        events = []
+        with self._arm_lock:
+            if self._disarms_seen is not None and r.disarms > self._disarms_seen:
+                events += self.authority.guard_disarm(r.disarmed_by, now)
+            if self._yields_seen is not None and r.yields > self._yields_seen:
+                mode = mav.SUB_MODES.get(r.yield_mode, str(r.yield_mode))
+                events += self.authority.guard_yield(guard.yield_text(mode, r.yield_reason, r.yield_by))
+        self._disarms_seen, self._yields_seen = r.disarms, r.yields
+        for level, text in events:
+            self.on_event(level, text)
+        if self.settings.output != "thrusters" or not self.active or self.guard_problem is not None:
+            return
+        if self._guard_run is not None and r.run != self._guard_run:
+            self._guard_fault("the guard restarted (scripting restarted on the autopilot)")
+        elif r.owner and r.owner != self.identity:
+            self._guard_fault(f"the guard follows {guard.ident(r.owner)}, not this bridge")
+        elif r.owner == self.identity and self.seq < guard.SEQ_REPORTED and r.seq > self.seq:
+            self.conflict = (f"another sender uses this bridge's identity ({guard.ident(self.identity)}): the guard "
+                             f"took sequence {r.seq}, this bridge sent up to {self.seq}")
+            self._guard_fault(self.conflict)
+
+    def _guard_fault(self, why: str) -> None:
+        """The guard cannot be driven through: neutral at once, latched, and
+        checked again (:meth:`_check_guard`) before anything drives."""
+        self.guard_problem = why
+        with self._arm_lock:
+            events = self.authority.fault(why)
+        self.on_event("error", why)
+        for level, text in events:
+            self.on_event(level, text)
+        self._send_output(self.clock())
 
     def _duties(self, now: float) -> None:
         """Heartbeat, link watchdog, arming retries, the output stream."""
-        if now - self._last_hb_sent >= HEARTBEAT_PERIOD:
+        if self.identity is not None and now - self._last_hb_sent >= HEARTBEAT_PERIOD:
             self._last_hb_sent = now
             mode = guard.heartbeat_mode(self.token)
-            self._send(lambda m: m.heartbeat_send(mav.MAV_TYPE_GCS, mav.MAV_AUTOPILOT_INVALID, 0, mode, 0))
+            kind = mav.MAV_TYPE_GCS if self.identity % 256 != MAV_COMP_ID_ONBOARD_COMPUTER \
+                else guard.MAV_TYPE_ONBOARD_CONTROLLER
+            self._send(lambda m: m.heartbeat_send(kind, mav.MAV_AUTOPILOT_INVALID, 0, mode, 0))
+        if (self.active and self.settings.output == "thrusters" and self.guard_problem is None
+                and not self.report.fresh(now)):
+            self._guard_fault("the guard does not answer (scripting stopped on the autopilot?)")
         if self.link_ok and self.heartbeat.expired(now):
             self.link_ok = False
             with self._arm_lock:
@@ -484,12 +612,27 @@ class Bridge:
                 pass  # a dead socket: the watchdog and the autopilot's own timeout act
 
     def _send_arm(self, arm: bool, counted: bool = False) -> None:
+        """The arm or disarm command. An arm first asks for the bridge's mode,
+        and names its session and mode for the guard (param3, param4)."""
+        now = self.clock()
         if not counted:
             with self._arm_lock:
-                self.authority.sent(arm, self.clock())
-        comp = self.component
-        self._send(lambda m: m.command_long_send(self.system or 1, comp, mav.MAV_CMD_COMPONENT_ARM_DISARM, 0,
-                                                 1 if arm else 0, 0 if arm else mav.FORCE_DISARM, 0, 0, 0, 0, 0))
+                self.authority.sent(arm, now)
+        comp, target = self.component, self.system or 1
+        if not arm:
+            self._send(lambda m: m.command_long_send(target, comp, mav.MAV_CMD_COMPONENT_ARM_DISARM, 0,
+                                                     0, mav.FORCE_DISARM, 0, 0, 0, 0, 0))
+            return
+        number = MODE_NUMBERS[self.settings.mode]
+        if self.mode != self.settings.mode:
+            with self._arm_lock:
+                self.authority.mode_asked(now)
+            self._send(lambda m: m.command_long_send(target, comp, MAV_CMD_DO_SET_MODE, 0,
+                                                     MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, number, 0, 0, 0, 0, 0))
+        p3, p4 = guard.arm_params(self._arm_session, number)
+        self._send(lambda m: m.command_long_send(target, comp, mav.MAV_CMD_COMPONENT_ARM_DISARM, 0,
+                                                 1, 0, p3, p4, 0, 0, 0))
+        self.session = self._arm_session
 
     def _request_streams(self, now: float) -> None:
         self._streams_requested = now
@@ -509,6 +652,10 @@ class Bridge:
             return self.authority.latch or "disarmed"
         if not self.vehicle_armed:
             return "autopilot disarmed"
+        if self.guard_problem is not None:
+            return self.guard_problem
+        if self.mode != self.settings.mode:
+            return f"ArduSub is in {self.mode}, not {self.settings.mode}"
         if self.wrench.expired(now):
             return f"no desired_wrench for {self.settings.wrench_timeout:g} s"
         return None
@@ -531,8 +678,10 @@ class Bridge:
             if self.settings.output == "thrusters":
                 # Disarmed here: the guard hands the outputs to ArduSub (the
                 # pilot may fly it). Armed, neutral is written.
-                t, controls, drive = guard.command(self.token, [0 if c == mav.UINT16_MAX else c for c in chans],
-                                                   self.want_armed)
+                self.seq += 1
+                t, controls, drive = guard.command(self.session, self.seq,
+                                                   [0 if c == mav.UINT16_MAX else c for c in chans],
+                                                   self.want_armed and self.guard_problem is None)
                 self._send(lambda m: m.actuator_control_target_send(t, drive, controls))
             else:
                 self._send(lambda m: m.rc_channels_override_send(self.system, self.component, *chans))
@@ -596,7 +745,7 @@ class Bridge:
             raise BridgeError(f"another uuvctl bridge ({s}/{c}, session {token}) is on this autopilot: "
                               "one bridge per vehicle; this one does not drive")
         if self.settings.output == "thrusters":
-            self._check_guard()
+            self._check_guard(again)
         elif self.settings.output == "passthrough":
             if again:
                 failed = self._set_params(mav.passthrough_params(self.output.channels,
@@ -606,21 +755,48 @@ class Bridge:
             else:
                 self._take_over_outputs()
 
-    def _check_guard(self) -> None:
+    def _check_guard(self, again: bool = False) -> None:
+        """The guard runs, is the shipped script and follows nobody else. At
+        start a failure refuses (BridgeError); later (``again``: after a
+        restart, or a guard that went silent, restarted or followed someone
+        else) it keeps the bridge neutral and is tried again."""
         t0 = self.clock()
         self._stop_wait(lambda: self.report.fresh(self.clock()) and self.report.time > t0, GUARD_WAIT)
+        why = None
         if not self.report.fresh(self.clock()):
-            raise BridgeError("the guard does not run on the autopilot: "
-                              f"{guard.scripting_off_hint(self._read_param_or_none('SCR_ENABLE'))}; "
-                              "direct thruster output refused")
-        # An owner that just died is released after OWNER_TIMEOUT.
-        self._stop_wait(lambda: guard.problem(self.report, self.clock(), self.own) is None,
-                        guard.OWNER_TIMEOUT + 3 * guard.REPORT_PERIOD)
-        why = guard.problem(self.report, self.clock(), self.own)
+            why = ("the guard does not run on the autopilot: "
+                   f"{guard.scripting_off_hint(self._read_param_or_none('SCR_ENABLE'))}")
+        else:
+            why = self._script_problem()
+        if why is None:
+            # An owner that just died is released after OWNER_TIMEOUT; a report after the FTP read.
+            self._stop_wait(lambda: guard.problem(self.report, self.clock(), self.identity) is None,
+                            guard.OWNER_TIMEOUT + 3 * guard.REPORT_PERIOD)
+            why = guard.problem(self.report, self.clock(), self.identity)
         if why is not None:
-            raise BridgeError(f"{why}; direct thruster output refused")
-        self._disarms_seen = self.report.disarms
-        self.on_event("info", f"the guard (version {guard.VERSION}) runs on the autopilot")
+            if not again:
+                raise BridgeError(f"{why}; direct thruster output refused")
+            self.guard_problem = why
+            self.authority.recheck = True  # the run loop calls again after RECHECK_GAP
+            self._next_check = self.clock() + RECHECK_GAP
+            return
+        self._disarms_seen, self._yields_seen = self.report.disarms, self.report.yields
+        self._guard_run = self.report.run
+        self.guard_problem = None
+        self.on_event("info", f"the guard (version {guard.VERSION}) runs on the autopilot"
+                      + (": an arm request drives again" if again else ""))
+
+    def _script_problem(self) -> str | None:
+        """The script on the autopilot, read back by MAVLink FTP, against the
+        shipped one (a modified guard can claim any version)."""
+        digest, where = guard.installed_sha256(self.conn, self.system, self.component)
+        self.heartbeat.feed(self.clock())  # MAVFTP read the link meanwhile: the heartbeats went to it
+        if digest is None:
+            return f"cannot check the guard: {where}; run uuvctl ardusub --install-guard"
+        if digest != guard.sha256():
+            return (f"the guard on the autopilot ({where}) is not the script this uuvctl ships (SHA-256 "
+                    f"{digest[:12]}…, expected {guard.sha256()[:12]}…): run uuvctl ardusub --install-guard")
+        return None
 
     def _read_param_or_none(self, name: str) -> float | None:
         try:
@@ -766,9 +942,8 @@ def install_guard(settings: BridgeSettings, on_event: Callable, timeout: float =
             on_event("error", guard.scripting_off_hint(scr))
             return False
         bridge._stop_wait(lambda: False, LISTEN)  # a guard that runs now reports whom it follows
-        if bridge.report.fresh(bridge.clock()) and bridge.report.follows() is not None:
-            owner, token = bridge.report.follows()
-            on_event("error", f"a bridge drives through the guard now ({guard.ident(owner)}, session {token}); "
+        if bridge.report.fresh(bridge.clock()) and bridge.report.owner:
+            on_event("error", f"a bridge drives through the guard now ({guard.ident(bridge.report.owner)}); "
                               "stop it first: restarting scripting would cut its outputs")
             return False
 
@@ -785,6 +960,71 @@ def install_guard(settings: BridgeSettings, on_event: Callable, timeout: float =
             return bridge.report if bridge.report.time is not None and bridge.report.time >= t1 else None
 
         return guard.install(bridge.conn, bridge.system, bridge.component, on_event, wait_report)
+    except BridgeError as exc:
+        on_event("error", str(exc))
+        return False
+    finally:
+        if bridge.conn is not None:
+            bridge.conn.close()
+
+
+def setup_signing(settings: BridgeSettings, on_event: Callable, timeout: float = 30.0, enable: bool = True) -> bool:
+    """``uuvctl ardusub --setup-signing`` (``enable``) or ``--clear-signing``:
+    give the autopilot the key in ``signing_key`` (made there first, mode
+    600, if the file is missing) with SETUP_SIGNING, and check that it signs
+    its messages; or take signing off (an all-zero key). ArduPilot then
+    refuses unsigned messages on every link but its channel 0 (SERIAL0)."""
+    from uuvctl.core.config import ConfigError
+
+    path = settings.signing_key
+    if not path:
+        on_event("error", "set the key file: --ros-args -p signing_key:=FILE (it is made if missing)")
+        return False
+    full = os.path.expanduser(path)
+    if enable and not os.path.exists(full):
+        os.makedirs(os.path.dirname(full) or ".", exist_ok=True)
+        fd = os.open(full, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)
+        with os.fdopen(fd, "w") as f:
+            f.write(secrets.token_bytes(32).hex() + "\n")
+        on_event("info", f"made a new signing key in {full}")
+    try:
+        key = load_key(path)
+    except ConfigError as exc:
+        on_event("error", str(exc))
+        return False
+    bridge = _offline_bridge(settings, on_event)
+    try:
+        if not _reach(bridge, timeout):
+            return False
+        # Unsigned answers are taken here: the autopilot may not have the key yet.
+        bridge.conn.mav.signing.allow_unsigned_callback = lambda mav, msg_id: True
+        stamp = bridge.conn.mav.signing.timestamp  # 10 us since 2015, as the key's start
+        secret, start = (key, stamp) if enable else (bytes(32), 0)
+        bridge._send(lambda m: m.setup_signing_send(bridge.system, bridge.component, list(secret), start))
+        t0 = bridge.clock()
+        signed = []
+
+        def heard_signed(msg, now, handle=bridge._handle):
+            if msg.get_srcSystem() == bridge.system and msg.get_type() == "HEARTBEAT" and now > t0 + 0.2:
+                signed.append(msg.get_signed())
+            handle(msg, now)
+
+        bridge._handle = heard_signed
+        bridge._stop_wait(lambda: len(signed) >= 2, 5.0)
+        if not signed:
+            on_event("error", "no heartbeat from the autopilot after SETUP_SIGNING")
+            return False
+        if enable and not signed[-1]:
+            on_event("error", "the autopilot does not sign its messages: it did not take the key "
+                              "(ArduSub with MAVLink 2 signing is needed)")
+            return False
+        if not enable and signed[-1]:
+            on_event("error", "the autopilot still signs its messages: signing is not off")
+            return False
+        on_event("info", (f"MAVLink 2 signing is on with the key in {full}: the autopilot now refuses unsigned "
+                          "messages on every link but SERIAL0 (its channel 0); give the same key to the pilot's "
+                          "station") if enable else "MAVLink 2 signing is off on the autopilot")
+        return True
     except BridgeError as exc:
         on_event("error", str(exc))
         return False
@@ -811,6 +1051,7 @@ def _reach(bridge: Bridge, timeout: float) -> bool:
     except BridgeError as exc:
         bridge.on_event("error", str(exc))
         return False
+    bridge._take_identity(drives=False)
     return True
 
 
@@ -875,6 +1116,14 @@ PARAMETERS: dict[str, tuple] = {
     "rc_override_time": (0.5, "passthrough only: RC_OVERRIDE_TIME while the bridge runs [s], the "
                               "autopilot's own neutral after a dead bridge (restored at exit)"),
     "voltage": (16.0, "battery voltage [V] for the thruster model until the autopilot reports one"),
+    "mode": ("MANUAL", "the ArduSub mode the bridge sets before it arms and drives in: MANUAL, STABILIZE or "
+                       "ALT_HOLD (what ArduSub does with the outputs the guard hands back); any other mode, "
+                       "set by a station, a switch or a failsafe, latches neutral"),
+    "source_system": (0, "the bridge's MAVLink system id; 0 = the vehicle's own (component 191, a companion "
+                         "computer) with the guard, ArduSub's MAV_GCS_SYSID for passthrough and manual_control, "
+                         "whose messages ArduSub takes only from its GCS"),
+    "signing_key": ("", "file holding the MAVLink 2 signing key (64 hex digits, mode 600); '' = unsigned. "
+                        "uuvctl ardusub --setup-signing gives it to the autopilot"),
     "target_system": (0, "MAVLink system id of the vehicle; 0 = the first submarine heard"),
     "saved_params": (DEFAULT_SAVED_PARAMS, "passthrough only: file that keeps the autopilot's original "
                                            "parameters while the bridge runs (locked: one bridge per file)"),
@@ -897,6 +1146,12 @@ def build_settings(values) -> BridgeSettings:
         if not isinstance(values[name], str) or not values[name].strip():
             raise ConfigError(name, f"must be a non-empty string, got {values[name]!r}")
     choice(values, "output", OUTPUTS)
+    choice(values, "mode", ARM_MODES)
+    source = values["source_system"]
+    if isinstance(source, bool) or not isinstance(source, int) or not 0 <= source <= 255:
+        raise ConfigError("source_system", f"must be an integer in 0..255, got {source!r}")
+    if not isinstance(values["signing_key"], str):
+        raise ConfigError("signing_key", f"must be a file name or '', got {values['signing_key']!r}")
     choice(values, "frame_convention", ("ned", "enu"))
     boolean(values, "follow_controller")
     sysid = values["target_system"]
@@ -917,6 +1172,9 @@ def build_settings(values) -> BridgeSettings:
         voltage=number(values, "voltage", 6.0, 60.0),
         target_system=sysid,
         saved_params=values["saved_params"],
+        source_system=source,
+        mode=values["mode"],
+        signing_key=values["signing_key"].strip(),
     )
 
 

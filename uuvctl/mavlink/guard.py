@@ -14,6 +14,7 @@ Everything here but :func:`install` is pure: no sockets, no clock of its own.
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 import math
 import re
 from pathlib import Path
@@ -26,7 +27,18 @@ SCRIPT_NAME = SCRIPT.name
 SCRIPT_DIRS = ("APM/scripts", "scripts")
 MAV_CMD_SCRIPTING = 42701
 SCRIPTING_CMD_STOP_AND_RESTART = 3
-REPORT_NAMES = ("UVG_VER", "UVG_OWN", "UVG_TOK", "UVG_DSQ", "UVG_DIS")
+#: The guard's report, in the order it sends it (the last one closes a report).
+REPORT_NAMES = ("UVG_VER", "UVG_RUN", "UVG_OWN", "UVG_SEQ", "UVG_LIC", "UVG_DSQ", "UVG_DIS", "UVG_MSQ",
+                "UVG_MTO", "UVG_MRS", "UVG_MBY")
+SEQ_REPORTED = 2 ** 24  # UVG_SEQ is the sequence modulo this (a float holds it exactly)
+MAV_TYPE_GCS, MAV_TYPE_ONBOARD_CONTROLLER = 6, 18
+#: ArduPilot's ModeReason (AP_Vehicle/ModeReason.h): why ArduSub changed its mode.
+MODE_REASONS = {0: "an unknown cause", 1: "an RC switch or a joystick button", 2: "a ground station's command",
+                3: "failsafe: radio", 4: "failsafe: battery", 5: "failsafe: GCS (the pilot's station went silent)",
+                6: "failsafe: EKF", 11: "failsafe: terrain", 17: "terminate", 19: "failsafe: crash",
+                25: "failsafe", 27: "surface complete", 28: "failsafe: depth sensor", 29: "failsafe: leak",
+                31: "startup", 32: "a script", 36: "failsafe: tether"}
+MODE_REASON_GCS_COMMAND = 2
 
 
 def _constant(name: str) -> int:
@@ -41,90 +53,126 @@ MAGIC = _constant("MAGIC")
 HOLD = _constant("HOLD_MS") / 1000.0  # s: a write lapses this long after its command
 OWNER_TIMEOUT = _constant("OWNER_MS") / 1000.0  # s: a silent owner is released
 REPORT_PERIOD = _constant("REPORT_MS") / 1000.0  # s
+SILENT = 4 * REPORT_PERIOD  # s without a whole report: the guard is gone (scripting stopped, the script died)
 
 
-def command(token: int, pwm_by_output, drive: bool) -> tuple[int, list[float], int]:
+def sha256() -> str:
+    """The SHA-256 of the shipped script: what the autopilot's copy must match."""
+    return hashlib.sha256(SCRIPT.read_bytes()).hexdigest()
+
+
+def command(session: int, seq: int, pwm_by_output, drive: bool) -> tuple[int, list[float], int]:
     """ACTUATOR_CONTROL_TARGET's (time_usec, controls[8], group_mlx) for the
     guard: ``pwm_by_output`` is 8 values for servo outputs 1..8, 0 where the
-    guard must leave the output to ArduSub."""
-    if not 1 <= token <= 0xFFFF:
-        raise ValueError(f"session token must be in 1..65535, got {token}")
+    guard must leave the output to ArduSub; ``seq`` must increase within
+    the session (the guard refuses a replayed command)."""
+    if not 1 <= session <= 0xFFFF:
+        raise ValueError(f"session must be in 1..65535, got {session}")
+    if not 0 <= seq <= 0xFFFFFFFF:
+        raise ValueError(f"sequence must be in 0..2^32-1, got {seq}")
     controls = [float(v) for v in pwm_by_output]
     if len(controls) != 8:
         raise ValueError(f"the guard takes 8 outputs, got {len(controls)}")
-    return token | (MAGIC << 16), controls, 1 if drive else 0
+    return session | (MAGIC << 16) | (seq << 32), controls, 1 if drive else 0
+
+
+def arm_params(session: int, mode: int) -> tuple[float, float]:
+    """param3 and param4 of the bridge's arm command: the session the guard
+    licenses for this arming, and the ArduSub mode number it drives in."""
+    return float(session), float(mode)
 
 
 def heartbeat_mode(token: int) -> int:
-    """The custom_mode of a bridge's GCS heartbeat: MAGIC and its token, so
+    """The custom_mode of a bridge's heartbeat: MAGIC and its token, so
     other bridges on the same autopilot can tell it from a ground station."""
     return (MAGIC << 16) | token
 
 
 def bridge_token(msg) -> int | None:
-    """The session token of another uuvctl bridge's heartbeat, else None."""
+    """The token of another uuvctl bridge's heartbeat, else None (an onboard
+    controller's heartbeat, or a ground station's from an older bridge)."""
     mode = getattr(msg, "custom_mode", 0)
-    if getattr(msg, "type", None) != 6 or (mode >> 16) != MAGIC or not mode & 0xFFFF:  # MAV_TYPE_GCS
+    if getattr(msg, "type", None) not in (MAV_TYPE_GCS, MAV_TYPE_ONBOARD_CONTROLLER) or (mode >> 16) != MAGIC \
+            or not mode & 0xFFFF:
         return None
     return mode & 0xFFFF
 
 
 def ident(sys_comp: int) -> str:
-    """'255/190' for system * 256 + component."""
+    """'1/191' for system * 256 + component."""
     return f"{sys_comp // 256}/{sys_comp % 256}"
+
+
+def who(sys_comp: int) -> str:
+    return f"system {sys_comp // 256} (component {sys_comp % 256})"
 
 
 @dataclasses.dataclass
 class Report:
-    """The guard's latest report, assembled from its NAMED_VALUE_FLOATs
-    (each ``time`` is the receipt of the last UVG_VER)."""
+    """The guard's latest whole report, from its NAMED_VALUE_FLOATs
+    (``time``: the receipt of its last value, UVG_MBY)."""
 
     version: int | None = None
+    run: int = 0  # this run of the script: another value is a restart of scripting
     owner: int = 0  # system * 256 + component, 0 = none
-    token: int = 0
+    seq: int = 0  # the owner's last accepted sequence, mod SEQ_REPORTED
+    licensed: bool = False  # the current arming is the owner's
     disarms: int = 0
     disarmed_by: int = 0  # system * 256 + component of the last disarm command, 0 = none
+    yields: int = 0  # times it handed back for a mode
+    yield_mode: int = 0  # the ArduSub mode number of the last of them
+    yield_reason: int = 0  # ArduSub's ModeReason of the last of them
+    yield_by: int = 0  # the sender of the DO_SET_MODE before it, 0 = none
     time: float | None = None
+    _parts: dict = dataclasses.field(default_factory=dict, repr=False)
 
     def take(self, name: str, value: float, now: float) -> bool:
-        """One NAMED_VALUE_FLOAT; True if it was the guard's. Values that
-        are not small whole numbers are ignored (not the guard's)."""
+        """One NAMED_VALUE_FLOAT; True when it closed a whole report (the
+        fields change only then). Values that are not small whole numbers
+        are ignored (not the guard's)."""
         name = name.rstrip("\x00")
         if name not in REPORT_NAMES or not math.isfinite(value) or value != int(value) or not 0 <= value < 2**24:
             return False
-        v = int(value)
-        if name == "UVG_VER":
-            self.version, self.time = v, now
-        elif name == "UVG_OWN":
-            self.owner = v
-        elif name == "UVG_TOK":
-            self.token = v
-        elif name == "UVG_DSQ":
-            self.disarms = v
-        else:
-            self.disarmed_by = v
+        if name == REPORT_NAMES[0]:
+            self._parts = {}
+        self._parts[name] = int(value)
+        if name != REPORT_NAMES[-1] or len(self._parts) != len(REPORT_NAMES):
+            return False
+        p = self._parts
+        self.version, self.run, self.owner, self.seq = p["UVG_VER"], p["UVG_RUN"], p["UVG_OWN"], p["UVG_SEQ"]
+        self.licensed = p["UVG_LIC"] == 1
+        self.disarms, self.disarmed_by = p["UVG_DSQ"], p["UVG_DIS"]
+        self.yields, self.yield_mode = p["UVG_MSQ"], p["UVG_MTO"]
+        self.yield_reason, self.yield_by = p["UVG_MRS"], p["UVG_MBY"]
+        self.time = now
         return True
 
-    def fresh(self, now: float, within: float = 3 * REPORT_PERIOD) -> bool:
+    def fresh(self, now: float, within: float = SILENT) -> bool:
         return self.time is not None and now - self.time <= within
 
-    def follows(self) -> tuple[int, int] | None:
-        """(owner, token) the guard follows, or None."""
-        return (self.owner, self.token) if self.token else None
+
+def yield_text(mode: str, reason: int, by: int) -> str:
+    """Why the guard handed back: 'mode changed to SURFACE by system 254
+    (component 191)' or 'failsafe: leak (mode SURFACE)'."""
+    what = MODE_REASONS.get(reason, f"ModeReason {reason}")
+    if what.startswith("failsafe"):
+        return f"{what} (mode {mode})"
+    if reason == MODE_REASON_GCS_COMMAND and by:
+        return f"mode changed to {mode} by {who(by)}"
+    return f"mode changed to {mode} by {what}"
 
 
-def problem(report: Report, now: float, own: tuple[int, int]) -> str | None:
-    """Why the bridge must not drive through this guard, or None.
-    ``own`` is the bridge's (system * 256 + component, token)."""
+def problem(report: Report, now: float, own: int) -> str | None:
+    """Why the bridge must not start driving through this guard, or None.
+    ``own`` is the bridge's system * 256 + component."""
     if not report.fresh(now):
         return "the guard does not answer"
     if report.version != VERSION:
         return (f"the guard on the autopilot is version {report.version}, this uuvctl ships version {VERSION}: "
                 "run uuvctl ardusub --install-guard")
-    follows = report.follows()
-    if follows is not None and follows != own:
-        return (f"another bridge drives this vehicle: the guard follows {ident(follows[0])} "
-                f"(session {follows[1]}); stop it first")
+    if report.owner:
+        what = "a sender with this bridge's identity" if report.owner == own else ident(report.owner)
+        return f"another bridge drives this vehicle: the guard follows {what}; stop it first"
     return None
 
 
@@ -138,11 +186,7 @@ def scripting_off_hint(scr_enable: float | None) -> str:
     return "scripting is on but the guard does not run: uuvctl ardusub --install-guard"
 
 
-def install(conn, system: int, component: int, on_event, wait_report, timeout: float = 20.0) -> bool:
-    """Upload the guard by MAVLink FTP, restart scripting, and check that
-    it answers with this package's version. ``conn`` is a pymavlink
-    connection that nothing else reads meanwhile; ``wait_report(timeout)``
-    returns the guard's fresh Report or None. True on success."""
+def _ftp(conn, system: int, component: int):
     from pymavlink import mavftp
 
     # MAVFTP ends an operation without a positive reply after this long
@@ -151,7 +195,30 @@ def install(conn, system: int, component: int, on_event, wait_report, timeout: f
         ("debug", int, 0), ("pkt_loss_tx", int, 0), ("pkt_loss_rx", int, 0), ("max_backlog", int, 5),
         ("burst_read_size", int, 80), ("write_size", int, 80), ("write_qsize", int, 5),
         ("idle_detection_time", float, 1.2), ("read_retry_time", float, 1.0), ("retry_time", float, 0.5)])
-    ftp = mavftp.MAVFTP(conn, system, component, settings=settings)
+    return mavftp.MAVFTP(conn, system, component, settings=settings)
+
+
+def installed_sha256(conn, system: int, component: int, timeout: float = 10.0) -> tuple[str | None, str]:
+    """(SHA-256, path) of the guard script on the autopilot, read back by
+    MAVLink FTP; (None, why) where no copy can be read. ``conn`` is a
+    pymavlink connection that nothing else reads meanwhile."""
+    ftp = _ftp(conn, system, component)
+    for folder in SCRIPT_DIRS:
+        path = f"{folder}/{SCRIPT_NAME}"
+        got: list[bytes] = []
+        ftp.cmd_get([path, "-"], callback=lambda fh: got.append(fh.read()))
+        ret = ftp.process_ftp_reply("OpenFileRO", timeout=timeout)
+        if ret.return_code == 0 and got:
+            return hashlib.sha256(got[0]).hexdigest(), path
+    return None, f"no {SCRIPT_NAME} could be read back from {' or '.join(SCRIPT_DIRS)} by MAVLink FTP"
+
+
+def install(conn, system: int, component: int, on_event, wait_report, timeout: float = 20.0) -> bool:
+    """Upload the guard by MAVLink FTP, restart scripting, and check that
+    it answers with this package's version. ``conn`` is a pymavlink
+    connection that nothing else reads meanwhile; ``wait_report(timeout)``
+    returns the guard's fresh Report or None. True on success."""
+    ftp = _ftp(conn, system, component)
     target = None
     for folder in SCRIPT_DIRS:
         ftp.cmd_list([folder])

@@ -3,6 +3,7 @@
     uuvctl ardusub --ros-args -p connection:=tcp:127.0.0.1:5760 -p vehicle:=bluerov2_heavy
     uuvctl ardusub --install-guard [--ros-args -p connection:=...]   put the guard on the autopilot, exit
     uuvctl ardusub --restore [--ros-args -p connection:=...]   put back saved parameters, exit
+    uuvctl ardusub --setup-signing --ros-args -p signing_key:=FILE   MAVLink 2 signing on, exit
 
 Publishes ``odometry`` (nav_msgs/Odometry in the controller's conventions;
 unknown components carry the variance -1) and ``ardusub/status`` (JSON:
@@ -179,7 +180,15 @@ def main(args: list[str] | None = None) -> int:
     what.add_argument("--restore", action="store_true",
                       help="put back the autopilot parameters a pass-through bridge saved (after a crash), "
                            "then exit")
+    what.add_argument("--setup-signing", action="store_true",
+                      help="MAVLink 2 signing: give the autopilot the key in the signing_key parameter (made "
+                           "if the file is missing), check that it signs, then exit")
+    what.add_argument("--clear-signing", action="store_true",
+                      help="take MAVLink 2 signing off the autopilot (signing_key: its current key), then exit")
     opts = ap.parse_args(own)
+    if opts.setup_signing or opts.clear_signing:
+        return _offline(ros_args, lambda settings, say: ardusub.setup_signing(settings, say,
+                                                                             enable=opts.setup_signing))
     if opts.install_guard:
         return _offline(ros_args, ardusub.install_guard)
     if opts.restore:
