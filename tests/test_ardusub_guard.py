@@ -32,6 +32,7 @@ CMD_ARM_DISARM, FORCE = 400, 21196
 def vehicle(tmp_path_factory):
     with sitl.vehicle(tmp_path_factory.mktemp("ardusub_guard"),
                       params={"SCR_ENABLE": 1, "SCR_HEAP_SIZE": 100000}) as (sim, obs):
+        obs.pilot(True)  # the pilot's station (255) is ArduSub's GCS; the bridge is not
         sim.install_output = subprocess.run(
             [sys.executable, "-m", "uuvctl.cli", "ardusub", "--install-guard", "--ros-args",
              "-p", f"connection:={sim.connection}"], capture_output=True, text=True, timeout=90)
@@ -241,6 +242,171 @@ def test_a_guard_of_another_version_is_refused_with_the_way_out(vehicle, bridge,
         _run_script(sim, obs, gcs, guard.SCRIPT.read_text(), guard.VERSION)
 
 
+def _spoof(link, sys_id: int, comp: int, msgs, seconds: float) -> None:
+    """Send ACTUATOR_CONTROL_TARGETs as ``sys_id/comp`` on ``link`` (an
+    Observer) at 50 Hz for ``seconds``, cycling through ``msgs``
+    ((time_usec, group_mlx, controls) each)."""
+    from pymavlink.dialects.v20 import common
+
+    mav = common.MAVLink(link.conn, srcSystem=sys_id, srcComponent=comp)
+    end, i = time.monotonic() + seconds, 0
+    while time.monotonic() < end:
+        t, group, controls = msgs[i % len(msgs)]
+        with link._send_lock:
+            mav.actuator_control_target_send(t, group, controls)
+        i += 1
+        time.sleep(0.02)
+
+
+def _none_at(obs, since: float, pwm: int = 1800, tol: int = 10) -> None:
+    window = [(t, s) for t, s in obs.servo_log if t > since]
+    assert len(window) > 100, len(window)
+    hit = [(round(t - since, 2), s) for t, s in window if any(abs(v - pwm) <= tol for v in s)]
+    assert not hit, f"an impostor's PWM {pwm} reached the thrusters: {hit[:3]}"
+
+
+def test_after_kill9_while_armed_no_stranger_and_no_replay_drives(vehicle, bridge, station):
+    """kill -9 the bridge while armed: the guard releases it, and for 10 s
+    neither a stranger with the guard's format (254/191) nor the bridge's
+    own packets replayed (as 1/191) move a thruster of the armed vehicle."""
+    from uuvctl.mavlink import guard
+
+    sim, obs = vehicle
+    b = bridge()
+    b.wait_active()
+    _armed_and_driving(b, obs, [0, 0, 0, 0, 0, 3])
+    t_rec = time.monotonic()
+    b.stream([0, 0, 0, 0, 0, 3], 1.0)
+    recorded = [(m.time_usec, m.group_mlx, list(m.controls)) for t, m in obs.actuators
+                if t > t_rec and m.get_srcComponent() == 191]
+    assert len(recorded) > 20, "the observer saw none of the bridge's commands (ArduPilot forwards them)"
+    os.kill(b.proc.proc.pid, signal.SIGKILL)
+    b.proc.proc.wait()
+    t_kill = time.monotonic()
+    assert obs.wait(lambda: obs.servo_log[-1][0] > t_kill + 1.2 and sitl.neutral(obs.servo_log[-1][1], 0), 5)
+    assert obs.armed(), "the vehicle should still be armed: the guard does not disarm"
+    other = station(254)
+    t0 = time.monotonic()
+    stranger = [guard.command(999, n, [1800] * 8, True) for n in range(1, 600)]
+    stranger = [(t, g, c) for t, c, g in stranger]
+    replay = [(t, g, [1800.0 if c else 0.0 for c in controls]) for t, g, controls in recorded]  # its session
+    _spoof(other.link, 254, 191, stranger, 5.0)
+    _spoof(other.link, 1, 191, [m for m in recorded] + replay, 5.0)
+    assert all(sitl.neutral(s, 0) for t, s in obs.servo_log if t > t0), "a thruster moved after kill -9"
+    _none_at(obs, t0)
+    other.command(CMD_ARM_DISARM, 0, FORCE)
+    assert obs.wait(lambda: obs.armed() is False, 3)
+
+
+def test_scripting_stopped_latches_and_nothing_drives_before_a_new_arm(vehicle, bridge, station):
+    """MAV_CMD_SCRIPTING stop under a driving bridge: its status names the
+    reason within 2 s; after scripting restarts, nothing drives before a
+    new explicit arm request."""
+    from uuvctl.mavlink import guard
+
+    sim, obs = vehicle
+    b = bridge()
+    b.wait_active()
+    _armed_and_driving(b, obs, [0, 0, 20, 0, 0, 0])
+    gcs = station(254)
+    gcs.command(guard.MAV_CMD_SCRIPTING, 2)  # SCRIPTING_CMD_STOP
+    t_stop = time.monotonic()
+    assert b.wait(lambda: b.status and b.status[-1]["neutral"] and "guard does not answer" in
+                  b.status[-1]["neutral"], 2.5), b.status[-1]
+    assert time.monotonic() - t_stop <= 2.5
+    t0 = time.monotonic()
+    gcs.command(guard.MAV_CMD_SCRIPTING, guard.SCRIPTING_CMD_STOP_AND_RESTART)
+    assert obs.wait(lambda: any(t > t0 and "uuvctl guard: version" in m for t, m in obs.texts), 15)
+    t_run = time.monotonic()
+    b.stream([0, 0, 20, 0, 0, 0], 6.0)
+    assert all(sitl.neutral(s, 0) for t, s in obs.servo_log if t > t_stop + 0.5), \
+        "driven again after scripting restarted, without a new arm request"
+    status = b.status[-1]
+    assert status["latched"] and status["guard"]["problem"] is None, status
+    assert b.proc.log().count("runs on the autopilot") == 2, b.proc.log()
+    assert t_run - t0 < 15
+    ok, message = b.arm(True)
+    assert ok, message
+    b.stream([0, 0, 20, 0, 0, 0], 1.0)
+    assert not sitl.neutral(obs.servo_log[-1][1]), "the new arm request did not drive"
+    b.arm(False)
+    assert b.close() == 0
+
+
+def test_a_modified_guard_that_claims_this_version_is_refused(vehicle, bridge, station):
+    """A guard whose arming and mode checks were taken out, still reporting
+    this version: the bridge reads the script back, refuses with a
+    one-line reason naming --install-guard, and exits 1."""
+    from uuvctl.mavlink import guard
+
+    sim, obs = vehicle
+    text = guard.SCRIPT.read_text()
+    hacked = text.replace("if armed and licensed and drive and owner_sys ~= 0", "if drive and owner_sys ~= 0")
+    assert hacked != text
+    gcs = station(255)
+    _run_script(sim, obs, gcs, hacked, guard.VERSION)
+    try:
+        b = bridge()
+        assert b.proc.proc.wait(40) == 1, b.proc.log()
+        log = b.proc.log()
+        assert "is not the script this uuvctl ships" in log and "--install-guard" in log, log
+    finally:
+        _run_script(sim, obs, gcs, text, guard.VERSION)
+
+
+def test_with_signing_an_unsigned_copy_of_the_bridge_drives_nothing(vehicle, bridge, tmp_path):
+    """MAVLink 2 signing set up with uuvctl ardusub --setup-signing: on
+    SERIAL2 (a link other than channel 0) an unsigned copy of the bridge's
+    identity and session, with a higher sequence, moves no thruster for
+    5 s; --clear-signing takes signing off again."""
+    from uuvctl.mavlink import guard
+
+    sim, obs = vehicle
+    key = tmp_path / "signing.key"
+
+    def tool(flag):
+        return subprocess.run([sys.executable, "-m", "uuvctl.cli", "ardusub", flag, "--ros-args",
+                               "-p", f"connection:={sim.connection}", "-p", f"signing_key:={key}"],
+                              capture_output=True, text=True, timeout=90)
+
+    out = tool("--setup-signing")
+    assert out.returncode == 0, out.stdout + out.stderr
+    assert "signing is on" in out.stdout and oct(key.stat().st_mode & 0o777) == "0o600"
+    secret = bytes.fromhex(key.read_text().strip())
+    obs.conn.setup_signing(secret, sign_outgoing=True, allow_unsigned_callback=lambda mav, msg_id: True)
+    spoofer = None
+    try:
+        b = bridge({"signing_key": str(key)})
+        b.wait_active()
+        assert b.status[-1]["signing"] is True
+        _armed_and_driving(b, obs, [0, 0, 0, 0, 0, 3])
+        t_rec = time.monotonic()
+        b.stream([0, 0, 0, 0, 0, 3], 0.5)
+        last = [m for t, m in obs.actuators if t > t_rec and m.get_srcComponent() == 191][-1]
+        session = last.time_usec & 0xFFFF
+        copies = [(t, 1, [1800.0] * 8) for t, _, _ in
+                  (guard.command(session, (last.time_usec >> 32) + 10 ** 6 + n, [1800] * 8, True)
+                   for n in range(400))]
+        spoofer = sitl.Observer(sim.second_port, source_system=254)
+        t0 = time.monotonic()
+        import threading
+
+        th = threading.Thread(target=_spoof, args=(spoofer, 1, 191, copies, 5.0))
+        th.start()
+        while th.is_alive():
+            b.stream([0, 0, 0, 0, 0, 3], 0.2)
+        _none_at(obs, t0)
+        assert not sitl.neutral(obs.servo_log[-1][1]), "the signed bridge stopped driving"
+        b.arm(False)
+        assert b.close() == 0
+    finally:
+        if spoofer is not None:
+            spoofer.close()
+        out = tool("--clear-signing")
+        obs.conn.disable_signing()
+    assert out.returncode == 0, out.stdout + out.stderr
+
+
 def test_an_autopilot_restart_latches_and_the_guard_is_checked_again(vehicle, bridge):
     """The autopilot reboots under an armed, streaming bridge: the bridge
     latches (no arm command while the wrench keeps coming), checks the
@@ -255,6 +421,7 @@ def test_an_autopilot_restart_latches_and_the_guard_is_checked_again(vehicle, br
     t_restart = time.monotonic()
     new = sim.observer()
     try:
+        new.pilot(True)
         new.interval(36, 50)
         b.stream([0, 0, 20, 0, 0, 0], 5.0)
         assert new.heartbeats and not any(armed for _, armed in new.heartbeats), "armed after the restart"
@@ -262,7 +429,7 @@ def test_an_autopilot_restart_latches_and_the_guard_is_checked_again(vehicle, br
         assert booted and all(sitl.neutral(s, 0) for s in booted)
         status = b.status[-1]
         assert status["latched"] in ("the autopilot restarted", "the autopilot's heartbeat was lost"), status
-        assert b.proc.log().count("runs on the autopilot") == 2, b.proc.log()
+        assert b.wait(lambda: b.proc.log().count("runs on the autopilot") == 2, 20), b.proc.log()
         assert status["connected"] and status["guard"]["answers"]
         assert time.monotonic() - t_restart > 5.0
         ok, message = b.arm(True)

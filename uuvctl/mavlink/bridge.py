@@ -273,6 +273,19 @@ class Bridge:
             return False, "refused: no heartbeat from the autopilot"
         if self.guard_problem is not None:
             return False, f"refused: {self.guard_problem}"
+        if self.settings.output == "thrusters" and self.vehicle_armed and self.report.owner != self.identity:
+            # The guard takes a new owner only while disarmed (a restarted guard, an arming by a
+            # station): the operator asked for an arming of this bridge, so disarm, then arm.
+            self.on_event("warn", "ArduSub is armed but the guard follows nobody: disarming, then arming")
+            with self._arm_lock:
+                self.authority.request(False, now)
+            self._send_arm(False)
+            end = self.clock() + timeout
+            while self.clock() < end and (self.vehicle_armed or self.report.owner != self.identity):
+                self._arm_result.wait(0.05)
+            if self.vehicle_armed or self.report.owner != self.identity:
+                return False, "refused: ArduSub did not disarm, or the guard did not follow this bridge"
+            now = self.clock()
         self._arm_result.clear()
         with self._arm_lock:
             self.authority.request(True, now)
@@ -507,7 +520,7 @@ class Bridge:
             self.texts.append((now, msg.text))
             del self.texts[:-50]
         elif kind == "NAMED_VALUE_FLOAT":
-            if self.report.take(msg.name, msg.value, now) and msg.name.rstrip("\x00") == "UVG_DIS":
+            if self.report.take(msg.name, msg.value, now):  # a whole report
                 self._guard_reported(now)
         elif kind == "PARAM_VALUE":
             self._params[msg.param_id] = (float(msg.param_value), now)
@@ -737,7 +750,8 @@ class Bridge:
     def _prepare(self, again: bool) -> None:
         """One bridge per vehicle, then the output's own checks: the guard
         runs and follows nobody else, or pass-through is set."""
-        self._stop_wait(lambda: False, LISTEN)  # hear the heartbeats of other bridges
+        if not again:
+            self._stop_wait(lambda: False, LISTEN)  # hear the heartbeats of other bridges
         now = self.clock()
         alive = [k for k, t in self.others.items() if now - t <= 2 * LISTEN]
         if alive and not again:
@@ -766,6 +780,8 @@ class Bridge:
         if not self.report.fresh(self.clock()):
             why = ("the guard does not run on the autopilot: "
                    f"{guard.scripting_off_hint(self._read_param_or_none('SCR_ENABLE'))}")
+        elif self.report.version != guard.VERSION:
+            why = guard.problem(self.report, self.clock(), self.identity)
         else:
             why = self._script_problem()
         if why is None:
@@ -992,12 +1008,12 @@ def setup_signing(settings: BridgeSettings, on_event: Callable, timeout: float =
     except ConfigError as exc:
         on_event("error", str(exc))
         return False
-    bridge = _offline_bridge(settings, on_event)
+    bridge = _offline_bridge(dataclasses.replace(settings, signing_key=""), on_event)
     try:
         if not _reach(bridge, timeout):
             return False
-        # Unsigned answers are taken here: the autopilot may not have the key yet.
-        bridge.conn.mav.signing.allow_unsigned_callback = lambda mav, msg_id: True
+        # Signed from here; unsigned answers are taken: the autopilot may not have the key yet.
+        bridge.conn.setup_signing(key, sign_outgoing=True, allow_unsigned_callback=lambda mav, msg_id: True)
         stamp = bridge.conn.mav.signing.timestamp  # 10 us since 2015, as the key's start
         secret, start = (key, stamp) if enable else (bytes(32), 0)
         bridge._send(lambda m: m.setup_signing_send(bridge.system, bridge.component, list(secret), start))

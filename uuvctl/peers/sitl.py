@@ -176,12 +176,15 @@ class Observer:
         self.servo_log: list[tuple[float, list[int]]] = []
         self.heartbeats: list[tuple[float, bool]] = []  # the autopilot's: (receipt, armed)
         self.texts: list[tuple[float, str]] = []  # STATUSTEXT
+        self.actuators: list[tuple[float, object]] = []  # ACTUATOR_CONTROL_TARGET, from any sender
+        self.depths: list[tuple[float, float]] = []  # (receipt, depth [m]) from GLOBAL_POSITION_INT
         self.latest: dict[str, tuple[float, object]] = {}
         self.params: dict[str, tuple[float, float]] = {}
         # (time_boot_ms of the latest ATTITUDE, SIM_STATE: the truth, that ATTITUDE: the estimate)
         self.sim_log: list[tuple[int, object, object]] = []
         self._send_lock = threading.Lock()
         self._stop = threading.Event()
+        self._pilot = None
         self._thread = threading.Thread(target=self._read, daemon=True)
         self._thread.start()
 
@@ -191,7 +194,7 @@ class Observer:
                 msg = self.conn.recv_match(blocking=True, timeout=0.05)
             except OSError:
                 return
-            if msg is None or msg.get_srcSystem() != self.system:
+            if msg is None or (msg.get_srcSystem() != self.system and msg.get_type() != "ACTUATOR_CONTROL_TARGET"):
                 continue
             now = time.monotonic()
             kind = msg.get_type()
@@ -203,6 +206,10 @@ class Observer:
                 self.heartbeats.append((now, bool(msg.base_mode & 128)))
             elif kind == "STATUSTEXT":
                 self.texts.append((now, msg.text))
+            elif kind == "ACTUATOR_CONTROL_TARGET":  # a bridge's commands to the guard, forwarded
+                self.actuators.append((now, msg))
+            elif kind == "GLOBAL_POSITION_INT":
+                self.depths.append((now, -msg.relative_alt / 1000.0))
             elif kind == "SIM_STATE" and "ATTITUDE" in self.latest:
                 att = self.latest["ATTITUDE"][1]
                 self.sim_log.append((att.time_boot_ms, msg, att))
@@ -214,6 +221,34 @@ class Observer:
     def send(self, fn) -> None:
         with self._send_lock:
             fn(self.conn.mav)
+
+    def pilot(self, on: bool, system: int = 255) -> None:
+        """Beat as the pilot's ground station (ArduSub's MAV_GCS_SYSID, 1 Hz)
+        on this link, as QGroundControl does while a pilot flies; ``False``
+        stops it (the pilot's link lost: ArduSub's GCS failsafe)."""
+        import threading
+
+        from pymavlink.dialects.v20 import common
+
+        if self._pilot is not None:
+            self._pilot.set()
+            self._pilot = None
+        if not on:
+            return
+        stop = self._pilot = threading.Event()
+        gcs = common.MAVLink(self.conn, srcSystem=system, srcComponent=190)
+
+        def beat():
+            while not stop.is_set() and not self._stop.is_set():
+                with self._send_lock:
+                    gcs.signing = self.conn.mav.signing  # signed where this link signs
+                    try:
+                        gcs.heartbeat_send(6, 8, 0, 0, 0)  # MAV_TYPE_GCS, MAV_AUTOPILOT_INVALID
+                    except OSError:
+                        return
+                stop.wait(1.0)
+
+        threading.Thread(target=beat, daemon=True).start()
 
     def interval(self, msg_id: int, hz: float) -> None:
         self.send(lambda m: m.command_long_send(self.system, 1, 511, 0, msg_id, 1e6 / hz, 0, 0, 0, 0, 0))

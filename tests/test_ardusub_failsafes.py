@@ -1,0 +1,155 @@
+"""ArduSub's own failsafes win over the bridge, on the real firmware (SITL
+with the guard installed, speedup 1).
+
+The bridge streams a dive (+Z 40 N) through the guard; each failure is
+made as a pilot would meet it: a second station (254) sets SURFACE, a leak
+(``SIM_PIN_MASK``, with ``FS_LEAK_ENABLE 2``), a low battery
+(``BATT_FS_LOW_ACT 3``) and the pilot's station going silent
+(``FS_GCS_ENABLE 4``, 3 s). ArduSub switches to SURFACE; the guard hands
+the thrusters back at once, so the vehicle stops diving; the bridge
+latches with the cause. The vehicle is watched on SERIAL1, the pilot's
+heartbeat (system 255, ArduSub's GCS) goes there too.
+"""
+
+from __future__ import annotations
+
+import time
+
+import pytest
+
+import sitl
+
+pytestmark = [pytest.mark.sitl, pytest.mark.xdist_group("ardusub-sitl")]
+
+DIVE = [0, 0, 40, 0, 0, 0]
+GCS_TIMEOUT = 3.0  # s, FS_GCS_TIMEOUT
+FAILSAFES = {"FS_LEAK_ENABLE": 2, "BATT_FS_LOW_ACT": 3, "BATT_LOW_TIMER": 1, "FS_GCS_ENABLE": 4,
+             "FS_GCS_TIMEOUT": GCS_TIMEOUT}
+SURFACE, MANUAL = 9, 19
+
+
+@pytest.fixture(scope="module")
+def vehicle(tmp_path_factory):
+    with sitl.vehicle(tmp_path_factory.mktemp("ardusub_failsafes"), guard=True, params=FAILSAFES) as (sim, obs):
+        obs.interval(33, 10)  # GLOBAL_POSITION_INT: the depth
+        obs.pilot(True)
+        yield sim, obs
+
+
+@pytest.fixture
+def bridge(ros_node, tmp_path, vehicle):
+    with sitl.bridges(ros_node, tmp_path, vehicle[0]) as start:
+        b = start()
+        b.wait_active(40)
+        yield b
+
+
+def _depth(obs) -> float:
+    return -obs.latest["GLOBAL_POSITION_INT"][1].relative_alt / 1000.0
+
+
+def _mode(obs) -> int:
+    return obs.latest["HEARTBEAT"][1].custom_mode
+
+
+def _diving(b, obs, seconds: float = 4.0) -> None:
+    ok, message = b.arm(True)
+    assert ok, message
+    assert obs.wait(lambda: obs.armed() and _mode(obs) == MANUAL, 5), "not armed in MANUAL"
+    b.stream(DIVE, seconds)
+    assert not sitl.neutral(obs.servo_log[-1][1]), f"the dive never reached the thrusters:\n{b.proc.log()}"
+
+
+def _stops_and_latches(b, obs, trigger, reason: str, within: float = 8.0) -> None:
+    """``trigger()`` while diving: ArduSub in SURFACE, then for ``within``
+    seconds of the dive still commanded the vehicle goes no deeper than
+    0.3 m below where it was, and the bridge's status latches with ``reason``."""
+    t_trigger = time.monotonic()
+    trigger()
+    assert b.wait(lambda: obs.latest["HEARTBEAT"][1].custom_mode == SURFACE, 10), "ArduSub did not go to SURFACE"
+    # Handed back: the vertical thrusters (outputs 5-8) no longer push down.
+    handed = [t for t, servo in obs.servo_log if t > t_trigger and max(servo[4:8]) <= 1500 + sitl.DEAD_BAND]
+    assert handed, (obs.servo_log[-3:], [m for t, m in obs.texts if t > t_trigger - 5], b.proc.log())
+    t0 = handed[0]
+    while time.monotonic() - t0 < within:
+        b.stream(DIVE, 0.2)
+    z0 = [z for t, z in obs.depths if t <= t0][-1]
+    after = [(round(t - t0, 1), z) for t, z in obs.depths if t > t0]
+    deepest = max(z for _, z in after)
+    assert deepest <= z0 + 0.3, f"went on down: {z0:.2f} m to {deepest:.2f} m: {after[::5]}"
+    status = b.status[-1]
+    assert status["latched"] and reason in status["latched"], status
+    assert not status["armed"] and status["neutral"], status
+
+
+def _recover(b, obs, station_cmd) -> None:
+    """Back to MANUAL and disarmed, for the next test."""
+    b.arm(False)
+    station_cmd(176, 1, MANUAL)
+    assert obs.wait(lambda: _mode(obs) == MANUAL and obs.armed() is False, 10)
+
+
+@pytest.fixture
+def station(vehicle):
+    made = []
+
+    def command(cmd: int, *params) -> None:
+        if not made:
+            made.append(sitl.Observer(vehicle[0].second_port, source_system=254))
+        p = list(params) + [0] * (7 - len(params))
+        made[0].send(lambda m: m.command_long_send(1, 1, cmd, 0, *p))
+
+    yield command
+    for s in made:
+        s.close()
+
+
+def test_a_surface_set_by_another_station_stops_the_dive(vehicle, bridge, station):
+    sim, obs = vehicle
+    _diving(bridge, obs)
+    _stops_and_latches(bridge, obs, lambda: station(176, 1, SURFACE), "mode changed to SURFACE by system 254")
+    _recover(bridge, obs, station)
+    assert bridge.close() == 0
+
+
+def test_the_leak_failsafe_stops_the_dive(vehicle, bridge, station):
+    sim, obs = vehicle
+    _diving(bridge, obs)
+    try:
+        _stops_and_latches(bridge, obs, lambda: obs.set_param("SIM_PIN_MASK", 1), "failsafe: leak")
+    finally:
+        assert obs.set_param("SIM_PIN_MASK", 0)
+    _recover(bridge, obs, station)
+    assert bridge.close() == 0
+
+
+def test_the_pilots_link_loss_fires_ardusubs_gcs_failsafe_while_the_bridge_runs(vehicle, bridge, station):
+    """The pilot's station (255) stops beating while the bridge drives:
+    ArduSub's GCS failsafe fires within FS_GCS_TIMEOUT + 1 s (the bridge is
+    not ArduSub's GCS), SURFACE stops the dive, the bridge latches."""
+    sim, obs = vehicle
+    _diving(bridge, obs)
+    t_lost = []
+
+    def lose():
+        obs.pilot(False)
+        t_lost.append(time.monotonic())
+
+    try:
+        _stops_and_latches(bridge, obs, lose, "failsafe: GCS")
+        fired = [t for t, m in obs.texts if t > t_lost[0] and "heartbeat lost" in m]
+        assert fired, obs.texts[-5:]
+        assert fired[0] - t_lost[0] <= GCS_TIMEOUT + 1.0, f"fired {fired[0] - t_lost[0]:.2f} s after the loss"
+    finally:
+        obs.pilot(True)
+    _recover(bridge, obs, station)
+    assert bridge.close() == 0
+
+
+def test_the_low_battery_failsafe_stops_the_dive(vehicle, bridge, station):
+    """Last: ArduSub's battery failsafe does not clear until a reboot."""
+    sim, obs = vehicle
+    _diving(bridge, obs)
+    _stops_and_latches(bridge, obs, lambda: obs.set_param("BATT_LOW_VOLT", 30.0), "failsafe: battery")
+    bridge.arm(False)
+    assert bridge.close() == 0
