@@ -274,3 +274,29 @@ def test_the_saved_parameters_lock_refuses_a_second_holder(tmp_path):
         first.unlock()
     second.lock()  # free again once the first lets go (or dies: the kernel drops it)
     second.unlock()
+
+
+def test_the_bridges_new_parameters_are_checked(tmp_path):
+    """mode, source_system and signing_key: a bad value is refused naming
+    the parameter; a key file readable by others, or not 64 hex digits, is
+    refused with the way out."""
+    from uuvctl.core.config import ConfigError
+    from uuvctl.mavlink.bridge import PARAMETERS, build_settings, load_key
+
+    values = {name: default for name, (default, _) in PARAMETERS.items()}
+    assert build_settings(values).source_system == 0 and build_settings(values).mode == "MANUAL"
+    for name, bad in [("mode", "SURFACE"), ("source_system", 256), ("source_system", True), ("signing_key", 3)]:
+        with pytest.raises(ConfigError, match=name):
+            build_settings({**values, name: bad})
+    key = tmp_path / "k"
+    key.write_text("ab" * 32)
+    key.chmod(0o644)
+    with pytest.raises(ConfigError, match="chmod 600"):
+        load_key(str(key))
+    key.chmod(0o600)
+    assert load_key(str(key)) == bytes.fromhex("ab" * 32)
+    key.write_text("xyz")
+    with pytest.raises(ConfigError, match="64 hex digits"):
+        load_key(str(key))
+    with pytest.raises(ConfigError, match="cannot read"):
+        load_key(str(tmp_path / "missing"))
