@@ -41,6 +41,7 @@ guard) refuses to start, so two bridges never flap the outputs.
 from __future__ import annotations
 
 import array
+import contextlib
 import dataclasses
 import os
 import secrets
@@ -950,7 +951,7 @@ def install_guard(settings: BridgeSettings, on_event: Callable, timeout: float =
     """``uuvctl ardusub --install-guard``: upload the guard, restart
     scripting, check that it answers with this package's version."""
     bridge = _offline_bridge(settings, on_event)
-    try:
+    with _offline_link(bridge, on_event):
         if not _reach(bridge, timeout):
             return False
         scr = bridge._read_param_or_none("SCR_ENABLE")
@@ -976,12 +977,7 @@ def install_guard(settings: BridgeSettings, on_event: Callable, timeout: float =
             return bridge.report if bridge.report.time is not None and bridge.report.time >= t1 else None
 
         return guard.install(bridge.conn, bridge.system, bridge.component, on_event, wait_report)
-    except BridgeError as exc:
-        on_event("error", str(exc))
-        return False
-    finally:
-        if bridge.conn is not None:
-            bridge.conn.close()
+    return False
 
 
 def setup_signing(settings: BridgeSettings, on_event: Callable, timeout: float = 30.0, enable: bool = True) -> bool:
@@ -1009,7 +1005,7 @@ def setup_signing(settings: BridgeSettings, on_event: Callable, timeout: float =
         on_event("error", str(exc))
         return False
     bridge = _offline_bridge(dataclasses.replace(settings, signing_key=""), on_event)
-    try:
+    with _offline_link(bridge, on_event):
         if not _reach(bridge, timeout):
             return False
         # Signed from here; unsigned answers are taken: the autopilot may not have the key yet.
@@ -1041,9 +1037,17 @@ def setup_signing(settings: BridgeSettings, on_event: Callable, timeout: float =
                           "messages on every link but SERIAL0 (its channel 0); give the same key to the pilot's "
                           "station") if enable else "MAVLink 2 signing is off on the autopilot")
         return True
+    return False
+
+
+@contextlib.contextmanager
+def _offline_link(bridge: Bridge, on_event: Callable):
+    """The offline tools' link: a BridgeError is said (the caller then
+    returns False), and the link is closed on the way out."""
+    try:
+        yield
     except BridgeError as exc:
         on_event("error", str(exc))
-        return False
     finally:
         if bridge.conn is not None:
             bridge.conn.close()
