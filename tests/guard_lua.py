@@ -60,6 +60,7 @@ class Autopilot:
         self.queue: list[tuple[bytes, int]] = []
         self.outputs: dict[int, tuple[int, int]] = {}  # channel -> (pwm, until ms)
         self.writes = 0
+        self.last_write = None  # ms of the latest write
         self.texts: list[str] = []
         self.floats: list[tuple[int, str, float]] = []
         self.ids: set[int] = set()
@@ -72,6 +73,7 @@ class Autopilot:
     def write(self, ch, pwm, ms):
         self.outputs[int(ch)] = (int(pwm), self.now + int(ms))
         self.writes += 1
+        self.last_write = self.now
 
     def text(self, sev, text):
         self.texts.append(text.decode())

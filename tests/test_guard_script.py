@@ -223,7 +223,8 @@ def test_a_report_assembles_only_when_whole():
                           st.integers(0, 3)), max_size=60))
 def test_the_guard_writes_only_within_an_arming_its_owner_commanded(events):
     """Any sequence of commands, arms by the owner or by a station, disarms,
-    mode changes and silences: an output is ever written only while
+    mode changes and silences, with a stranger that speaks once ArduSub is
+    armed: an output is ever written only while
     ArduSub is armed, in the mode the owner's arm command named, after that
     command, and within HOLD of the owner's last command. The record is
     kept here, independently of the script."""
@@ -252,18 +253,18 @@ def test_the_guard_writes_only_within_an_arming_its_owner_commanded(events):
             ap.mode, ap.reason = SURFACE, 29
         elif kind == "manual":
             ap.mode = MANUAL
-        elif kind == "stranger":
+        elif kind == "stranger" and ap.armed:  # an impostor once armed (disarmed, anyone may own the guard)
             stranger.command([1800] * 8)
-        before = ap.writes
+        before, sent_at = ap.writes, ap.now
         ap.step(10 + 200 * (kind == "wait") * (arg + 1))
         if kind in ("cmd", "hold"):
-            last_cmd = ap.now
+            last_cmd = sent_at
         if ap.writes > before:
             assert ap.armed, "written while disarmed"
             assert pending is not None or licensed_mode is not None, "written in an arming the owner did not command"
             mode = licensed_mode if licensed_mode is not None else pending[0]
             assert ap.mode == mode, "written in another mode than the arm command named"
-            assert ap.now - last_cmd <= guard.HOLD * 1000 + 20, "written after the owner went silent"
+            assert ap.last_write - last_cmd <= guard.HOLD * 1000 + 20, "written after the owner went silent"
             licensed_mode = mode
         assert all(ap.output(ch) != 1800 for ch in range(8)), "a stranger's PWM reached an output"
         if licensed_mode is not None and ap.mode != licensed_mode:
