@@ -31,6 +31,8 @@ from __future__ import annotations
 
 import math
 
+from uuvctl.mavlink.guard import who as sender
+
 BOOT_STEP_BACK = 1.0  # s: the boot clock going back by more than this is a restart
 OWN_DISARM_WINDOW = 3.0  # s: a disarm this soon after our own request is ours
 OWN_MODE_WINDOW = 3.0  # s: the asked mode this soon after we asked for it is our change
@@ -128,7 +130,7 @@ class Authority:
         """The guard saw a disarm; ``by`` is the sender of the disarm command
         (system * 256 + component), 0 if none (the autopilot itself). It may
         come before or after the heartbeat that shows the disarm."""
-        who = (f"system {by // 256} (component {by % 256})" if by
+        who = (sender(by) if by
                else "the autopilot itself (a failsafe, an RC switch or a button)")
         if self._ours(now):
             return []

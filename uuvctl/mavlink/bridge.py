@@ -10,8 +10,10 @@ vehicle's system id, component 191, MAV_COMP_ID_ONBOARD_COMPUTER), so the
 pilot's station stays ArduSub's GCS (MAV_GCS_SYSID) and ArduSub's GCS
 failsafe watches the pilot's link. ArduSub takes RC_CHANNELS_OVERRIDE and
 MANUAL_CONTROL only from its GCS, so pass-through and manual control speak
-as the GCS, and say so. Other threads call :meth:`Bridge.command`, :meth:`Bridge.arm`
-and :meth:`Bridge.stop`. Arming follows :mod:`uuvctl.mavlink.authority`: the
+as the GCS, and say so.
+
+Other threads call :meth:`Bridge.command`, :meth:`Bridge.arm` and
+:meth:`Bridge.stop`. Arming follows :mod:`uuvctl.mavlink.authority`: the
 pilot's disarm wins, from any source, and latches.
 
 Direct thruster control has two ways in:
@@ -70,15 +72,11 @@ TELEMETRY_GAP = 1.0  # s without attitude (heartbeat alive): the telemetry is as
 OUTPUTS = ("thrusters", "passthrough", "manual_control")
 #: The modes the bridge may arm and drive in (where the outputs go when the guard hands them back).
 ARM_MODES = ("MANUAL", "STABILIZE", "ALT_HOLD")
-MAV_COMP_ID_ONBOARD_COMPUTER = 191
-MAV_COMP_ID_MISSIONPLANNER = 190
 DEFAULT_GCS_SYSID = 255  # ArduSub's MAV_GCS_SYSID unless set
 RECHECK_GAP = 1.0  # s between checks of a guard that failed one
 #: Where ArduSub takes the bridge's output only from its GCS (GCS_MAVLINK_Sub: "Only accept control from our gcs").
 GCS_ONLY = {"passthrough": "RC_CHANNELS_OVERRIDE", "manual_control": "MANUAL_CONTROL"}
 MODE_NUMBERS = {name: number for number, name in mav.SUB_MODES.items()}
-MAV_CMD_DO_SET_MODE = 176
-MAV_MODE_FLAG_CUSTOM_MODE_ENABLED = 1
 
 
 class BridgeError(RuntimeError):
@@ -162,7 +160,7 @@ class Bridge:
         # The identity is taken once the vehicle is known (_take_identity); until then nothing is sent.
         self._connect = connect or (lambda dev: mavutil.mavlink_connection(
             dev, source_system=settings.source_system or 1,
-            source_component=settings.source_component or MAV_COMP_ID_ONBOARD_COMPUTER,
+            source_component=settings.source_component or mav.MAV_COMP_ID_ONBOARD_COMPUTER,
             robust_parsing=True, autoreconnect=True))
         self.key = load_key(settings.signing_key) if settings.signing_key else None
         self.conn = None
@@ -170,6 +168,7 @@ class Bridge:
         self.saved = mav.SavedParams(settings.saved_params)
         self.token = secrets.randbelow(0xFFFF) + 1  # this run, in the heartbeat: other bridges know it
         self.identity: int | None = None  # system * 256 + component, once taken
+        self._heartbeat_type = mav.MAV_TYPE_ONBOARD_CONTROLLER
         self.session = _new_session(0)  # the guard's session, renewed at each arm request
         self._arm_session = self.session
         self.seq = 0  # the last sequence sent to the guard (increases across sessions)
@@ -424,13 +423,14 @@ class Bridge:
                 raise BridgeError(f"output {out}: ArduSub takes {GCS_ONLY[out]} only from its ground station "
                                   f"(MAV_GCS_SYSID {gcs}), and this bridge would be system {sysid}: set "
                                   f"source_system:={gcs} (or 0), or fly through the guard (output:=thrusters)")
-            comp = s.source_component or MAV_COMP_ID_MISSIONPLANNER
+            comp, kind = s.source_component or mav.MAV_COMP_ID_MISSIONPLANNER, mav.MAV_TYPE_GCS
             self.on_event("warn", f"output {out}: ArduSub takes {GCS_ONLY[out]} only from its GCS, so this bridge "
                                   f"speaks as {sysid}/{comp}: ArduSub's GCS failsafe (FS_GCS_ENABLE) watches this "
                                   "bridge, not the pilot's station")
         else:
-            sysid, comp = s.source_system or self.system, s.source_component or MAV_COMP_ID_ONBOARD_COMPUTER
-        self.identity = sysid * 256 + comp
+            sysid, comp = s.source_system or self.system, s.source_component or mav.MAV_COMP_ID_ONBOARD_COMPUTER
+            kind = mav.MAV_TYPE_ONBOARD_CONTROLLER
+        self.identity, self._heartbeat_type = sysid * 256 + comp, kind
         self.conn.source_system, self.conn.source_component = sysid, comp
         self.conn.mav.srcSystem, self.conn.mav.srcComponent = sysid, comp
 
@@ -589,8 +589,7 @@ class Bridge:
         if self.identity is not None and now - self._last_hb_sent >= HEARTBEAT_PERIOD:
             self._last_hb_sent = now
             mode = guard.heartbeat_mode(self.token)
-            kind = mav.MAV_TYPE_GCS if self.identity % 256 != MAV_COMP_ID_ONBOARD_COMPUTER \
-                else guard.MAV_TYPE_ONBOARD_CONTROLLER
+            kind = self._heartbeat_type
             self._send(lambda m: m.heartbeat_send(kind, mav.MAV_AUTOPILOT_INVALID, 0, mode, 0))
         if (self.active and self.settings.output == "thrusters" and self.guard_problem is None
                 and not self.report.fresh(now)):
@@ -641,8 +640,8 @@ class Bridge:
         if self.mode != self.settings.mode:
             with self._arm_lock:
                 self.authority.mode_asked(now)
-            self._send(lambda m: m.command_long_send(target, comp, MAV_CMD_DO_SET_MODE, 0,
-                                                     MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, number, 0, 0, 0, 0, 0))
+            self._send(lambda m: m.command_long_send(target, comp, mav.MAV_CMD_DO_SET_MODE, 0,
+                                                     mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, number, 0, 0, 0, 0, 0))
         p3, p4 = guard.arm_params(self._arm_session, number)
         self._send(lambda m: m.command_long_send(target, comp, mav.MAV_CMD_COMPONENT_ARM_DISARM, 0,
                                                  1, 0, p3, p4, 0, 0, 0))
@@ -1167,16 +1166,11 @@ def build_settings(values) -> BridgeSettings:
             raise ConfigError(name, f"must be a non-empty string, got {values[name]!r}")
     choice(values, "output", OUTPUTS)
     choice(values, "mode", ARM_MODES)
-    source = values["source_system"]
-    if isinstance(source, bool) or not isinstance(source, int) or not 0 <= source <= 255:
-        raise ConfigError("source_system", f"must be an integer in 0..255, got {source!r}")
     if not isinstance(values["signing_key"], str):
         raise ConfigError("signing_key", f"must be a file name or '', got {values['signing_key']!r}")
     choice(values, "frame_convention", ("ned", "enu"))
     boolean(values, "follow_controller")
-    sysid = values["target_system"]
-    if isinstance(sysid, bool) or not isinstance(sysid, int) or not 0 <= sysid <= 255:
-        raise ConfigError("target_system", f"must be an integer in 0..255, got {sysid!r}")
+    sysid, source = (_system_id(values, name) for name in ("target_system", "source_system"))
     rc_time = number(values, "rc_override_time", 0.1, 10.0)
     rate = number(values, "rate", 10.0, 400.0)
     if rc_time < 3.0 / rate:
@@ -1196,6 +1190,15 @@ def build_settings(values) -> BridgeSettings:
         mode=values["mode"],
         signing_key=values["signing_key"].strip(),
     )
+
+
+def _system_id(values, name: str) -> int:
+    from uuvctl.core.config import ConfigError
+
+    v = values[name]
+    if isinstance(v, bool) or not isinstance(v, int) or not 0 <= v <= 255:
+        raise ConfigError(name, f"must be an integer in 0..255, got {v!r}")
+    return v
 
 
 def model_voltage(voltage: float) -> float:

@@ -19,6 +19,8 @@ import math
 import re
 from pathlib import Path
 
+from uuvctl.mavlink.protocol import MAV_TYPE_GCS, MAV_TYPE_ONBOARD_CONTROLLER
+
 SCRIPT = Path(__file__).with_name("data") / "uuvctl_guard.lua"
 SCRIPT_NAME = SCRIPT.name
 #: Where scripts live: ChibiOS boards (Pixhawk) read the SD card's
@@ -31,7 +33,6 @@ SCRIPTING_CMD_STOP_AND_RESTART = 3
 REPORT_NAMES = ("UVG_VER", "UVG_RUN", "UVG_OWN", "UVG_SEQ", "UVG_LIC", "UVG_DSQ", "UVG_DIS", "UVG_MSQ",
                 "UVG_MTO", "UVG_MRS", "UVG_MBY")
 SEQ_REPORTED = 2 ** 24  # UVG_SEQ is the sequence modulo this (a float holds it exactly)
-MAV_TYPE_GCS, MAV_TYPE_ONBOARD_CONTROLLER = 6, 18
 #: ArduPilot's ModeReason (AP_Vehicle/ModeReason.h): why ArduSub changed its mode.
 MODE_REASONS = {0: "an unknown cause", 1: "an RC switch or a joystick button", 2: "a ground station's command",
                 3: "failsafe: radio", 4: "failsafe: battery", 5: "failsafe: GCS (the pilot's station went silent)",
@@ -104,6 +105,7 @@ def ident(sys_comp: int) -> str:
 
 
 def who(sys_comp: int) -> str:
+    """'system 254 (component 190)' for system * 256 + component."""
     return f"system {sys_comp // 256} (component {sys_comp % 256})"
 
 

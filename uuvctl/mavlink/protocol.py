@@ -32,8 +32,13 @@ from uuvctl.base.validate import InputError, check_quaternion, check_state
 # MAVLink and ArduPilot constants (common.xml, ardupilotmega.xml, ArduSub)
 MAV_TYPE_GCS = 6
 MAV_TYPE_SUBMARINE = 12
+MAV_TYPE_ONBOARD_CONTROLLER = 18
 MAV_AUTOPILOT_INVALID = 8
+MAV_COMP_ID_MISSIONPLANNER = 190
+MAV_COMP_ID_ONBOARD_COMPUTER = 191
+MAV_MODE_FLAG_CUSTOM_MODE_ENABLED = 1
 MAV_MODE_FLAG_SAFETY_ARMED = 128
+MAV_CMD_DO_SET_MODE = 176
 MAV_CMD_COMPONENT_ARM_DISARM = 400
 MAV_CMD_SET_MESSAGE_INTERVAL = 511
 FORCE_DISARM = 21196  # param2 of ARM_DISARM: disarm whatever the autopilot thinks
