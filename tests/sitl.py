@@ -65,6 +65,47 @@ def bridges(ros_node, tmp_path, sim, defaults: dict | None = None):
             b.close()
 
 
+class Station:
+    """A second ground station on SERIAL2: heartbeats, commands, sticks."""
+
+    def __init__(self, sim, system: int = 255):
+        self.link = Observer(sim.second_port, source_system=system)
+
+    def as_system(self, system: int) -> None:
+        self.link.conn.mav.srcSystem = system
+
+    def command(self, cmd: int, *params) -> None:
+        p = list(params) + [0] * (7 - len(params))
+        self.link.send(lambda m: m.command_long_send(1, 1, cmd, 0, *p))
+
+    def sticks(self, seconds: float, x=0, y=0, z=500, r=0) -> None:
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            self.link.send(lambda m: m.heartbeat_send(6, 8, 0, 0, 0))
+            self.link.send(lambda m: m.manual_control_send(1, x, y, z, r, 0))
+            time.sleep(0.02)
+
+    def close(self) -> None:
+        self.link.close()
+
+
+@contextlib.contextmanager
+def stations(sim):
+    """``make(system=255)`` makes a :class:`Station`; each is closed on the way out."""
+    made = []
+
+    def make(system: int = 255) -> Station:
+        s = Station(sim, system)
+        made.append(s)
+        return s
+
+    try:
+        yield make
+    finally:
+        for s in made:
+            s.close()
+
+
 def spin_until(node, predicate, timeout: float) -> bool:
     """Spin the test node until ``predicate()`` or the timeout; its last value."""
     import rclpy

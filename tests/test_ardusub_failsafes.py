@@ -47,10 +47,6 @@ def bridge(ros_node, tmp_path, vehicle):
         yield b
 
 
-def _depth(obs) -> float:
-    return -obs.latest["GLOBAL_POSITION_INT"][1].relative_alt / 1000.0
-
-
 def _mode(obs) -> int:
     return obs.latest["HEARTBEAT"][1].custom_mode
 
@@ -100,17 +96,10 @@ def _recover(b, obs, station_cmd) -> None:
 
 @pytest.fixture
 def station(vehicle):
-    made = []
-
-    def command(cmd: int, *params) -> None:
-        if not made:
-            made.append(sitl.Observer(vehicle[0].second_port, source_system=254))
-        p = list(params) + [0] * (7 - len(params))
-        made[0].send(lambda m: m.command_long_send(1, 1, cmd, 0, *p))
-
-    yield command
-    for s in made:
-        s.close()
+    """A second ground station (254) on SERIAL2: ``station(cmd, *params)``."""
+    with sitl.stations(vehicle[0]) as make:
+        gcs = make(254)
+        yield gcs.command
 
 
 def test_a_surface_set_by_another_station_stops_the_dive(vehicle, bridge, station):

@@ -45,42 +45,10 @@ def bridge(ros_node, tmp_path, vehicle):
         yield start
 
 
-class Station:
-    """A second ground station on SERIAL2: heartbeats, commands, sticks."""
-
-    def __init__(self, sim, system: int = 255):
-        self.link = sitl.Observer(sim.second_port, source_system=system)
-
-    def as_system(self, system: int) -> None:
-        self.link.conn.mav.srcSystem = system
-
-    def command(self, cmd: int, *params) -> None:
-        p = list(params) + [0] * (7 - len(params))
-        self.link.send(lambda m: m.command_long_send(1, 1, cmd, 0, *p))
-
-    def sticks(self, seconds: float, x=0, y=0, z=500, r=0) -> None:
-        end = time.monotonic() + seconds
-        while time.monotonic() < end:
-            self.link.send(lambda m: m.heartbeat_send(6, 8, 0, 0, 0))
-            self.link.send(lambda m: m.manual_control_send(1, x, y, z, r, 0))
-            time.sleep(0.02)
-
-    def close(self) -> None:
-        self.link.close()
-
-
 @pytest.fixture
 def station(vehicle):
-    made = []
-
-    def make(system: int = 255) -> Station:
-        s = Station(vehicle[0], system)
-        made.append(s)
-        return s
-
-    yield make
-    for s in made:
-        s.close()
+    with sitl.stations(vehicle[0]) as make:
+        yield make
 
 
 def _functions(obs) -> dict:
