@@ -410,7 +410,8 @@ def test_launch_arguments_are_described_with_defaults(launch_file, workspace, sh
         # Every bridge parameter, by the name and with the default `uuvctl ardusub --help` gives.
         expected = bridge_help()
         assert {"connection", "allocation.mode", "thrusters.failed"} <= set(expected) <= set(args), args
-        shown = {name: yaml.safe_load(args[name][1]) for name in expected}
+        # An empty string is a default of its own (signing_key): YAML would read it as null.
+        shown = {name: yaml.safe_load(args[name][1]) if args[name][1] != "" else "" for name in expected}
         assert shown == expected, (shown, expected)
         assert args[BRIDGE_FILE_ARGUMENT[launch_file]][1] == ""  # none: the bridge's own defaults
 

@@ -4,6 +4,7 @@
     uuvctl ardusub --install-guard [--ros-args -p connection:=...]   put the guard on the autopilot, exit
     uuvctl ardusub --restore [--ros-args -p connection:=...]   put back saved parameters, exit
     uuvctl ardusub --setup-signing --ros-args -p signing_key:=FILE   MAVLink 2 signing on, exit
+    uuvctl ardusub --clear-signing --ros-args -p signing_key:=FILE   MAVLink 2 signing off, exit
 
 Publishes ``odometry`` (nav_msgs/Odometry in the controller's conventions;
 unknown components carry the variance -1) and ``ardusub/status`` (JSON:
