@@ -59,8 +59,8 @@ class Autopilot:
         self.armed, self.mode, self.reason = armed, mode, 0
         self.queue: list[tuple[bytes, int]] = []
         self.outputs: dict[int, tuple[int, int]] = {}  # channel -> (pwm, until ms)
-        self.writes = 0
-        self.last_write = None  # ms of the latest write
+        self.writes = 0  # drives written (a hand-back is not one)
+        self.last_write = None  # ms of the latest drive
         self.texts: list[str] = []
         self.floats: list[tuple[int, str, float]] = []
         self.ids: set[int] = set()
@@ -72,8 +72,9 @@ class Autopilot:
     # -- bindings (called from Lua) ----------------------------------------------
     def write(self, ch, pwm, ms):
         self.outputs[int(ch)] = (int(pwm), self.now + int(ms))
-        self.writes += 1
-        self.last_write = self.now
+        if ms > 0:  # a drive; timeout 0 hands the output back to ArduSub
+            self.writes += 1
+            self.last_write = self.now
 
     def text(self, sev, text):
         self.texts.append(text.decode())

@@ -217,7 +217,7 @@ def test_a_report_assembles_only_when_whole():
     assert guard.problem(r, 1.0 + 2 * guard.SILENT, 447) == "the guard does not answer"
 
 
-@settings(max_examples=60, deadline=None)
+@settings(max_examples=300, deadline=None)
 @given(st.lists(st.tuples(st.sampled_from(["cmd", "hold", "arm", "stranger_arm", "armed", "disarmed", "mode",
                                            "manual", "stranger", "wait"]),
                           st.integers(0, 3)), max_size=60))
@@ -247,7 +247,7 @@ def test_the_guard_writes_only_within_an_arming_its_owner_commanded(events):
             stranger.arm()
         elif kind == "armed":
             ap.armed = True
-        elif kind == "disarmed":
+        elif kind == "disarmed" and ap.armed:  # a disarm ends the arming and the arm command's claim
             ap.armed, licensed_mode, pending = False, None, None
         elif kind == "mode":
             ap.mode, ap.reason = SURFACE, 29
