@@ -397,11 +397,14 @@ def test_an_autopilot_restart_latches_and_the_guard_is_checked_again(vehicle, br
         assert booted and all(sitl.neutral(s, 0) for s in booted)
         status = b.status[-1]
         assert status["latched"] in ("the autopilot restarted", "the autopilot's heartbeat was lost"), status
-        assert b.wait(lambda: b.proc.log().count("runs on the autopilot") == 2, 20), b.proc.log()
-        assert status["connected"] and status["guard"]["answers"]
+        # Checked again (twice, where the guard's silence and the restart each asked for a check).
+        assert b.wait(lambda: b.proc.log().count("runs on the autopilot") >= 2, 20), b.proc.log()
+        b.spin(1.0)  # a status from after the check
+        status = b.status[-1]
+        assert status["connected"] and status["guard"]["answers"], status
         assert time.monotonic() - t_restart > 5.0
         ok, message = b.arm(True)
-        assert ok, message
+        assert ok, (message, b.proc.log())
         assert new.wait(lambda: new.armed(), 5)
         b.arm(False)
     finally:

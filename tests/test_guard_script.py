@@ -270,3 +270,15 @@ def test_the_guard_writes_only_within_an_arming_its_owner_commanded(events):
         if licensed_mode is not None and ap.mode != licensed_mode:
             licensed_mode, pending = None, None
             assert all(ap.output(ch) is None for ch in range(8)), "not handed back in another mode"
+
+
+def test_a_check_again_accepts_the_guard_following_this_bridge():
+    """At start the guard must follow nobody (an owner with this bridge's
+    identity is another sender); when the bridge checks again while it
+    streams, following it is expected."""
+    r = guard.Report()
+    for name in guard.REPORT_NAMES:
+        r.take(name, float({"UVG_VER": guard.VERSION, "UVG_OWN": 447}.get(name, 0)), 1.0)
+    assert "a sender with this bridge's identity" in guard.problem(r, 1.0, 447)
+    assert guard.problem(r, 1.0, 447, sending=True) is None
+    assert "follows 1/191" in guard.problem(r, 1.0, 446, sending=True)  # 447 is 1/191: not this bridge

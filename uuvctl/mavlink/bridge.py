@@ -348,6 +348,7 @@ class Bridge:
         try:
             self._open()
             if self._wait(lambda: self.system is not None, None, "the autopilot's heartbeat"):
+                self._one_bridge()
                 self._take_identity(drives=True)
                 self._request_streams(self.clock())
                 self._prepare(again=False)
@@ -406,6 +407,19 @@ class Bridge:
                 return data
 
             self.conn.recv = datagram_recv
+
+    def _one_bridge(self) -> None:
+        """One bridge per vehicle: hear other bridges' heartbeats before this
+        one sends anything. Two bridges speak with one identity (the
+        vehicle's id, component 191), and ArduPilot stops forwarding the
+        first one's heartbeat to a link where it has heard that identity."""
+        self._stop_wait(lambda: False, LISTEN)
+        now = self.clock()
+        alive = [k for k, t in self.others.items() if now - t <= 2 * LISTEN]
+        if alive:
+            s, c, token = alive[0]
+            raise BridgeError(f"another uuvctl bridge ({s}/{c}, session {token}) is on this autopilot: "
+                              "one bridge per vehicle; this one does not drive")
 
     def _take_identity(self, drives: bool) -> None:
         """Who the bridge is, once the vehicle is known. With the guard (and
@@ -601,7 +615,7 @@ class Bridge:
             self._peer = None  # the vehicle may come back from another address
             self.on_event("warn", f"vehicle heartbeat lost for > {self.settings.heartbeat_timeout:g} s: "
                                   "odometry stopped, no arming until a new arm request")
-        if self.system is not None and self.link_ok:
+        if self.identity is not None and self.link_ok:  # nothing goes out before the identity
             with self._arm_lock:
                 act = self.authority.action(now)
             if act is not None:
@@ -748,16 +762,8 @@ class Bridge:
 
     # -- before driving ------------------------------------------------------------
     def _prepare(self, again: bool) -> None:
-        """One bridge per vehicle, then the output's own checks: the guard
-        runs and follows nobody else, or pass-through is set."""
-        if not again:
-            self._stop_wait(lambda: False, LISTEN)  # hear the heartbeats of other bridges
-        now = self.clock()
-        alive = [k for k, t in self.others.items() if now - t <= 2 * LISTEN]
-        if alive and not again:
-            s, c, token = alive[0]
-            raise BridgeError(f"another uuvctl bridge ({s}/{c}, session {token}) is on this autopilot: "
-                              "one bridge per vehicle; this one does not drive")
+        """The output's own checks: the guard runs and follows nobody else,
+        or pass-through is set."""
         if self.settings.output == "thrusters":
             self._check_guard(again)
         elif self.settings.output == "passthrough":
@@ -773,22 +779,29 @@ class Bridge:
         """The guard runs, is the shipped script and follows nobody else. At
         start a failure refuses (BridgeError); later (``again``: after a
         restart, or a guard that went silent, restarted or followed someone
-        else) it keeps the bridge neutral and is tried again."""
+        else) it keeps the bridge neutral and is tried again. The script is
+        read back for a run of the guard not checked before: a run once
+        checked is the same script."""
+        if again:
+            self.guard_problem = "checking the guard again"  # neutral, and arm requests refused, meanwhile
         t0 = self.clock()
         self._stop_wait(lambda: self.report.fresh(self.clock()) and self.report.time > t0, GUARD_WAIT)
-        why = None
         if not self.report.fresh(self.clock()):
             why = ("the guard does not run on the autopilot: "
                    f"{guard.scripting_off_hint(self._read_param_or_none('SCR_ENABLE'))}")
-        elif self.report.version != guard.VERSION:
-            why = guard.problem(self.report, self.clock(), self.identity)
         else:
-            why = self._script_problem()
-        if why is None:
-            # An owner that just died is released after OWNER_TIMEOUT; a report after the FTP read.
-            self._stop_wait(lambda: guard.problem(self.report, self.clock(), self.identity) is None,
-                            guard.OWNER_TIMEOUT + 3 * guard.REPORT_PERIOD)
-            why = guard.problem(self.report, self.clock(), self.identity)
+            def settled() -> bool:
+                return guard.problem(self.report, self.clock(), self.identity, again) is None
+
+            # An owner that just died is released after OWNER_TIMEOUT; the script read back only then.
+            if self.report.version == guard.VERSION:
+                self._stop_wait(settled, guard.OWNER_TIMEOUT + 3 * guard.REPORT_PERIOD)
+            why = guard.problem(self.report, self.clock(), self.identity, again)
+            if why is None and self.report.run != self._guard_run:
+                why = self._script_problem()
+            if why is None:  # a whole report since the FTP read, which took the link's messages
+                self._stop_wait(settled, GUARD_WAIT)
+                why = guard.problem(self.report, self.clock(), self.identity, again)
         if why is not None:
             if not again:
                 raise BridgeError(f"{why}; direct thruster output refused")

@@ -164,15 +164,17 @@ def yield_text(mode: str, reason: int, by: int) -> str:
     return f"mode changed to {mode} by {what}"
 
 
-def problem(report: Report, now: float, own: int) -> str | None:
+def problem(report: Report, now: float, own: int, sending: bool = False) -> str | None:
     """Why the bridge must not start driving through this guard, or None.
-    ``own`` is the bridge's system * 256 + component."""
+    ``own`` is the bridge's system * 256 + component; ``sending``: the
+    bridge already sends to the guard (a check again), so the guard may
+    follow its identity."""
     if not report.fresh(now):
         return "the guard does not answer"
     if report.version != VERSION:
         return (f"the guard on the autopilot is version {report.version}, this uuvctl ships version {VERSION}: "
                 "run uuvctl ardusub --install-guard")
-    if report.owner:
+    if report.owner and not (sending and report.owner == own):
         what = "a sender with this bridge's identity" if report.owner == own else ident(report.owner)
         return f"another bridge drives this vehicle: the guard follows {what}; stop it first"
     return None
