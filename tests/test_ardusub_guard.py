@@ -280,8 +280,7 @@ def test_scripting_stopped_latches_and_nothing_drives_before_a_new_arm(vehicle, 
     gcs.command(guard.MAV_CMD_SCRIPTING, 2)  # SCRIPTING_CMD_STOP
     t_stop = time.monotonic()
     assert b.wait(lambda: b.status and b.status[-1]["neutral"] and "guard does not answer" in
-                  b.status[-1]["neutral"], 2.5), b.status[-1]
-    assert time.monotonic() - t_stop <= 2.5
+                  b.status[-1]["neutral"], 2.0), b.status[-1]
     t0 = time.monotonic()
     gcs.command(guard.MAV_CMD_SCRIPTING, guard.SCRIPTING_CMD_STOP_AND_RESTART)
     assert obs.wait(lambda: any(t > t0 and "uuvctl guard: version" in m for t, m in obs.texts), 15)
