@@ -214,6 +214,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--backend", choices=("sim", "ardusub-sitl"), default="sim",
                     help="the plant: the built-in simulator, or the real ArduSub firmware in SITL through "
                          "the ardusub bridge, compared with the built-in simulator [%(default)s]")
+    ap.add_argument("--sitl-physics", choices=("submarine", "uuvctl"),
+                    help="with --backend ardusub-sitl, the physics behind the firmware: ArduPilot's own "
+                         "SIM_Submarine, or uuvctl sitl-physics (the built-in simulator's model, in lock step) "
+                         "[submarine]")
     ap.add_argument("--sitl", metavar="PATH",
                     help="ArduSub SITL binary (or its directory) [$UUVCTL_ARDUSUB_SITL, ../shared/ardusub-sitl]")
     ap.add_argument("--speedup", type=float, default=3.0,
@@ -223,6 +227,8 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     if args.domain is not None and not 0 <= args.domain <= 232:
         ap.error("--domain: a ROS domain id is 0..232")
+    if args.backend != "ardusub-sitl" and args.sitl_physics is not None:
+        ap.error("--sitl-physics: only with --backend ardusub-sitl")
     _own_domain(args.domain)
     if args.backend == "ardusub-sitl":
         if not 1 <= args.speedup <= 5:  # the bridge streams on the wall clock; faster outruns RC_OVERRIDE_TIME
@@ -232,7 +238,7 @@ def main(argv: list[str] | None = None) -> int:
         from uuvctl.ros import demo_ardusub
 
         out = args.out or Path("runs") / time.strftime("%Y%m%d-%H%M%S-ardusub")
-        return demo_ardusub.run(out, args.speedup, args.sitl)
+        return demo_ardusub.run(out, args.speedup, args.sitl, physics=args.sitl_physics or "submarine")
     if not (math.isfinite(args.rtf) and 0 < args.rtf <= 100):
         ap.error("--rtf: must be in (0, 100]")
     if not 1 <= args.vehicles <= 64:

@@ -190,11 +190,17 @@ def builtin_mission(vehicle) -> dict:
     return {"mission": MISSION, **missions.metrics(mission, flight)}
 
 
-def summary_markdown(sitl: dict, sim: dict, speedup: float, flight: StepFlight = SITL_FLIGHT) -> str:
+#: what each of SITL's physics is, for the summary
+PHYSICS_TEXT = {"submarine": "its own SIM_Submarine physics",
+                "uuvctl": "on uuvctl sitl-physics, the built-in simulator's model in lock step"}
+
+
+def summary_markdown(sitl: dict, sim: dict, speedup: float, flight: StepFlight = SITL_FLIGHT,
+                     physics: str = "submarine") -> str:
     lines = [
         "# uuvctl demo on ArduSub SITL",
         "",
-        f"ArduSub SITL (the real firmware, its own physics; x{speedup:g} real time) through the ardusub "
+        f"ArduSub SITL (the real firmware, {PHYSICS_TEXT[physics]}; x{speedup:g} real time) through the ardusub "
         "bridge, against the built-in simulator (Wu's BlueROV2 Heavy model) with the same gains "
         "(c = 20, Kd = 5; depth held with Kx = 40 N/m, Kd = 20). Attitude error: rotation angle; "
         "settling: 2 % band; ArduSub measured on SITL's ground truth.",
@@ -219,14 +225,14 @@ def summary_markdown(sitl: dict, sim: dict, speedup: float, flight: StepFlight =
     return "\n".join(lines) + "\n"
 
 
-def run(out: Path, speedup: float, binary: str | None, progress=print) -> int:
+def run(out: Path, speedup: float, binary: str | None, progress=print, physics: str = "submarine") -> int:
     from uuvctl.app import plots
 
     localhost_discovery()
     out.mkdir(parents=True, exist_ok=True)
     t_wall = time.monotonic()
     try:
-        plant = SitlPlant(out, speedup, binary, progress)
+        plant = SitlPlant(out, speedup, binary, progress, physics=physics)
     except FileNotFoundError as exc:
         print(f"uuvctl demo: {exc}. Give the ArduSub SITL binary with --sitl PATH or "
               "$UUVCTL_ARDUSUB_SITL (ArduPilot: ./waf configure --board sitl && ./waf sub).", file=sys.stderr)
@@ -234,7 +240,8 @@ def run(out: Path, speedup: float, binary: str | None, progress=print) -> int:
     pilots = []
 
     def fly():
-        progress(f"[demo] ArduSub SITL instance {plant.sitl.instance} (x{speedup:g}), bridge and controller ...")
+        progress(f"[demo] ArduSub SITL instance {plant.sitl.instance} (x{speedup:g}, {PHYSICS_TEXT[physics]}), "
+                 "bridge and controller ...")
         plant.start()
         pilots.append(Pilot(plant))
         return scenario(pilots[0], progress)
@@ -250,9 +257,10 @@ def run(out: Path, speedup: float, binary: str | None, progress=print) -> int:
     t, x, planned = results["mission"].pop("trajectory")
     plots.save_track(out / "mission.png", t, x, planned, f"{MISSION} on ArduSub SITL; "
                      + missions.describe(results["mission"]))
-    (out / "summary.md").write_text(summary_markdown(results, sim, speedup))
-    (out / "summary.json").write_text(json.dumps({"backend": "ardusub-sitl", "speedup": speedup,
+    summary = summary_markdown(results, sim, speedup, physics=physics)
+    (out / "summary.md").write_text(summary)
+    (out / "summary.json").write_text(json.dumps({"backend": "ardusub-sitl", "physics": physics, "speedup": speedup,
                                                   "ardusub_sitl": results, "builtin": sim}, indent=2) + "\n")
-    print(summary_markdown(results, sim, speedup))
+    print(summary)
     progress(f"[demo] wrote {out} in {time.monotonic() - t_wall:.0f} s of wall time")
     return 0

@@ -188,14 +188,17 @@ class SitlPlant(ControllerPlant):
     arm_timeout = arm_wait = 20.0  # s: the bridge arms ArduSub with the controller
 
     def __init__(self, out: Path, speedup: float, binary: str | None, progress=print,
-                 flight: StepFlight = SITL_FLIGHT):
+                 flight: StepFlight = SITL_FLIGHT, physics: str = "submarine", vehicle: str = "bluerov2_heavy"):
+        """``physics``: SITL's own SIM_Submarine, or ``"uuvctl"``: ``uuvctl
+        sitl-physics --vehicle VEHICLE`` in lock step (:data:`uuvctl.sitl.ardusub.PHYSICS`)."""
         from uuvctl.sitl.ardusub import Sitl
 
         super().__init__(["/rov1"], out)
         self.out, self.progress, self.flight = out, progress, flight
         self.ns = "/rov1"
         self.nodes = Supervisor(out, ns=self.ns, say=progress)
-        self.sitl = Sitl(out / "sitl", speedup=speedup, binary=binary, guard=True)  # FileNotFoundError if absent
+        # FileNotFoundError if absent
+        self.sitl = Sitl(out / "sitl", speedup=speedup, binary=binary, guard=True, physics=physics, vehicle=vehicle)
         self.observer = None
         self.odometry = None
         self.track: list = []  # (stamp, x, q) of each odometry
@@ -230,8 +233,9 @@ class SitlPlant(ControllerPlant):
 
     def check(self) -> None:
         self.nodes.check()
-        if self.sitl.proc.poll() is not None:
-            raise DemoError(f"ArduSub SITL exited; see {self.sitl.log_path}")
+        gone = self.sitl.check()
+        if gone:
+            raise DemoError(gone)
 
     def stop(self) -> None:
         self.nodes.stop()

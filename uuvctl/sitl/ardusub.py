@@ -10,6 +10,15 @@ number (``-I N``: every port + 10 N), chosen among the instances whose ports
 are free, so tests and developers run side by side. SERIAL0 (the bridge's
 link) sends to a UDP port of ours (``udpin:127.0.0.1:PORT`` for the bridge);
 SERIAL1 (TCP 5762 + 10 N) is an independent observer's link.
+
+Two physics fly the vehicle (``physics``):
+
+- ``"submarine"``: ArduPilot's own SIM_Submarine (``--model vectored_6dof``),
+  a plant we did not write, paced by SITL on the wall clock;
+- ``"uuvctl"``: ``uuvctl sitl-physics`` (the built-in simulator's Fossen
+  model on the profile's T200s) behind ``--model JSON``, in lock step: SITL's
+  clock is the physics' clock, so a loaded machine slows the flight down
+  rather than changing it.
 """
 
 from __future__ import annotations
@@ -17,14 +26,21 @@ from __future__ import annotations
 import os
 import random
 import shutil
+import signal
 import socket
 import subprocess
+import sys
 import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[2]
 ENV = "UUVCTL_ARDUSUB_SITL"
 HOME = "33.810313,-118.393867,0,185"  # altitude 0: the water surface
+PHYSICS = {"submarine": "vectored_6dof", "uuvctl": "JSON:127.0.0.1"}  # --physics: SITL's --model
+JSON_PORT = 9002  # + 10 N: where SITL -I N sends its servo frames to a JSON physics
+# One physics step per ArduSub loop (400 Hz) rather than SITL's default
+# 1200: each step is a round trip between two processes.
+JSON_RATE_HZ = 400
 
 
 def find_sitl(given: str | None = None) -> tuple[Path | None, Path | None, str]:
@@ -58,11 +74,11 @@ def free_udp_port() -> int:
 
 
 def free_instance() -> int:
-    """An instance number whose SITL ports (5500-5503, 5760-5763, + 10 N) are free."""
+    """An instance number whose SITL ports (5500-5503, 5760-5763, 9002, + 10 N) are free."""
     rng = random.Random(os.getpid() ^ time.monotonic_ns())
     for _ in range(200):
         n = rng.randint(10, 250)  # SITL keeps the instance in a byte
-        ports = [p + 10 * n for p in (5500, 5501, 5502, 5503, 5760, 5761, 5762, 5763)]
+        ports = [p + 10 * n for p in (5500, 5501, 5502, 5503, 5760, 5761, 5762, 5763, JSON_PORT)]
         if all(_port_free(p) and _port_free(p, socket.SOCK_DGRAM) for p in ports):
             return n
     raise RuntimeError("no free SITL instance number")
@@ -73,16 +89,24 @@ class Sitl:
 
     def __init__(self, workdir: Path, speedup: float = 1.0, wipe: bool = True, extra=(), binary=None,
                  params: dict | None = None, guard: bool = False, instance: int | None = None,
-                 model: str = "vectored_6dof"):
+                 model: str | None = None, physics: str = "submarine", vehicle: str = "bluerov2_heavy",
+                 physics_args=()):
         """``params``: parameter defaults on top of the frame's (a defaults
         file of their own), e.g. ``{"SCR_ENABLE": 1}`` for Lua scripting.
         ``guard``: scripting on, with uuvctl's guard in its scripts folder
         (as ``uuvctl ardusub --install-guard`` leaves a vehicle).
-        ``instance``: this ``-I`` rather than a free one. ``model``: SITL's
-        physics, e.g. ``JSON:127.0.0.1`` for ``uuvctl sitl-physics -I N``."""
+        ``instance``: this ``-I`` rather than a free one. ``physics``: a key
+        of PHYSICS; with ``"uuvctl"`` a ``uuvctl sitl-physics --vehicle
+        VEHICLE -I N [physics_args]`` process is started and stopped with
+        SITL. ``model``: SITL's ``--model`` as given (a physics of your
+        own), instead of ``physics``."""
         binary, params_dir, reason = find_sitl(binary)
         if binary is None:
             raise FileNotFoundError(reason)
+        if physics not in PHYSICS:
+            raise ValueError(f"physics: one of {', '.join(PHYSICS)}, got {physics!r}")
+        self.physics = physics if model is None else model
+        self.physics_proc = None
         self.workdir = Path(workdir)
         self.workdir.mkdir(parents=True, exist_ok=True)
         if guard:
@@ -94,6 +118,19 @@ class Sitl:
         self.instance = free_instance() if instance is None else instance
         self.udp_port = free_udp_port()
         self.speedup = speedup
+        if model is None and physics == "uuvctl":
+            from uuvctl.model.vehicle import load_vehicle
+
+            # SITL's battery is what the bridge turns thrust into PWM at: the
+            # voltage the physics' T200s run at (SITL's default is 12.6 V).
+            params = {"SIM_RATE_HZ": JSON_RATE_HZ, "SIM_BATT_VOLTAGE": load_vehicle(vehicle).thruster_voltage,
+                      **(params or {})}
+            self.physics_log_path = self.workdir / "sitl-physics.log"
+            self._physics_log = open(self.physics_log_path, "w")
+            self.physics_proc = subprocess.Popen(
+                [sys.executable, "-m", "uuvctl.cli", "sitl-physics", "--vehicle", vehicle, "-I", str(self.instance),
+                 *physics_args], stdout=self._physics_log, stderr=subprocess.STDOUT)
+        model = PHYSICS[physics] if model is None else model
         args = [str(binary), "--model", model, "--speedup", f"{speedup:g}", f"-I{self.instance}",
                 "--home", HOME, "--serial0", f"udpclient:127.0.0.1:{self.udp_port}"]
         defaults = [str(params_dir / "sub-6dof.parm")] if params_dir is not None else []
@@ -133,15 +170,28 @@ class Sitl:
     def observer(self, timeout: float = 30.0) -> "Observer":
         return Observer(self.observer_port, timeout)
 
+    def check(self) -> str | None:
+        """Why this plant is gone (SITL or its physics exited), or None."""
+        if self.proc.poll() is not None:
+            return f"ArduSub SITL exited; see {self.log_path}"
+        if self.physics_proc is not None and self.physics_proc.poll() is not None:
+            return f"uuvctl sitl-physics exited; see {self.physics_log_path}"
+        return None
+
     def stop(self) -> None:
-        if self.proc.poll() is None:
-            self.proc.terminate()
+        """SITL first, then its physics (SIGINT: it reports its steps)."""
+        for proc, sig in ((self.proc, signal.SIGTERM), (self.physics_proc, signal.SIGINT)):
+            if proc is None or proc.poll() is not None:
+                continue
+            proc.send_signal(sig)
             try:
-                self.proc.wait(5)
+                proc.wait(5)
             except subprocess.TimeoutExpired:
-                self.proc.kill()
-                self.proc.wait()
+                proc.kill()
+                proc.wait()
         self._log.close()
+        if self.physics_proc is not None:
+            self._physics_log.close()
 
     def __enter__(self):
         return self
