@@ -191,6 +191,7 @@ class Bridge:
         self.vehicle_armed = False
         self.mode = None
         self.voltage = None  # V, reported
+        self.autopilot_time = None  # s: the latest ATTITUDE_QUATERNION's time_boot_ms
         self.tau = None
         self.sent = None  # the last chan1..8 (or manual control) put on the wire
         self.rejected_wrenches = 0
@@ -622,7 +623,8 @@ class Bridge:
                 self._arm_result.set()
         elif kind in ("ATTITUDE_QUATERNION", "LOCAL_POSITION_NED", "GLOBAL_POSITION_INT", "VFR_HUD"):
             if kind == "ATTITUDE_QUATERNION":
-                self._decide(self.authority.boot_time, msg.time_boot_ms / 1000.0)
+                self.autopilot_time = msg.time_boot_ms / 1000.0
+                self._decide(self.authority.boot_time, self.autopilot_time)
             if self.tracker.update(msg, now) and self.link_ok:
                 est = self.tracker.estimate(now)
                 if est is not None:

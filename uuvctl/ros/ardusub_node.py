@@ -24,11 +24,13 @@ import json
 import sys
 import threading
 
+from builtin_interfaces.msg import Time
 from geometry_msgs.msg import Wrench
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.clock import Clock, ClockType
 from rclpy.qos import QoSProfile
+from rosgraph_msgs.msg import Clock as ClockMsg
 from std_msgs.msg import String
 from std_srvs.srv import SetBool
 
@@ -68,6 +70,10 @@ class ArduSubNode(runtime.CheckedNode):
         qos = QoSProfile(depth=10)
         self.pub_odom = self.create_publisher(Odometry, "odometry", qos)
         self.pub_status = self.create_publisher(String, "ardusub/status", qos)
+        # SITL's time as ROS time (publish_clock): the odometry carries it, so
+        # a node on use_sim_time sees its state and its clock agree.
+        self.pub_clock = self.create_publisher(ClockMsg, "/clock", qos) if values["publish_clock"] else None
+        self._clock_sent = None
         self.create_subscription(Wrench, "desired_wrench", self._on_wrench, qos)
         if values["follow_controller"]:
             self.create_subscription(String, "controller/status", self._on_controller_status, qos)
@@ -91,8 +97,16 @@ class ArduSubNode(runtime.CheckedNode):
 
     # -- state in (called on the link thread) -----------------------------------------
     def _on_state(self, est) -> None:
+        stamp = self.get_clock().now().to_msg()
+        t = self.bridge.autopilot_time
+        if self.pub_clock is not None and t is not None:
+            ms = round(t * 1000.0)  # time_boot_ms, whole milliseconds
+            stamp = Time(sec=ms // 1000, nanosec=(ms % 1000) * 1_000_000)
+            if self._clock_sent != t:  # time_boot_ms never repeats a value within a boot
+                self._clock_sent = t
+                self.pub_clock.publish(ClockMsg(clock=stamp))
         self.pub_odom.publish(convert.state_to_odometry(
-            est.x, est.q, est.nu, self.convention, self.get_clock().now().to_msg(), self.world_frame,
+            est.x, est.q, est.nu, self.convention, stamp, self.world_frame,
             self.body_frame, self._odom, est.pose_variance(), est.twist_variance()))
 
     # -- thrust out ---------------------------------------------------------------------

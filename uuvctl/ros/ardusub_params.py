@@ -40,6 +40,9 @@ PARAMETERS: dict[str, tuple] = {
     "body_frame": ("base_link", "child_frame_id of the odometry; a relative name is prefixed with the "
                                 "vehicle's namespace (rov1/base_link), a leading / keeps it as it is"),
     "follow_controller": (True, "arm and disarm with the controller's `controller/status`"),
+    "publish_clock": (False, "publish /clock from the autopilot's clock (ATTITUDE_QUATERNION's time_boot_ms) and "
+                             "stamp the odometry with it: for ArduSub SITL at --speedup, so that nodes with "
+                             "use_sim_time run on SITL's time; never on a vehicle"),
     "allocation.mode": ("direction", "direction (keep the wrench's direction when it is not attainable) or "
                                      "priority (attitude first, then Z, then X, Y, N)"),
     "thrusters.failed": ([0], "thrusters (motor numbers, 1-based) to leave at neutral and allocate "
@@ -58,6 +61,7 @@ def build_settings(values) -> BridgeSettings:
         raise ConfigError("signing_key", f"must be a file name or '', got {values['signing_key']!r}")
     choice(values, "frame_convention", ("ned", "enu"))
     boolean(values, "follow_controller")
+    boolean(values, "publish_clock")
     sysid, source = (_system_id(values, name) for name in ("target_system", "source_system"))
     rc_time = number(values, "rc_override_time", 0.1, 10.0)
     rate = number(values, "rate", 10.0, 400.0)

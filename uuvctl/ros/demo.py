@@ -73,7 +73,7 @@ class Demo:
         # Deep: this client records every message and, on a busy machine, can
         # fall behind the nodes; a message dropped from one topic's history
         # would leave a hole in that topic's log.
-        self.pilot = Pilot(self.plant, "uuvctl_demo", sim_time=not self.plant.wall_clock, depth=1000)
+        self.pilot = Pilot(self.plant, "uuvctl_demo", depth=1000)
         self.joy_pubs = {v.ns: self.pilot.node.create_publisher(Joy, f"{v.ns}/joy", qos_profile_sensor_data)
                          for v in self.vehicles}
 

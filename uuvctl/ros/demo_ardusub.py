@@ -15,8 +15,11 @@ autopilot's clock, so a slower-than-asked simulation changes no figure.
 
 Then the mission: the guidance node flies the demo's ``lawnmower_small``
 about where the steps were flown (the depth change left the vehicle at its
-1.5 m), with the path's Kx = 20 N/m on north and east, at real time (the
-guidance node and the bridge run on the wall clock: SIM_SPEEDUP 1). Its
+1.5 m), with the path's Kx = 20 N/m on north and east. On SIM_Submarine it
+flies at real time (the guidance node and the bridge run on the wall clock:
+SIM_SPEEDUP 1); on uuvctl's physics (``--sitl-physics uuvctl``) the bridge
+publishes SITL's clock as /clock and every node runs on it, at the speed-up.
+Its
 cross-track and depth errors come from the bridge's odometry (the estimate
 the guidance flies on) by ``uuvctl mission``'s metrics, beside the same
 mission from the same start on the built-in simulator.
@@ -45,6 +48,11 @@ from uuvctl.sim.experiment import SITL_FLIGHT, StepFlight, step_target
 GAINS = SITL_FLIGHT.gains  # table 4.1, plus depth hold
 MISSION_GAINS = {**GAINS, "gains.position": [20.0, 20.0, 40.0]}  # the path's Kx on north and east, depth as held
 Plant = SitlPlant  # its name before it moved to uuvctl.ros.plants
+#: how the nodes keep time, on SITL's clock or not
+PACE = {False: "at real time", True: "on SITL's clock, every node on it"}
+#: what each of SITL's physics is, for the summary
+PHYSICS_TEXT = {"submarine": "its own SIM_Submarine physics",
+                "uuvctl": "on uuvctl sitl-physics, the built-in simulator's model in lock step"}
 
 
 def _truth(rows):
@@ -64,17 +72,17 @@ def ready(pilot: Pilot, progress) -> tuple[np.ndarray, float]:
 def fly_mission(pilot: Pilot, origin, progress) -> dict:
     """MISSION through the guidance node about ``origin`` (NED; its process
     started with :meth:`SitlPlant.start_guidance`), from where the vehicle
-    is, at real time; flown until it is done, then ``uuvctl mission``'s
+    is, at real time (on SIM_Submarine) or on SITL's clock (on uuvctl's
+    physics, with every node on it); flown until it is done, then ``uuvctl mission``'s
     SETTLE more. Its metrics (:func:`uuvctl.app.mission.metrics`) from the
     recorded odometry, with the track and the planned path under
     ``trajectory``."""
     plant = pilot.plant
     mission = moved(load_mission(missions.mission_path(MISSION)), origin)
-    # The guidance node and the bridge run on the wall clock; so must the vehicle's physics.
-    plant.set_speedup(1.0, "the mission")
+    plant.wall_paced("the mission")
     plant.set_params({"linear_control_xy": True, **MISSION_GAINS})
     progress(f"[demo] mission {MISSION} through the guidance node (Kx = {MISSION_GAINS['gains.position']}, "
-             "real time) ...")
+             f"{PACE[plant.sim_time]}) ...")
     t0 = pilot.now()  # the odometry's stamps are on the pilot's clock
     _, starts = pilot.fly_mission({plant.ns: origin}, start_timeout=30.0)
     start, watch = starts[plant.ns], pilot.watch[plant.ns]
@@ -190,11 +198,6 @@ def builtin_mission(vehicle) -> dict:
     return {"mission": MISSION, **missions.metrics(mission, flight)}
 
 
-#: what each of SITL's physics is, for the summary
-PHYSICS_TEXT = {"submarine": "its own SIM_Submarine physics",
-                "uuvctl": "on uuvctl sitl-physics, the built-in simulator's model in lock step"}
-
-
 def summary_markdown(sitl: dict, sim: dict, speedup: float, flight: StepFlight = SITL_FLIGHT,
                      physics: str = "submarine") -> str:
     lines = [
@@ -218,9 +221,9 @@ def summary_markdown(sitl: dict, sim: dict, speedup: float, flight: StepFlight =
                      f"{fmt(doc['final_error_m'], '+.3f')} m |")
     lines += ["", f"## Mission `{MISSION}` through the guidance node", "",
               f"From where the steps were flown, at rest at the survey's depth; Kx = "
-              f"{MISSION_GAINS['gains.position']} N/m, at real time on ArduSub SITL. Errors against the planned "
-              "path (cross-track: horizontal distance from the segment being flown), from the estimate the "
-              "guidance flies on, as `uuvctl mission` computes them.", ""]
+              f"{MISSION_GAINS['gains.position']} N/m, {PACE[physics == 'uuvctl']} on ArduSub SITL. "
+              "Errors against the planned path (cross-track: horizontal distance from the segment being "
+              "flown), from the estimate the guidance flies on, as `uuvctl mission` computes them.", ""]
     lines += missions.metrics_table([("ArduSub SITL", sitl["mission"]), ("built-in", sim["mission"])])
     return "\n".join(lines) + "\n"
 

@@ -34,6 +34,7 @@ class ControllerPlant:
     one in each of ``namespaces``; a plant adds its processes, its clock
     and its state. ``where``: what an error points to (the logs)."""
 
+    sim_time = False  # the plant's nodes run on /clock (its pilot does too)
     arm_timeout = 10.0  # s an arm call waits for its answer
     arm_wait = 10.0  # s it is retried while the controller refuses (its odometry not yet fresh)
 
@@ -92,10 +93,10 @@ class ControllerPlant:
 class Pilot:
     """The ROS node that flies ``plant``: it spins, waits for the plant,
     holds setpoints for a time of the plant's clock, flies a step list and
-    a mission. ``sim_time``: the node runs on /clock; ``depth``: the
-    history of its topics."""
+    a mission. ``sim_time``: the node runs on /clock (by default where the
+    plant's nodes do); ``depth``: the history of its topics."""
 
-    def __init__(self, plant: ControllerPlant, name: str = "uuvctl_demo_pilot", sim_time: bool = False,
+    def __init__(self, plant: ControllerPlant, name: str = "uuvctl_demo_pilot", sim_time: bool | None = None,
                  depth: int = 100):
         import rclpy
         from rclpy.parameter import Parameter
@@ -104,6 +105,7 @@ class Pilot:
         from uuvctl.ros.mission_pilot import MissionWatch
 
         self.plant = plant
+        sim_time = plant.sim_time if sim_time is None else sim_time
         self.node = rclpy.create_node(name, parameter_overrides=[Parameter("use_sim_time", value=sim_time)])
         # In the executor for good: rclpy.spin_once would otherwise add and
         # remove the node on every call, which costs more than the callback

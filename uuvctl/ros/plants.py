@@ -59,6 +59,10 @@ class SimPlant(ControllerPlant):
         self._live = False  # the watchdog is on once the plant was ready
 
     @property
+    def sim_time(self) -> bool:
+        return not self.wall_clock
+
+    @property
     def rtf_used(self) -> float:
         return 1.0 if self.wall_clock else self.rtf
 
@@ -199,6 +203,10 @@ class SitlPlant(ControllerPlant):
         self.nodes = Supervisor(out, ns=self.ns, say=progress)
         # FileNotFoundError if absent
         self.sitl = Sitl(out / "sitl", speedup=speedup, binary=binary, guard=True, physics=physics, vehicle=vehicle)
+        # In lock step SITL's clock is the only clock: the bridge publishes it
+        # as /clock and every node runs on it, so a flight at --speedup, or
+        # slowed down by a loaded machine, is the same flight.
+        self.sim_time = physics == "uuvctl"
         self.observer = None
         self.odometry = None
         self.track: list = []  # (stamp, x, q) of each odometry
@@ -214,17 +222,32 @@ class SitlPlant(ControllerPlant):
         self.observer.interval(MAVLINK_MSG_ID_SIM_STATE, 25)  # Hz: the ground truth
         # The bridge first, so that it is stopped last: it hands the outputs back.
         self.nodes.start("ardusub", ["ardusub"], {"connection": self.sitl.connection,
-                                                  "saved_params": str(self.out / "sitl" / "saved_params.json")})
+                                                  "saved_params": str(self.out / "sitl" / "saved_params.json"),
+                                                  "publish_clock": self.sim_time})
         if controller:
             self.start_controller()
 
     def start_controller(self) -> None:
         self.nodes.start("controller", ["controller"], {"enable_controller": True, "setpoint_from_topic": True,
+                                                        "use_sim_time": self.sim_time,
                                                         **self.flight.controller_params})
 
     def start_guidance(self, origin) -> None:
         """The guidance node, MISSION about ``origin`` (NED, m)."""
-        self.nodes.start("guidance", ["guidance"], {"mission": MISSION, "origin": [float(c) for c in origin]})
+        self.nodes.start("guidance", ["guidance"], {"mission": MISSION, "origin": [float(c) for c in origin],
+                                                    "use_sim_time": self.sim_time})
+
+    @property
+    def ros_args(self) -> list[str]:
+        """``--ros-args`` for another node on this plant: its namespace, and SITL's clock where it is ROS time."""
+        return ["--ros-args", "-r", f"__ns:={self.ns}", *(["-p", "use_sim_time:=true"] if self.sim_time else [])]
+
+    def wall_paced(self, what: str) -> None:
+        """Ready the plant for ``what``, flown by nodes that keep time: SITL
+        at real time where they run on the wall clock (SIM_SPEEDUP 1); on
+        SITL's own clock nothing needs to change."""
+        if not self.sim_time:
+            self.set_speedup(1.0, what)
 
     def set_speedup(self, speedup: float, what: str) -> None:
         """SITL's SIM_SPEEDUP, for ``what`` (DemoError if it does not take it)."""
