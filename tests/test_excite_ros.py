@@ -74,3 +74,49 @@ def test_fit_of_sitl_shrinks_the_prediction_error(tmp_path):
     # The offset SITL holds roll 90 short by shows in the fitted prediction, not in the shipped one.
     final = doc["steps"]["roll 90"]["final_error_deg"]
     assert final["sitl"] > 5.0 and final["shipped"] < 1.0 and final["fitted"] > 0.4 * final["sitl"], final
+
+
+@pytest.mark.sitl
+@pytest.mark.xdist_group("ardusub-json")
+def test_the_full_stack_fit_on_our_physics_recovers_a_perturbed_profile(tmp_path):
+    """ArduSub SITL on ``uuvctl sitl-physics`` flying a known, perturbed
+    profile (tests/known_truth.py); ``uuvctl excite --ros`` through the
+    bridge and the guard, the state from ArduSub's own estimator over
+    MAVLink, every node on SITL's clock; ``uuvctl identify --delay auto``.
+    Each damping and added-mass coefficient it fits is within 10 % of the
+    profile that flew (the truth is read from that YAML here, not from the
+    fit), and the same excitation fitted on the built-in simulator is within
+    5 %: what the estimator, the telemetry and the latency cost is the gap."""
+    import yaml
+    from known_truth import SNAME, perturbed, sname_values
+
+    binary, _ = sitl.require_sitl()
+    truth = tmp_path / "truth.yaml"
+    truth.write_text(yaml.safe_dump(perturbed(), sort_keys=False))
+    script = (
+        "from pathlib import Path\n"
+        "from uuvctl.app.demo import STEPS\n"
+        "from uuvctl.ros import fit_ardusub\n"
+        "steps = tuple(s for s in STEPS if s.name in ('yaw 90',))\n"
+        f"doc = fit_ardusub.fit_on_sitl(Path({str(tmp_path / 'fit')!r}), {str(binary)!r}, 120.0, steps, speedup=2.0,\n"
+        "    identify_args=['--delay', 'auto'], progress=lambda line: print(line, flush=True),\n"
+        f"    physics='uuvctl', truth={str(truth)!r})\n"
+        "print(fit_ardusub.truth_table(doc['truth']))\n")
+    run = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=600,
+                         env=os.environ.copy())
+    print(run.stdout[-5000:], run.stderr[-3000:])
+    assert run.returncode == 0, run.stderr[-3000:]
+    doc = json.loads((tmp_path / "fit" / "sitl_fit.json").read_text())
+    known = sname_values(yaml.safe_load(truth.read_text()))
+    rows = doc["truth"]["parameters"]
+    coefficients = [n for field in SNAME.values() for n in field]
+    fitted = {n: rows[n]["sitl"] for n in coefficients if n in rows and rows[n]["sitl"] is not None}
+    # The manoeuvre through the full stack pins every added mass at least.
+    assert set(SNAME["added_mass"]) <= set(fitted), sorted(fitted)
+    errors = {n: abs(v - known[n]) / abs(known[n]) for n, v in fitted.items()}
+    print("full stack:", {n: f"{100 * e:.1f} %" for n, e in errors.items()}, "input delay", doc["input_delay_s"])
+    assert max(errors.values()) <= 0.10, errors
+    on_builtin = {n: abs(rows[n]["builtin"] - known[n]) / abs(known[n]) for n in coefficients
+                  if n in rows and rows[n]["builtin"] is not None}
+    assert max(on_builtin.values()) <= 0.05, on_builtin
+    assert 0.0 < doc["input_delay_s"] < 0.15, doc["input_delay_s"]

@@ -14,46 +14,17 @@ import json
 import numpy as np
 import pytest
 import yaml
+from known_truth import SNAME, perturbed, relative_errors, sname_values
 
 from uuvctl.cli import main
 from uuvctl.model.thruster_model import t200
 from uuvctl.model.vehicle import ProfileError, Vehicle, load_profile, load_vehicle
 
-DOFS = ("surge", "sway", "heave", "roll", "pitch", "yaw")
-SNAME = {"linear_damping": ("X_u", "Y_v", "Z_w", "K_p", "M_q", "N_r"),
-         "quadratic_damping": ("X_|u|u", "Y_|v|v", "Z_|w|w", "K_|p|p", "M_|q|q", "N_|r|r"),
-         "added_mass": ("X_udot", "Y_vdot", "Z_wdot", "K_pdot", "M_qdot", "N_rdot")}
-
-
-def _truth(seed: int = 7) -> dict:
-    """The shipped profile, each damping and added-mass coefficient, W - B
-    and z_g scaled by a factor in [0.7, 1.3], and a CG moved 1-3 mm off the
-    vertical axis (a zero has no relative error to recover)."""
-    data, _ = load_profile("bluerov2_heavy")
-    rng = np.random.default_rng(seed)
-    for field in SNAME:
-        data[field] = (np.array(data[field]) * rng.uniform(0.7, 1.3, 6)).tolist()
-    data["buoyancy"] = data["weight"] - (data["weight"] - data["buoyancy"]) * rng.uniform(0.7, 1.3)
-    x, y = rng.uniform(0.001, 0.003, 2) * rng.choice([-1, 1], 2)
-    data["center_of_gravity"] = [float(x), float(y), data["center_of_gravity"][2] * rng.uniform(0.7, 1.3)]
-    data["name"] = "truth"
-    return data
-
-
-def _values(data: dict) -> dict:
-    """Every parameter identify may fit, by its SNAME name, from a profile mapping."""
-    out = {name: data[field][i] for field, names in SNAME.items() for i, name in enumerate(names)}
-    out["W-B"] = data["weight"] - data["buoyancy"]
-    for i, axis in enumerate("xyz"):
-        out[f"{axis}_g-{axis}_b"] = data["center_of_gravity"][i] - data["center_of_buoyancy"][i]
-    out["thrust_scale"] = 1.0
-    return out
-
 
 @pytest.fixture(scope="module")
 def truth_file(tmp_path_factory):
     path = tmp_path_factory.mktemp("truth") / "truth.yaml"
-    path.write_text(yaml.safe_dump(_truth(), sort_keys=False))
+    path.write_text(yaml.safe_dump(perturbed(), sort_keys=False))
     return path
 
 
@@ -66,16 +37,10 @@ def full_fit(tmp_path_factory, truth_file):
     return out
 
 
-def _errors(fit: dict, truth: dict) -> dict:
-    """Relative error of each fitted parameter against the truth."""
-    return {p["name"]: abs(p["value"] - truth[p["name"]]) / abs(truth[p["name"]])
-            for p in fit["parameters"] if p["status"] == "fitted"}
-
-
 def test_known_truth_every_excited_parameter_is_recovered_within_5_percent(full_fit):
     fit = json.loads((full_fit / "fit.json").read_text())
-    truth = _values(_truth())
-    errors = _errors(fit, truth)
+    truth = sname_values(perturbed())
+    errors = relative_errors(fit, truth)
     # The manoeuvre excites what it should: every added mass, the quadratic
     # damping and the linear damping of the translations, W - B and the CG.
     must = {*SNAME["added_mass"], *SNAME["quadratic_damping"], "X_u", "Y_v", "Z_w", "W-B",
@@ -84,8 +49,8 @@ def test_known_truth_every_excited_parameter_is_recovered_within_5_percent(full_
     worst = max(errors, key=errors.get)
     assert errors[worst] <= 0.05, {k: round(v * 100, 2) for k, v in errors.items()}
     # An unexcited parameter keeps the base's value, in the written profile too.
-    base = _values(load_profile("bluerov2_heavy")[0])
-    written = _values(yaml.safe_load((full_fit / "fit.yaml").read_text()))
+    base = sname_values(load_profile("bluerov2_heavy")[0])
+    written = sname_values(yaml.safe_load((full_fit / "fit.yaml").read_text()))
     for name in fit["unexcited"]:
         assert written[name] == pytest.approx(base[name]), name
     # The overall thrust gain cannot be told from the added masses (the
@@ -144,7 +109,7 @@ def test_a_yaw_only_log_fits_yaw_and_reports_the_other_dofs_unexcited(tmp_path, 
     assert status["N_|r|r"] == status["N_rdot"] == "fitted"
     others = [SNAME[f][i] for f in SNAME for i in range(5)]  # surge to pitch
     assert all(status[n] == "unexcited" for n in others), {n: status[n] for n in others}
-    errors = _errors(fit, _values(_truth()))
+    errors = relative_errors(fit, sname_values(perturbed()))
     assert max(errors.values()) <= 0.05, errors
     written = yaml.safe_load((tmp_path / "yaw.yaml").read_text())
     base, _ = load_profile("bluerov2_heavy")
@@ -367,3 +332,64 @@ def test_robust_tuning_draws_its_models_with_the_profiles_std_dev():
     spread = np.std(np.log(draws / vehicle.D_quad[:3]), axis=0)  # log-normal: sigma = sqrt(log(1 + rel^2))
     np.testing.assert_allclose(spread[:2], np.sqrt(np.log1p(np.array([0.9 / 18.18, 0.2]) ** 2)), rtol=0.12)
     assert spread[2] == 0.0  # a deviation of 0: known exactly
+
+
+def test_delayed_wrench_is_the_mean_of_the_late_held_wrench_over_each_sample():
+    """identify.delayed against the definition, integrated finely: the
+    wrench held from each row, arriving ``delay`` late, averaged over a sample."""
+    from uuvctl.sim import identify as idf
+
+    rng = np.random.default_rng(3)
+    k, dt, delay = 40, 0.025, 0.0625  # 2.5 samples
+    s = np.zeros((k, 13))
+    s[:, 3] = 1.0
+    record = idf.make_record(np.arange(k) * dt, s, rng.normal(size=(k, 6)))
+    late = idf.delayed(record, delay)
+    fine = np.arange(0, k * dt, dt / 1000) + dt / 2000  # midpoints of 1000 pieces per sample
+    source = np.floor((fine - delay) / dt + 1e-12).astype(int)  # the row whose wrench acts at each instant
+    for row, t in zip(range(len(late.t)), late.t):
+        pieces = (fine >= t) & (fine < t + dt)
+        expected = record.tau[source[pieces]].mean(axis=0)
+        np.testing.assert_allclose(late.tau[row], expected, atol=1e-9)
+    assert late.t[0] == pytest.approx(3 * dt)  # the first rows' wrench came before the log
+    with pytest.raises(ValueError):
+        idf.delayed(record, -0.01)
+
+
+def test_an_input_delay_is_found_and_then_costs_the_fit_nothing(tmp_path, truth_file):
+    """A yaw-only flight of the truth whose log carries each wrench 3 rows
+    (75 ms at 40 Hz) before the thrust came, as a log flown through an
+    autopilot's telemetry does. ``--delay auto`` finds the dead time and
+    recovers yaw within 5 %; fitted as if there were none, the added inertia
+    comes out far off."""
+    assert main(["excite", "--vehicle", str(truth_file), "--out", str(tmp_path / "log"), "--dofs", "yaw",
+                 "--duration", "60"]) == 0
+    path = tmp_path / "log" / "excite.csv"
+    with open(path) as fh:
+        rows = list(csv.reader(fh))
+    header, body = rows[0], rows[1:]
+    # the applied wrench, the thrusts (t1..tn) and the PWM
+    moved = [i for i, c in enumerate(header) if c.startswith(("tau_", "pwm")) or (c[0] == "t" and c[1:].isdigit())]
+    assert len(moved) == 6 + 8 + 8, header
+    early = []
+    for k in range(len(body) - 3):
+        row = list(body[k])
+        for i in moved:
+            row[i] = body[k + 3][i]  # logged at row k, acted from row k + 3
+        early.append(row)
+    (tmp_path / "late").mkdir()
+    with open(tmp_path / "late" / "excite.csv", "w", newline="") as fh:
+        csv.writer(fh).writerows([header, *early])
+    truth = sname_values(perturbed())
+    errors = {}
+    for delay in ("auto", "0"):
+        out = tmp_path / f"fit-{delay}"
+        assert main(["identify", str(tmp_path / "late"), "--vehicle", "bluerov2_heavy", "--out",
+                     str(out / "yaw.yaml"), "--delay", delay]) == 0
+        fit = json.loads((out / "fit.json").read_text())
+        errors[delay] = relative_errors(fit, truth)
+        if delay == "auto":
+            assert fit["input_delay"]["delay_s"] == pytest.approx(0.075, abs=0.006), fit["input_delay"]
+    print({d: {k: round(v * 100, 1) for k, v in e.items()} for d, e in errors.items()})
+    assert max(errors["auto"].values()) <= 0.05, errors["auto"]
+    assert errors["0"].get("N_rdot", 1.0) > 0.1, errors["0"]

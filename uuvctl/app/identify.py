@@ -52,6 +52,9 @@ def add_parser(sub) -> None:
     cmd.add_argument("--frames", choices=("ned", "enu"), default="ned",
                      help="frame convention of recorded topics (bags, demo output) [%(default)s]")
     cmd.add_argument("--ns", help="the vehicle, in a bag or demo output of several (e.g. /rov2)")
+    cmd.add_argument("--delay", default="0", metavar="S|auto",
+                     help="dead time from a logged wrench to the thrust it makes, s, or auto: find it within "
+                          f"0..{AUTO_DELAY_MAX:g} s (a log flown through an autopilot and its telemetry) [%(default)s]")
     cmd.set_defaults(func=run, parser=cmd)
 
 
@@ -101,6 +104,23 @@ def _read_csv(path: Path):
                        table[:, [col[c] for c in WRENCH_COLUMNS]], table[:, thrusts] if thrusts else None, str(path))
 
 
+#: s: the longest dead time ``--delay auto`` tries (telemetry, ROS and the autopilot's loop)
+AUTO_DELAY_MAX = 0.15
+
+
+def _delay_arg(text: str, parser) -> float | None:
+    """--delay: seconds (0..1), or None for auto."""
+    if text == "auto":
+        return None
+    try:
+        value = float(text)
+    except ValueError:
+        value = float("nan")
+    if not (np.isfinite(value) and 0 <= value <= 1.0):
+        parser.error(f"--delay: seconds within 0..1, or auto; got {text!r}")
+    return value
+
+
 def run(args, parser) -> int:
     import yaml
 
@@ -114,6 +134,7 @@ def run(args, parser) -> int:
         parser.error(f"--out: the profile must be a .yaml file, got {args.out}")
     if not 0 < args.max_std < 100:
         parser.error(f"--max-std: a percentage in (0, 100), got {args.max_std:g}")
+    delay = _delay_arg(args.delay, parser)
     fix = [f.strip() for f in args.fix.split(",") if f.strip()]
     params = idf.candidates(base, args.thrust_scale)
     unknown = [f for f in fix if not any(idf.matches(p, f) for p in params)]
@@ -122,7 +143,11 @@ def run(args, parser) -> int:
     try:
         records = [read_log(p, args.frames, args.ns) for p in args.logs]
         record = idf.merge(records)
-        result = idf.fit(record, base, params, fix, window_s=args.window, max_rel_std=args.max_std / 100)
+        options = {"window_s": args.window, "max_rel_std": args.max_std / 100}
+        if delay is None:
+            result, search = idf.fit_delay(record, base, AUTO_DELAY_MAX, params, fix, **options)
+        else:
+            result, search = idf.fit(idf.delayed(record, delay), base, params, fix, **options), {"delay_s": delay}
     except idf.IdentifyError as exc:
         return _refuse(str(exc))
     if not result.fitted.any():
@@ -138,7 +163,7 @@ def run(args, parser) -> int:
     except ProfileError as exc:
         parser.error(f"the fitted profile is not valid ({exc}): the logs do not fit this model")
     report = args.report or args.out.parent
-    doc = fit_document(result, base, fitted, args, record)
+    doc = {**fit_document(result, base, fitted, args, record), "input_delay": search}
     try:
         args.out.parent.mkdir(parents=True, exist_ok=True)
         report.mkdir(parents=True, exist_ok=True)
@@ -150,6 +175,9 @@ def run(args, parser) -> int:
         parser.error(f"cannot write the fit: {exc}")
     for line in summary(result):
         print(line)
+    if delay is None:
+        print(f"input delay found: {search['delay_s'] * 1e3:.1f} ms (residual RMS at each tried: "
+              + ", ".join(f"{d * 1e3:.1f} ms {c:.3g}" for d, c in search["tried"]) + ")")
     print(f"wrote {args.out}, {report / 'fit.json'} and {report / 'fit.png'}")
     return 0
 

@@ -13,7 +13,10 @@ alone brings it to that pose (``--lead`` s, not logged).
 
 It stops to neutral (a zero wrench, then disarm) on Ctrl-C, when the
 odometry is older than ``--stale``, when the autopilot disarms, or when
-the bridge stops streaming; what was logged is kept. Each row is the
+the bridge stops streaming; what was logged is kept. Its ticks and
+timeouts run on the node's clock: with ``--ros-args -p use_sim_time:=true``
+on ``/clock`` (the bridge's ``publish_clock`` on SITL in lock step), so the
+manoeuvre is the same at any speed-up. Each row is the
 odometry's state at the tick and the wrench applied from it to the next:
 the wrench the bridge's allocator achieves for the command at the battery
 voltage ArduSub reports (``ardusub/status``; the profile's voltage until
@@ -32,6 +35,7 @@ import time
 import numpy as np
 
 STATUS_TIMEOUT = 5.0  # s without ardusub/status: the bridge is gone
+CLOCK_STALL = 5.0  # wall s without /clock advancing (use_sim_time): the plant is gone
 
 
 class Stop(Exception):
@@ -114,8 +118,9 @@ class Flight:
         from uuvctl.sim.excitation import HOLD_GAINS
 
         self.node, self.vehicle, self.spec, self.args, self.log, self.n = node, vehicle, spec, args, log, n
+        self.sim_time = bool(node.get_parameter("use_sim_time").value)
         self.pub = node.create_publisher(Wrench, "desired_wrench", QoSProfile(depth=10))
-        self.state = None  # (monotonic time received, x, q, nu)
+        self.state = None  # (time received on the node's clock, x, q, nu)
         self.status: dict = {}
         self.status_at = None
         self.armed = False
@@ -130,14 +135,14 @@ class Flight:
         from uuvctl.ros.convert import odometry_to_state
 
         try:
-            self.state = (time.monotonic(), *odometry_to_state(m, "ned"))
+            self.state = (self.now(), *odometry_to_state(m, "ned"))
         except InputError:
             pass  # a bad message is no state; staleness catches a stream of them
 
     def _status(self, m):
         try:
             self.status = json.loads(m.data)
-            self.status_at = time.monotonic()
+            self.status_at = self.now()
         except ValueError:
             pass
 
@@ -168,13 +173,30 @@ class Flight:
         self.executor.shutdown(timeout_sec=2.0)
         self._spinning.join(3.0)
 
+    def now(self) -> float:
+        """The node's clock, s: ROS time on use_sim_time, else monotonic."""
+        if self.sim_time:
+            return self.node.get_clock().now().nanoseconds * 1e-9
+        return time.monotonic()
+
     def spin(self, seconds: float) -> None:
-        time.sleep(max(0.0, seconds))
+        """Let ``seconds`` of the node's clock pass (the callbacks run on
+        their own thread)."""
+        if not self.sim_time:
+            time.sleep(max(0.0, seconds))
+            return
+        end, t, moved = self.now() + seconds, self.now(), time.monotonic()
+        while t < end:
+            time.sleep(0.0005)
+            if self.now() > t:
+                t, moved = self.now(), time.monotonic()
+            elif time.monotonic() - moved > CLOCK_STALL:
+                raise Stop(f"/clock has not advanced for {CLOCK_STALL:g} s (use_sim_time is set)")
 
     def wait(self, predicate, timeout: float, what: str) -> None:
-        end = time.monotonic() + timeout
+        end = self.now() + timeout
         while not predicate():
-            if time.monotonic() > end:
+            if self.now() > end:
                 raise Stop(f"no {what} within {timeout:g} s (is `uuvctl ardusub` running in this namespace?)")
             self.spin(0.05)
 
@@ -213,7 +235,7 @@ class Flight:
         return np.asarray(a.achieved), np.asarray(f), np.asarray(pwm)
 
     def check(self) -> None:
-        now = time.monotonic()
+        now = self.now()
         if self.state is None or now - self.state[0] > self.args.stale:
             raise Stop(f"the odometry is older than {self.args.stale:g} s")
         if self.status_at is None or now - self.status_at > STATUS_TIMEOUT:
@@ -248,10 +270,10 @@ class Flight:
         print(f"exciting {', '.join(self.log.meta['dofs'])} of {self.vehicle.name} through the bridge for "
               f"{self.spec.duration:g} s after {args.lead:g} s of hold", flush=True)
         self.rows = []
-        t0 = time.monotonic()
+        t0 = self.now()
         for k in range(-lead, ticks):
             due = t0 + (k + lead) * period
-            self.spin(max(0.0, due - time.monotonic()))
+            self.spin(max(0.0, due - self.now()))
             self.check()
             _, x, q, nu = self.state
             s = pack(np.asarray(x), np.asarray(q), np.asarray(nu))
@@ -264,7 +286,7 @@ class Flight:
             # tick's rate, not in step with it): a stalled plant's state seen
             # again and again would claim the vehicle stood still; the gap
             # splits the log for the fit instead.
-            if k >= 0 and time.monotonic() - self.state[0] <= 2 * period:
+            if k >= 0 and self.now() - self.state[0] <= 2 * period:
                 self.rows.append(np.concatenate([[k * period], s, applied, f, pwm]))
                 if len(self.rows) >= args.rate:  # a second at a time: an interruption loses at most that
                     self.flush()

@@ -207,6 +207,7 @@ class SitlPlant(ControllerPlant):
         # as /clock and every node runs on it, so a flight at --speedup, or
         # slowed down by a loaded machine, is the same flight.
         self.sim_time = physics == "uuvctl"
+        self.bridge_params: dict = {}  # more parameters of the bridge
         self.observer = None
         self.odometry = None
         self.track: list = []  # (stamp, x, q) of each odometry
@@ -223,7 +224,7 @@ class SitlPlant(ControllerPlant):
         # The bridge first, so that it is stopped last: it hands the outputs back.
         self.nodes.start("ardusub", ["ardusub"], {"connection": self.sitl.connection,
                                                   "saved_params": str(self.out / "sitl" / "saved_params.json"),
-                                                  "publish_clock": self.sim_time})
+                                                  "publish_clock": self.sim_time, **self.bridge_params})
         if controller:
             self.start_controller()
 

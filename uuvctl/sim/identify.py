@@ -70,6 +70,7 @@ THRUST_SCALE_SCALE = 0.1  # scale of a thrust gain: the T200 data hold it within
 DZ = 1e-4  # finite-difference step, in units of each parameter's scale
 PRIOR_REL = 0.3  # a parameter held at the base's value may be off by this much of its scale (1 sigma)
 INFORMED = 0.9  # a log informs a parameter when its posterior is at most this much of the prior
+DIVERGED = 1e3  # noise units: the residual of a prediction that blew up, and the largest one counted
 TIE = 1e4  # weight of the mean of per-thruster gains away from 1, per unit (residuals are in noise units)
 
 
@@ -171,6 +172,36 @@ def merge(records) -> Record:
     return Record(np.concatenate([r.t for r in records]), np.concatenate([r.s for r in records]),
                   np.concatenate([r.tau for r in records]), thrust, np.concatenate(segments), dt,
                   " + ".join(r.source for r in records))
+
+
+def delayed(record: Record, delay: float, skip: int | None = None) -> Record:
+    """``record`` with its wrench (and thrusts) applied ``delay`` seconds
+    after the row that logged it: the dead time between a command and the
+    thrust it makes (telemetry, the ROS hops, the autopilot's loop). Over
+    each sample the delayed, held wrench averages to (1 - f) tau[k - m] +
+    f tau[k - m - 1] with delay = (m + f) dt; the first m + 1 rows of each
+    segment (``skip``, if more), whose wrench came before the log, are left out."""
+    if not (isinstance(delay, (int, float)) and np.isfinite(delay) and delay >= 0):
+        raise ValueError(f"delay: must be a finite number of seconds >= 0, got {delay!r}")
+    m, f = divmod(delay / record.dt, 1.0)
+    m = int(m)
+    skip = m + 1 if skip is None else max(int(skip), m + 1)
+    keep, tau, thrust = [], [], []
+    for seg in np.unique(record.segment):
+        idx = np.flatnonzero(record.segment == seg)
+        if len(idx) <= skip + 1:
+            continue
+        now, before = idx[skip:] - m, idx[skip:] - m - 1  # the rows whose wrench acts over each kept row
+        keep.append(idx[skip:])
+        tau.append((1 - f) * record.tau[now] + f * record.tau[before])
+        if record.thrust is not None:
+            thrust.append((1 - f) * record.thrust[now] + f * record.thrust[before])
+    if not keep:
+        raise IdentifyError(f"{record.source}: no segment is longer than the delay of {delay:g} s")
+    rows = np.concatenate(keep)
+    return Record(record.t[rows], record.s[rows], np.concatenate(tau),
+                  np.concatenate(thrust) if record.thrust is not None else None, record.segment[rows], record.dt,
+                  record.source)
 
 
 def _interpolate_states(t, s, grid) -> np.ndarray:
@@ -447,7 +478,9 @@ class _Problem:
         r = residuals(np.concatenate([first, pred], axis=2), self.measured[None]) * self.weight
         self.evaluations += len(thetas)
         r = r.reshape(len(thetas), r.shape[1], -1)
-        return np.where(np.isfinite(r), r, 1e3)  # a diverged window: a large residual, not NaN
+        # A diverged window (a trial value that makes the model blow up): a
+        # large residual, neither NaN nor one that overflows the normal matrix.
+        return np.clip(np.nan_to_num(r, nan=DIVERGED, posinf=DIVERGED, neginf=-DIVERGED), -DIVERGED, DIVERGED)
 
     def basis(self) -> np.ndarray:
         """Q (W, M, 12): per window, an orthonormal basis of the residuals'
@@ -671,6 +704,43 @@ def fit(record: Record, base: Vehicle, params=None, fix=(), window_s: float = 2.
              "evaluations": int(nfev), "rounds": rounds, "fit_time_s": time.perf_counter() - started}
     holdout, traces = _holdout(record, check, base, params, base_values, values)
     return Fit(params, values, std, std_held, rel_std, fitted, noise, vehicle, gains, stats, holdout, traces)
+
+
+def fit_delay(record: Record, base: Vehicle, max_delay: float, params=None, fix=(), **options) -> tuple[Fit, dict]:
+    """:func:`fit` with the wrench's dead time found too: the delay in
+    [0, ``max_delay``] whose fit leaves the smallest residual, searched on a
+    grid of sample periods, then half periods about the best, and refined by
+    a parabola through the best three. Every candidate is fitted on the same rows (those the longest
+    delay leaves). Returns the best fit and ``{"delay_s", "tried": [[delay,
+    residual RMS], ...]}``."""
+    if not (isinstance(max_delay, (int, float)) and np.isfinite(max_delay) and 0 <= max_delay <= 1.0):
+        raise ValueError(f"max_delay: must be within 0..1 s, got {max_delay!r}")
+    skip = int(max_delay / record.dt) + 1
+    tried: dict[float, tuple[float, Fit]] = {}
+
+    def attempt(d: float) -> float:
+        d = float(round(min(max(d, 0.0), max_delay), 9))
+        if d not in tried:
+            result = fit(delayed(record, d, skip), base, params, fix, **options)
+            tried[d] = (result.stats["residual_rms_fit"], result)
+        return tried[d][0]
+
+    def best() -> float:
+        return min(tried, key=lambda d: tried[d][0])
+
+    for d in np.arange(0.0, max_delay + 1e-9, record.dt):  # whole periods, then halves about the best
+        attempt(d)
+    d1 = best()
+    for d in (d1 - record.dt / 2, d1 + record.dt / 2):
+        attempt(d)
+    d1 = best()
+    h = record.dt / 2
+    if h <= d1 <= max_delay - h:  # the vertex of the parabola through the best and its neighbours
+        c0, c1, c2 = attempt(d1 - h), attempt(d1), attempt(d1 + h)
+        curvature = c0 - 2 * c1 + c2
+        if curvature > 0:
+            attempt(d1 + 0.5 * h * (c0 - c2) / curvature)
+    return tried[best()][1], {"delay_s": best(), "tried": [[d, tried[d][0]] for d in sorted(tried)]}
 
 
 def _holdout(record, win, base, params, base_values, values) -> tuple[dict, dict]:

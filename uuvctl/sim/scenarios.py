@@ -58,6 +58,12 @@ class Step:
         return np.asarray(self.position, dtype=float)
 
     @property
+    def half_turn(self) -> bool:
+        """A rotation by 180 deg: either way round reaches it, and the first
+        disturbance decides which."""
+        return abs(float(self.q_d[0])) < 1e-12  # eta = cos(angle / 2) = 0
+
+    @property
     def is_attitude(self) -> bool:
         """No position target: the step is judged by its attitude."""
         return not any(self.position)
