@@ -302,3 +302,46 @@ def test_the_bridges_new_parameters_are_checked(tmp_path):
         load_key(str(key))
     with pytest.raises(ConfigError, match="cannot read"):
         load_key(str(tmp_path / "missing"))
+
+
+class _Wall:
+    """A wall clock the test moves."""
+
+    def __init__(self):
+        self.t = 100.0
+
+    def __call__(self):
+        return self.t
+
+
+def test_autopilot_clock_runs_at_the_autopilots_pace_and_still_sees_a_silence():
+    from uuvctl.mavlink.bridge import AutopilotClock
+
+    wall = _Wall()
+    clock = AutopilotClock(wall)
+    assert clock() == 0.0
+    wall.t += 2.0  # connecting, nothing heard: the wall's pace after the grace
+    assert clock() == pytest.approx(2.0 - AutopilotClock.GRACE)
+    start = clock()
+    clock.feed(10.0)  # the first message: no jump to the autopilot's 10 s
+    assert clock() == pytest.approx(start)
+    # SITL at a fifth of real time: 1 s of wall, 0.2 s of the autopilot's time, fed every 10 ms of wall.
+    for k in range(1, 101):
+        wall.t += 0.01
+        clock.feed(10.0 + 0.002 * k)
+    assert clock() == pytest.approx(start + 0.2)  # a 1 s wall-clock timeout has not run out
+    # The link goes silent: after the grace it runs at the wall's pace.
+    t = clock()
+    wall.t += AutopilotClock.GRACE + 1.0
+    assert clock() == pytest.approx(t + 1.0)
+    # Messages again: on from there, at the autopilot's pace, nothing counted twice.
+    t = clock()
+    clock.feed(10.3)
+    assert clock() == pytest.approx(t)
+    clock.feed(10.4)
+    assert clock() == pytest.approx(t + 0.1)
+    # A reboot (time_boot_ms from 0 again) goes on from where it was.
+    clock.feed(0.4)
+    assert clock() == pytest.approx(t + 0.1)
+    clock.feed(0.9)
+    assert clock() == pytest.approx(t + 0.6)

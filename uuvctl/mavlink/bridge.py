@@ -135,6 +135,42 @@ class BridgeSettings:
     signing_key: str = ""  # a file with the MAVLink 2 signing key (64 hex digits); "" = unsigned
 
 
+class AutopilotClock:
+    """The bridge's clock on ArduSub SITL in lock step (``publish_clock``):
+    it advances as the autopilot's time does (the ``time_boot_ms`` that
+    :meth:`feed` is given), so a SITL slowed down by a loaded machine, or by
+    its physics, does not look like a silent one to the failsafes. A link
+    silent for more than GRACE s of wall time advances it at the wall's
+    rate, so an autopilot that stopped is still seen to stop. It is
+    continuous and never goes back: a feed after a silence, or after a
+    reboot (time_boot_ms going back), goes on from where it was."""
+
+    GRACE = 0.5  # wall s: the telemetry comes every 10-20 ms of SITL's time
+
+    def __init__(self, wall: Callable[[], float] = time.monotonic):
+        self.wall = wall
+        self._lock = threading.Lock()
+        self._base = 0.0  # our time at the last feed
+        self._fed = wall()  # the wall clock then
+        self._boot = None  # the autopilot's time then
+        self._last = 0.0
+
+    def _now(self) -> float:
+        self._last = max(self._last, self._base + max(0.0, self.wall() - self._fed - self.GRACE))
+        return self._last
+
+    def feed(self, t_boot: float) -> None:
+        with self._lock:
+            now = self._now()
+            step = 0.0 if self._boot is None or t_boot < self._boot else t_boot - self._boot
+            self._base = max(self._base + step, now)  # what a silence already counted is not counted twice
+            self._boot, self._fed = t_boot, self.wall()
+
+    def __call__(self) -> float:
+        with self._lock:
+            return self._now()
+
+
 class Bridge:
     """``output``: a :class:`~uuvctl.mavlink.protocol.ThrusterOutput` (thrusters,
     passthrough) or ``None``; ``max_wrench``: 6 (min, max) pairs for
@@ -624,6 +660,8 @@ class Bridge:
         elif kind in ("ATTITUDE_QUATERNION", "LOCAL_POSITION_NED", "GLOBAL_POSITION_INT", "VFR_HUD"):
             if kind == "ATTITUDE_QUATERNION":
                 self.autopilot_time = msg.time_boot_ms / 1000.0
+                if isinstance(self.clock, AutopilotClock):
+                    self.clock.feed(self.autopilot_time)
                 self._decide(self.authority.boot_time, self.autopilot_time)
             if self.tracker.update(msg, now) and self.link_ok:
                 est = self.tracker.estimate(now)

@@ -23,6 +23,7 @@ import argparse
 import json
 import sys
 import threading
+import time
 
 from builtin_interfaces.msg import Time
 from geometry_msgs.msg import Wrench
@@ -60,8 +61,11 @@ class ArduSubNode(runtime.CheckedNode):
         output, max_wrench = ardusub.vehicle_output(values["vehicle"], self.settings.output,
                                                     values["allocation.mode"], values["thrusters.failed"])
         runtime.refuse_twin(self, created, "ArduSub bridge")  # before the link opens
+        # On SITL's clock (publish_clock), the failsafes' too: a lock-step SITL
+        # slowed by its machine is not a silent autopilot.
+        clock = ardusub.AutopilotClock() if values["publish_clock"] else time.monotonic
         self.bridge = ardusub.Bridge(self.settings, output, max_wrench, on_state=self._on_state,
-                                     on_event=self._on_event)
+                                     on_event=self._on_event, clock=clock)
         self._warn = runtime.Throttle(self.get_logger())
         self._controller_armed = None
         self._odom = Odometry()

@@ -41,8 +41,10 @@ PARAMETERS: dict[str, tuple] = {
                                 "vehicle's namespace (rov1/base_link), a leading / keeps it as it is"),
     "follow_controller": (True, "arm and disarm with the controller's `controller/status`"),
     "publish_clock": (False, "publish /clock from the autopilot's clock (ATTITUDE_QUATERNION's time_boot_ms) and "
-                             "stamp the odometry with it: for ArduSub SITL at --speedup, so that nodes with "
-                             "use_sim_time run on SITL's time; never on a vehicle"),
+                             "stamp the odometry with it, and run the bridge's own timeouts on it (a link silent "
+                             "for 0.5 s of wall time advances it): for ArduSub SITL in lock step, so that nodes with "
+                             "use_sim_time run on SITL's time and a slowed SITL is not a silent one; never on a "
+                             "vehicle"),
     "allocation.mode": ("direction", "direction (keep the wrench's direction when it is not attainable) or "
                                      "priority (attitude first, then Z, then X, Y, N)"),
     "thrusters.failed": ([0], "thrusters (motor numbers, 1-based) to leave at neutral and allocate "

@@ -173,8 +173,10 @@ def against_truth(out: Path, truth: str, duration: float, fit_doc: dict, excite_
     code = _uuvctl(["excite", "--vehicle", truth, "--duration", f"{duration:g}", "--out", str(builtin / "excite"),
                     "--lead", f"{LEAD:g}", *excite_args], out / "builtin_excite.log", 600)
     if code == 0:
+        # No autopilot in that loop, so no dead time to find (the last --delay wins).
         code = _uuvctl(["identify", str(builtin / "excite"), "--vehicle", "bluerov2_heavy", "--out",
-                        str(builtin / "fitted.yaml"), *identify_args], out / "builtin_identify.log", 600)
+                        str(builtin / "fitted.yaml"), *identify_args, "--delay", "0"], out / "builtin_identify.log",
+                       600)
     if code != 0:
         raise DemoError(f"the built-in fit failed (exit {code}); see {out}")
     known = {p.name: p.base for p in candidates(load_vehicle(truth))}

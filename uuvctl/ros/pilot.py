@@ -105,7 +105,7 @@ class Pilot:
         from uuvctl.ros.mission_pilot import MissionWatch
 
         self.plant = plant
-        sim_time = plant.sim_time if sim_time is None else sim_time
+        sim_time = getattr(plant, "sim_time", False) if sim_time is None else sim_time
         self.node = rclpy.create_node(name, parameter_overrides=[Parameter("use_sim_time", value=sim_time)])
         # In the executor for good: rclpy.spin_once would otherwise add and
         # remove the node on every call, which costs more than the callback

@@ -30,6 +30,8 @@ class Plant(Protocol):
     the plant's own clock (simulated time, or the autopilot's)."""
 
     namespaces: Sequence[str]
+    #: its nodes run on /clock (use_sim_time), so its pilot does too; a plant without it runs on the wall clock
+    sim_time: bool
 
     def start(self) -> None:
         """Start the plant's processes."""

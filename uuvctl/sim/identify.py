@@ -183,6 +183,8 @@ def delayed(record: Record, delay: float, skip: int | None = None) -> Record:
     segment (``skip``, if more), whose wrench came before the log, are left out."""
     if not (isinstance(delay, (int, float)) and np.isfinite(delay) and delay >= 0):
         raise ValueError(f"delay: must be a finite number of seconds >= 0, got {delay!r}")
+    if delay == 0 and skip is None:
+        return record  # no dead time: every row stays
     m, f = divmod(delay / record.dt, 1.0)
     m = int(m)
     skip = m + 1 if skip is None else max(int(skip), m + 1)
