@@ -61,9 +61,8 @@ SITL_LONG_ENV = "UUVCTL_SITL_LONG"
 #: The slowest modules (2-3 minutes each in a CI run) start first, so that no
 #: worker begins one as the others end; the SITL ones (real time, starved by
 #: a busy CPU) not beside the demo's and the workspace's first minutes.
-SLOW_FIRST = ("test_ardusub_guard", "test_ardusub_json", "test_excite_ros", "test_demo", "test_workspace",
-              "test_docs", "test_ardusub_sitl", "test_bench", "test_ros_controller", "test_newcomer_ros",
-              "test_ros_guidance", "test_ardusub_failsafes")
+SLOW_FIRST = ("test_demo", "test_workspace", "test_docs", "test_ardusub_guard", "test_ardusub_sitl", "test_bench",
+              "test_ros_controller", "test_newcomer_ros", "test_ros_guidance", "test_ardusub_failsafes")
 
 
 def pytest_collection_modifyitems(config, items):

@@ -2,7 +2,7 @@
 --sitl-physics uuvctl`` flies the real ArduSub firmware (SITL, ``--model
 JSON``) on ``uuvctl sitl-physics`` in lock step, through the bridge and the
 guard, with every node on SITL's clock (the bridge's ``publish_clock``),
-at SPEEDUP times real time, beside the rest of the suite.
+at SPEEDUP times real time.
 
 Judged against an independent run of the built-in simulator with the same
 profile and gains (the demo's own ``builtin`` part, the Fossen model with
@@ -18,10 +18,11 @@ no autopilot, no estimator and no telemetry in the loop):
 
 Nothing that decides here runs on the wall clock: the steps and the mission
 are timed on SITL's clock, and so are the bridge's failsafes, so a busy
-machine slows the flight down without changing it. (Beside a process that
-held a core busy, the guard's reports lagged SITL's own time by more than
-a second, and the bridge rightly latched: ArduPilot runs its scripts in a
-thread of their own. So this module runs beside the suite, not a hog.)"""
+machine slows the flight down without changing it, up to a point: beside a
+process that held a core busy, or beside the rest of the suite, the
+guard's reports lagged SITL's own time by more than a second (ArduPilot
+runs its scripts in a thread of their own, which lock step does not hold
+back), and the bridge rightly latched."""
 
 from __future__ import annotations
 
@@ -33,9 +34,12 @@ import sys
 import pytest
 import sitl
 
-# Its own group: in lock step SITL cannot be starved into another flight,
-# so it need not queue behind the SIM_Submarine modules.
-pytestmark = [pytest.mark.sitl, pytest.mark.xdist_group("ardusub-json")]
+# A long flight (two minutes at x2): beside the suite's other system tests
+# on two cores, ArduSub's scripting thread falls behind SITL's lock-step
+# clock, the guard's reports lag more than a second of SITL's time and the
+# bridge rightly latches. So, like the SIM_Submarine flights, it runs only
+# with UUVCTL_SITL_LONG=1, in a group of its own.
+pytestmark = [pytest.mark.sitl, pytest.mark.sitl_long, pytest.mark.xdist_group("ardusub-json")]
 
 SPEEDUP = 2
 

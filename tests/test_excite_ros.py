@@ -27,6 +27,25 @@ EXCITE_S, STEPS = 60.0, ("roll 90",)
 FULL_STACK = 0.15
 
 
+def _fit_on_sitl(out, duration: float, steps, timeout: float, **options) -> dict:
+    """``fit_ardusub.fit_on_sitl`` over ``steps`` (names of table 4.1) with
+    ``options``, in a process of its own (it initialises rclpy itself,
+    which this test process may have done already); its sitl_fit.json."""
+    binary, _ = sitl.require_sitl()
+    script = (
+        "from pathlib import Path\n"
+        "from uuvctl.app.demo import STEPS\n"
+        "from uuvctl.ros import fit_ardusub\n"
+        f"steps = tuple(s for s in STEPS if s.name in {tuple(steps)!r})\n"
+        f"fit_ardusub.fit_on_sitl(Path({str(out)!r}), {str(binary)!r}, {duration!r}, steps,\n"
+        f"                        progress=lambda line: print(line, flush=True), **{options!r})\n")
+    run = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=timeout,
+                         env=os.environ.copy())
+    print(run.stdout[-3000:], run.stderr[-3000:])
+    assert run.returncode == 0, run.stderr[-3000:]
+    return json.loads((out / "sitl_fit.json").read_text())
+
+
 def test_without_a_bridge_it_stops_with_the_reason_and_keeps_the_log(tmp_path):
     out = tmp_path / "ex"
     run = subprocess.run([sys.executable, "-m", "uuvctl.cli", "excite", "--ros", "--duration", "5", "--wait", "2",
@@ -57,20 +76,7 @@ def test_the_offline_verb_refuses_ros_without_the_runtime_path(tmp_path):
 @pytest.mark.sitl_long
 @pytest.mark.xdist_group("ardusub-sitl")
 def test_fit_of_sitl_shrinks_the_prediction_error(tmp_path):
-    binary, _ = sitl.require_sitl()
-    # In a process of its own: it initialises rclpy itself, which this test process may have done already.
-    script = (
-        "from pathlib import Path\n"
-        "from uuvctl.app.demo import STEPS\n"
-        "from uuvctl.ros import fit_ardusub\n"
-        f"steps = tuple(s for s in STEPS if s.name in {STEPS!r})\n"
-        f"fit_ardusub.fit_on_sitl(Path({str(tmp_path / 'fit')!r}), {str(binary)!r}, {EXCITE_S!r}, steps, speedup=3.0,\n"
-        "                excite_args=['--lead', '5'], progress=lambda line: print(line, flush=True))\n")
-    run = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=400,
-                         env=os.environ.copy())
-    print(run.stdout[-3000:], run.stderr[-3000:])
-    assert run.returncode == 0, run.stderr[-3000:]
-    doc = json.loads((tmp_path / "fit" / "sitl_fit.json").read_text())
+    doc = _fit_on_sitl(tmp_path / "fit", EXCITE_S, STEPS, 400, speedup=3.0, excite_args=["--lead", "5"])
     # The excitation really ran through the bridge: a log of its length, complete.
     meta = json.loads((tmp_path / "fit" / "excite" / "excite.json").read_text())
     assert meta["complete"] and meta["flown_s"] >= EXCITE_S - 0.1
@@ -81,6 +87,7 @@ def test_fit_of_sitl_shrinks_the_prediction_error(tmp_path):
 
 
 @pytest.mark.sitl
+@pytest.mark.sitl_long  # three minutes of SITL at x2: see test_ardusub_json.py for why not beside the suite
 @pytest.mark.xdist_group("ardusub-json")
 def test_the_full_stack_fit_on_our_physics_recovers_a_perturbed_profile(tmp_path):
     """ArduSub SITL on ``uuvctl sitl-physics`` flying a known, perturbed
@@ -95,23 +102,13 @@ def test_the_full_stack_fit_on_our_physics_recovers_a_perturbed_profile(tmp_path
     import yaml
     from known_truth import SNAME, perturbed, sname_values
 
-    binary, _ = sitl.require_sitl()
     truth = tmp_path / "truth.yaml"
     truth.write_text(yaml.safe_dump(perturbed(), sort_keys=False))
-    script = (
-        "from pathlib import Path\n"
-        "from uuvctl.app.demo import STEPS\n"
-        "from uuvctl.ros import fit_ardusub\n"
-        "steps = tuple(s for s in STEPS if s.name in ('yaw 90',))\n"
-        f"doc = fit_ardusub.fit_on_sitl(Path({str(tmp_path / 'fit')!r}), {str(binary)!r}, 120.0, steps, speedup=2.0,\n"
-        "    identify_args=['--delay', 'auto'], progress=lambda line: print(line, flush=True),\n"
-        f"    physics='uuvctl', truth={str(truth)!r})\n"
-        "print(fit_ardusub.truth_table(doc['truth']))\n")
-    run = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=600,
-                         env=os.environ.copy())
-    print(run.stdout[-5000:], run.stderr[-3000:])
-    assert run.returncode == 0, run.stderr[-3000:]
-    doc = json.loads((tmp_path / "fit" / "sitl_fit.json").read_text())
+    doc = _fit_on_sitl(tmp_path / "fit", 120.0, ("yaw 90",), 600, speedup=2.0, identify_args=["--delay", "auto"],
+                       physics="uuvctl", truth=str(truth))
+    from uuvctl.ros.fit_ardusub import truth_table
+
+    print(truth_table(doc["truth"]))
     known = sname_values(yaml.safe_load(truth.read_text()))
     rows = doc["truth"]["parameters"]
     coefficients = [n for field in SNAME.values() for n in field]
