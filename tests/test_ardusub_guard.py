@@ -101,11 +101,7 @@ def test_disarm_from_another_station_latches_until_a_new_arm(vehicle, bridge, st
         b.proc.log()
     gcs.command(176, 1, 19)  # MANUAL again
     assert b.wait(lambda: b.status[-1]["autopilot_mode"] == "MANUAL", 5)
-    ok, message = b.arm(True)
-    assert ok, message
-    assert obs.wait(lambda: obs.armed(), 5)
-    b.stream([0, 0, 20, 0, 0, 0], 1.0)
-    assert not sitl.neutral(obs.servo_log[-1][1]), "the new arm request did not drive the thrusters"
+    _armed_and_driving(b, obs, [0, 0, 20, 0, 0, 0])  # a new explicit arm drives, as the first did
     assert b.status[-1]["latched"] is None
     b.arm(False)
     assert b.close() == 0
@@ -292,10 +288,7 @@ def test_scripting_stopped_latches_and_nothing_drives_before_a_new_arm(vehicle, 
     assert status["latched"] and status["guard"]["problem"] is None, status
     assert b.proc.log().count("runs on the autopilot") == 2, b.proc.log()
     assert t_run - t0 < 15
-    ok, message = b.arm(True)
-    assert ok, message
-    b.stream([0, 0, 20, 0, 0, 0], 1.0)
-    assert not sitl.neutral(obs.servo_log[-1][1]), "the new arm request did not drive"
+    _armed_and_driving(b, obs, [0, 0, 20, 0, 0, 0])  # a new explicit arm request drives
     b.arm(False)
     assert b.close() == 0
 
