@@ -42,7 +42,7 @@ def measure(n: int, seconds: float) -> dict:
     # the start (no pilot here to call `arm`).
     plant = SimPlant(out, 1.0, n, wall_clock=True, record_bag=False, start_armed=True, progress=lambda *_: None,
                      sim_extra=lambda ns: {"stats_file": str(out / f"stats{ns.replace('/', '_')}.json"),
-                                           "stats_delay": settle + 0.5 * n})
+                                           "stats_delay": settle + 0.5 * n, "stats_seconds": seconds})
     plant.start()
     try:
         logs = [out / "logs" / f"controller{ns.replace('/', '_')}.log" for ns in plant.namespaces]

@@ -133,6 +133,7 @@ class SimulatorNode(CheckedNode):
         self.sent_measured = 0
         self._pending = [collections.deque() for _ in self.names]
         self.stats_delay = number(v, "stats_delay", 0.0, 3600.0)
+        self.stats_seconds = number(v, "stats_seconds", 0.0, 86400.0)
         self.stats_file = str(v["stats_file"])
         self.lockstep = boolean(v, "lockstep")
         self.lockstep_timeout = number(v, "lockstep_timeout", 0.0, 60.0, lo_open=True)
@@ -284,19 +285,28 @@ class SimulatorNode(CheckedNode):
         if self.pub_clock is not None:
             self.pub_clock.publish(ClockMsg(clock=stamp))
         states = self.noise.apply(self.s, self.rng) if self.noise.active else self.s
-        timed = self._first_wrench is not None and time.monotonic() - self._first_wrench >= self.stats_delay
-        if timed:  # timing starts once the controller answers, after the delay
+        timed = self._timed(time.monotonic())
+        if timed:
             self.sent_measured += 1
         for i, s in enumerate(states):
             self.pub_odom[i].publish(convert.state_to_odometry(
                 s[0:3], s[3:7], s[7:13], self.convention, stamp, self.world_frame, self.body_frames[i]))
             self._publish_applied(i, stamp)
+            now, pending = time.monotonic(), self._pending[i]
+            while pending and now - pending[0] > 1.0 / self.rate:
+                pending.popleft()  # not answered within an odometry period
+                self.unanswered[i] += 1
             if timed:
-                now, pending = time.monotonic(), self._pending[i]
-                while pending and now - pending[0] > 1.0 / self.rate:
-                    pending.popleft()  # not answered within an odometry period
-                    self.unanswered[i] += 1
                 pending.append(now)
+
+    def _timed(self, now: float) -> bool:
+        """Whether an odometry sent now is timed: from stats_delay after the
+        controller first answers, for stats_seconds (0: until exit), so a
+        controller stopped before this node is not counted as silent."""
+        if self._first_wrench is None:
+            return False
+        since = now - self._first_wrench - self.stats_delay
+        return since >= 0.0 and (self.stats_seconds == 0.0 or since < self.stats_seconds)
 
     def _publish_applied(self, i: int, stamp) -> None:
         """What vehicle i was given over the period that ends at ``stamp``."""

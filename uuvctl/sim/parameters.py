@@ -57,6 +57,8 @@ PARAMETERS = {
                                   "has a publisher"),
     "stats_file": ("", "if set, write the controller's response times (odometry -> wrench) here as JSON on exit"),
     "stats_delay": (0.0, "wall seconds after time starts before response times are collected"),
+    "stats_seconds": (0.0, "wall seconds of response times collected after stats_delay; 0 = until exit "
+                           "(a controller stopped before this node would count as unanswered)"),
     "lockstep": (False, "wait for the wrench answering each odometry before simulating on (deterministic "
                         "closed loop whatever the CPU load; real_time_factor becomes an upper bound)"),
     "lockstep_timeout": (0.5, "wall seconds to wait for that wrench before going on with the last one"),
