@@ -176,8 +176,11 @@ def run(args, parser) -> int:
     for line in summary(result):
         print(line)
     if delay is None:
-        print(f"input delay found: {search['delay_s'] * 1e3:.1f} ms (residual RMS at each tried: "
-              + ", ".join(f"{d * 1e3:.1f} ms {c:.3g}" for d, c in search["tried"]) + ")")
+        def rms(pairs) -> str:
+            return ", ".join(f"{d * 1e3:.1f} ms {c:.3g}" for d, c in pairs)
+
+        print(f"input delay found: {search['delay_s'] * 1e3:.1f} ms (residual RMS of the full fits: "
+              f"{rms(search['tried'])}; of the scan's short fits: {rms(search['scan'])})")
     print(f"wrote {args.out}, {report / 'fit.json'} and {report / 'fit.png'}")
     return 0
 

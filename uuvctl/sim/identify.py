@@ -71,6 +71,7 @@ DZ = 1e-4  # finite-difference step, in units of each parameter's scale
 PRIOR_REL = 0.3  # a parameter held at the base's value may be off by this much of its scale (1 sigma)
 INFORMED = 0.9  # a log informs a parameter when its posterior is at most this much of the prior
 DIVERGED = 1e3  # noise units: the residual of a prediction that blew up, and the largest one counted
+SCAN_NFEV = 8  # evaluations of each fit in the delay scan (fit_delay)
 TIE = 1e4  # weight of the mean of per-thruster gains away from 1, per unit (residuals are in noise units)
 
 
@@ -710,39 +711,41 @@ def fit(record: Record, base: Vehicle, params=None, fix=(), window_s: float = 2.
 
 def fit_delay(record: Record, base: Vehicle, max_delay: float, params=None, fix=(), **options) -> tuple[Fit, dict]:
     """:func:`fit` with the wrench's dead time found too: the delay in
-    [0, ``max_delay``] whose fit leaves the smallest residual, searched on a
-    grid of sample periods, then half periods about the best, and refined by
-    a parabola through the best three. Every candidate is fitted on the same rows (those the longest
-    delay leaves). Returns the best fit and ``{"delay_s", "tried": [[delay,
-    residual RMS], ...]}``."""
+    [0, ``max_delay``] whose fit leaves the smallest residual. A grid of
+    whole sample periods is scanned with short fits (SCAN_NFEV evaluations:
+    far from the dead time a fit only wanders, and the ranking holds); about
+    the best, the full fit at it and half a period either side, and at the
+    vertex of the parabola through those three. Every candidate is fitted on
+    the same rows (those the longest delay leaves). Returns the best full
+    fit and ``{"delay_s", "scan": [[delay, residual RMS], ...], "tried":
+    [[delay, residual RMS], ...]}``, the scan's and the full fits'."""
     if not (isinstance(max_delay, (int, float)) and np.isfinite(max_delay) and 0 <= max_delay <= 1.0):
         raise ValueError(f"max_delay: must be within 0..1 s, got {max_delay!r}")
     skip = int(max_delay / record.dt) + 1
+    scan: dict[float, float] = {}
     tried: dict[float, tuple[float, Fit]] = {}
 
+    def clip(d: float) -> float:
+        return float(round(min(max(d, 0.0), max_delay), 9))
+
     def attempt(d: float) -> float:
-        d = float(round(min(max(d, 0.0), max_delay), 9))
+        d = clip(d)
         if d not in tried:
             result = fit(delayed(record, d, skip), base, params, fix, **options)
             tried[d] = (result.stats["residual_rms_fit"], result)
         return tried[d][0]
 
-    def best() -> float:
-        return min(tried, key=lambda d: tried[d][0])
-
-    for d in np.arange(0.0, max_delay + 1e-9, record.dt):  # whole periods, then halves about the best
-        attempt(d)
-    d1 = best()
-    for d in (d1 - record.dt / 2, d1 + record.dt / 2):
-        attempt(d)
-    d1 = best()
-    h = record.dt / 2
-    if h <= d1 <= max_delay - h:  # the vertex of the parabola through the best and its neighbours
-        c0, c1, c2 = attempt(d1 - h), attempt(d1), attempt(d1 + h)
-        curvature = c0 - 2 * c1 + c2
-        if curvature > 0:
-            attempt(d1 + 0.5 * h * (c0 - c2) / curvature)
-    return tried[best()][1], {"delay_s": best(), "tried": [[d, tried[d][0]] for d in sorted(tried)]}
+    short = {**options, "max_nfev": min(SCAN_NFEV, options.get("max_nfev", SCAN_NFEV))}
+    for d in np.arange(0.0, max_delay + 1e-9, record.dt):
+        d = clip(d)
+        scan[d] = fit(delayed(record, d, skip), base, params, fix, **short).stats["residual_rms_fit"]
+    d1, h = min(scan, key=scan.get), record.dt / 2
+    c0, c1, c2 = attempt(d1 - h), attempt(d1), attempt(d1 + h)
+    if h <= d1 <= max_delay - h and c0 - 2 * c1 + c2 > 0 and c1 <= min(c0, c2):
+        attempt(d1 + 0.5 * h * (c0 - c2) / (c0 - 2 * c1 + c2))  # the vertex, within d1 +- h/2
+    best = min(tried, key=lambda d: tried[d][0])
+    return tried[best][1], {"delay_s": best, "scan": [[d, scan[d]] for d in sorted(scan)],
+                            "tried": [[d, tried[d][0]] for d in sorted(tried)]}
 
 
 def _holdout(record, win, base, params, base_values, values) -> tuple[dict, dict]:
