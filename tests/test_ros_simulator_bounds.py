@@ -48,10 +48,10 @@ def test_an_absurd_wrench_is_refused_and_the_odometry_stays_finite(ros_node, tmp
         ros_node.destroy_publisher(pub)
 
 
-def _response_stats(ros_node, tmp_path, ns: str, window: float) -> dict:
-    """A simulator timing its controller's answers (stats_delay 0.5 s,
-    stats_seconds ``window``), answered by this node for 3 s, then silent
-    for 2 s (a controller stopped first), then stopped."""
+def _response_stats(ros_node, tmp_path, windows: dict) -> dict:
+    """Simulators timing their controller's answers (stats_delay 0.5 s,
+    stats_seconds ``windows[ns]``), all answered by this node for 3 s, then
+    silent for 2 s (a controller stopped first), then stopped."""
     import json
 
     import sitl
@@ -59,30 +59,34 @@ def _response_stats(ros_node, tmp_path, ns: str, window: float) -> dict:
     from nav_msgs.msg import Odometry
     from rclpy.qos import QoSProfile
 
-    answering, heard = [True], []
-    qos = QoSProfile(depth=50)
-    pub = ros_node.create_publisher(Wrench, f"{ns}/desired_wrench", qos)
+    answering, heard, qos = [True], {ns: [] for ns in windows}, QoSProfile(depth=50)
+    endpoints, sims = [], {}
 
-    def answer(msg) -> None:
-        heard.append(msg)
-        if answering[0]:
-            pub.publish(Wrench())
+    def answerer(ns, pub):
+        def answer(msg) -> None:
+            heard[ns].append(msg)
+            if answering[0]:
+                pub.publish(Wrench())
+        return answer
 
-    sub = ros_node.create_subscription(Odometry, f"{ns}/odometry", answer, qos)
-    stats = tmp_path / f"stats{ns.replace('/', '_')}.json"
-    sim = NodeProcess("simulator", tmp_path, ns, {"stats_file": str(stats), "stats_delay": 0.5,
-                                                  "stats_seconds": window})
     try:
-        # the first answer starts the clock of stats_delay
-        assert sitl.spin_until(ros_node, lambda: heard, 30), sim.log()
+        for ns, window in windows.items():
+            pub = ros_node.create_publisher(Wrench, f"{ns}/desired_wrench", qos)
+            endpoints += [pub, ros_node.create_subscription(Odometry, f"{ns}/odometry", answerer(ns, pub), qos)]
+            sims[ns] = NodeProcess("simulator", tmp_path, ns, {
+                "stats_file": str(tmp_path / f"stats{ns.replace('/', '_')}.json"), "stats_delay": 0.5,
+                "stats_seconds": window})
+        # the first answer starts each one's clock of stats_delay
+        assert sitl.spin_until(ros_node, lambda: all(heard.values()), 30), [s.log() for s in sims.values()]
         sitl.spin_until(ros_node, lambda: False, 3.0)
         answering[0] = False
         sitl.spin_until(ros_node, lambda: False, 2.0)
     finally:
-        sim.stop()
-        ros_node.destroy_subscription(sub)
-        ros_node.destroy_publisher(pub)
-    return json.loads(stats.read_text())
+        for sim in sims.values():
+            sim.stop()
+        for e in endpoints:
+            (ros_node.destroy_publisher if hasattr(e, "publish") else ros_node.destroy_subscription)(e)
+    return {ns: json.loads((tmp_path / f"stats{ns.replace('/', '_')}.json").read_text()) for ns in windows}
 
 
 def test_response_times_cover_their_window_and_a_silence_in_it_counts(ros_node, tmp_path):
@@ -90,8 +94,9 @@ def test_response_times_cover_their_window_and_a_silence_in_it_counts(ros_node, 
     after the window (the controller stopped before the simulator) is not
     counted as unanswered, and what was timed is 2 s of 50 Hz odometry; with
     0 (until exit) the same silence counts, about 100 odometries."""
-    windowed = _response_stats(ros_node, tmp_path, unique_ns("simw"), 2.0)
+    w, x = unique_ns("simw"), unique_ns("simx")
+    stats = _response_stats(ros_node, tmp_path, {w: 2.0, x: 0.0})
+    windowed, to_exit = stats[w], stats[x]
     assert 80 <= windowed["odometry_sent"] <= 110, windowed  # 2 s at 50 Hz, the wall's pacing
     assert windowed["unanswered"] <= 10 and windowed["answered"] >= windowed["odometry_sent"] - 10, windowed
-    to_exit = _response_stats(ros_node, tmp_path, unique_ns("simx"), 0.0)
     assert to_exit["unanswered"] >= 80, to_exit  # 2 s of silence at 50 Hz
