@@ -22,12 +22,13 @@ pytestmark = [pytest.mark.sitl, pytest.mark.xdist_group("ardusub-sitl")]
 
 DIVE = [0, 0, 40, 0, 0, 0]
 GCS_TIMEOUT = 3.0  # s, FS_GCS_TIMEOUT
+# PILOT_ACCEL_Z: SURFACE brakes the dive at ArduSub's vertical acceleration limit. At the
+# default 100 cm/s^2 a 0.7 m/s dive coasts 0.27-0.41 m past the hand-back; at 250, 0.14-0.24 m
+# (the pre-dive checklist of "Run on a BlueROV2" says so).
 FAILSAFES = {"FS_LEAK_ENABLE": 2, "LEAK1_PIN": 0, "LEAK1_LOGIC": 0, "BATT_FS_LOW_ACT": 3, "BATT_LOW_TIMER": 1,
-             "FS_GCS_ENABLE": 4, "FS_GCS_TIMEOUT": GCS_TIMEOUT}
+             "FS_GCS_ENABLE": 4, "FS_GCS_TIMEOUT": GCS_TIMEOUT, "PILOT_ACCEL_Z": 250}
 SURFACE, MANUAL = 9, 19
-# m: SIM_Submarine diving at about 0.7 m/s coasts 0.2-0.4 m under ArduSub's SURFACE once handed
-# back (0.22, 0.32, 0.36 m in one run); the bar was 0.3 m
-COAST = 0.5
+COAST = 0.3  # m below where the guard handed back: the most the dive may go on
 
 
 @pytest.fixture(scope="module")
