@@ -62,6 +62,12 @@ def _truth(rows):
     return t - t[0], q / np.linalg.norm(q, axis=1, keepdims=True), np.array([-r[1].alt for r in rows])
 
 
+def _estimate(row) -> np.ndarray:
+    """ArduSub's attitude estimate [w, x, y, z] (its ATTITUDE) of a SIM_STATE row."""
+    att = row[2]
+    return quat.from_euler(att.roll, att.pitch, att.yaw)
+
+
 def ready(pilot: Pilot, progress) -> tuple[np.ndarray, float]:
     """Wait for ArduSub's position and arm; the estimate's (position, yaw) then."""
     progress("[demo] waiting for ArduSub's navigation filter (about 40 s of simulated time) ...")
@@ -110,18 +116,23 @@ def truth_steps(pilot: Pilot, x_hold, level, progress, flight: StepFlight = SITL
     """``flight``'s steps from ``level`` with depth held at ``x_hold``,
     each judged on SITL's truth: its metrics, with the truth (t, q, q_d)
     under ``trajectory`` and its attitude at the step's start under
-    ``start``. Commanded from the estimate, judged on the truth: from the
-    truth's attitude at the start, the same rotation."""
+    ``start``. Commanded from the estimate, judged on the truth: the
+    commanded attitude carried into the truth's frame by the estimator's
+    error at the step's start (truth times estimate's inverse), so neither
+    that error nor a vehicle not yet at level when the step began counts
+    as the step's."""
     obs = pilot.plant.observer
     out, marks = {}, {}
 
     def before(name, rpy):
-        marks[name] = (_truth(obs.sim_log[-1:])[1][0], len(obs.sim_log))
+        row = obs.sim_log[-1]
+        marks[name] = (_truth([row])[1][0], _estimate(row), len(obs.sim_log))
 
     def after(name, rpy, span):
-        q_start_truth, i0 = marks[name]
+        q_start_truth, q_start_estimate, i0 = marks[name]
         t, q, _ = _truth(obs.sim_log[i0:])
-        q_d_truth = step_target(q_start_truth, rpy)
+        error = quat.multiply(q_start_truth, quat.conjugate(q_start_estimate))  # the estimator's, world frame
+        q_d_truth = quat.normalize(quat.multiply(error, step_target(level, rpy)))
         m = met.attitude_metrics(t, q, q_d_truth).as_dict(True)
         m["final_error_deg"] = float(np.degrees(quat.error_angle(q_d_truth, q[-1])))
         out[name] = {**m, "trajectory": (t, q, q_d_truth), "start": q_start_truth}
