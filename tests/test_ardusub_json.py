@@ -2,7 +2,9 @@
 --sitl-physics uuvctl`` flies the real ArduSub firmware (SITL, ``--model
 JSON``) on ``uuvctl sitl-physics`` in lock step, through the bridge and the
 guard, with every node on SITL's clock (the bridge's ``publish_clock``),
-at SPEEDUP times real time.
+at SPEEDUP times real time: 1, as the ROS side's latency (wall time) is
+multiplied by the speed-up in SITL's time; at 2, on a machine that holds
+it, the holds wandered and the steps settled in 9-12 s, not 2.2 s.
 
 Judged against an independent run of the built-in simulator with the same
 profile and gains (the demo's own ``builtin`` part, the Fossen model with
@@ -34,14 +36,14 @@ import sys
 import pytest
 import sitl
 
-# A long flight (two minutes at x2): beside the suite's other system tests
+# A long flight (four and a half minutes): beside the suite's other system tests
 # on two cores, ArduSub's scripting thread falls behind SITL's lock-step
 # clock, the guard's reports lag more than a second of SITL's time and the
 # bridge rightly latches. So, like the SIM_Submarine flights, it runs only
 # with UUVCTL_SITL_LONG=1, in a group of its own.
 pytestmark = [pytest.mark.sitl, pytest.mark.sitl_long, pytest.mark.xdist_group("ardusub-json")]
 
-SPEEDUP = 2
+SPEEDUP = 1
 
 
 @pytest.fixture(scope="module")
@@ -50,7 +52,7 @@ def demo(tmp_path_factory):
     out = tmp_path_factory.mktemp("ardusub_json") / "run"
     run = subprocess.run([sys.executable, "-m", "uuvctl.cli", "demo", "--backend", "ardusub-sitl",
                           "--sitl-physics", "uuvctl", "--speedup", str(SPEEDUP), "--out", str(out)],
-                         capture_output=True, text=True, timeout=420, env=os.environ.copy())
+                         capture_output=True, text=True, timeout=720, env=os.environ.copy())
     print(run.stdout[-4000:])
     assert run.returncode == 0, run.stdout[-2000:] + run.stderr[-3000:]
     return json.loads((out / "summary.json").read_text()), out
