@@ -49,6 +49,7 @@ class Pair:
     thrust_cmd: list = dataclasses.field(default_factory=list)  # thrusters/thrust: (t, f)
     pwm: list = dataclasses.field(default_factory=list)  # thrusters/pwm: (t, pwm)
     applied: list = dataclasses.field(default_factory=list)  # simulator/wrench: (stamp, tau)
+    applied_at: list = dataclasses.field(default_factory=list)  # their receipt times, on the wrench's clock
     thrust: list = dataclasses.field(default_factory=list)  # simulator/thrust: (stamp, f)
     allocation: list = dataclasses.field(default_factory=list)  # controller/status: (t, saturated, time saturated)
     reference: list = dataclasses.field(default_factory=list)  # guidance's reference: (stamp, x_d, q_d)
@@ -236,8 +237,10 @@ class DemoReport:
             # a wrench: the controller's zero wrench while it waited for the
             # first odometry was flown by no one, and a slow start would make
             # more of it. A Wrench carries no stamp, so the two streams are
-            # compared as wholes, not sample by sample.
-            t0, t1 = v.applied[0][0], v.applied[-1][0]
+            # compared as wholes, not sample by sample, and the window is
+            # taken on their receipt times (one client's clock: a client that
+            # fell behind receives both streams late alike).
+            t0, t1 = (v.applied_at[0], v.applied_at[-1]) if v.applied_at else (v.applied[0][0], v.applied[-1][0])
             wanted = [w for t, w in v.wrench if t0 <= t <= t1] or [w for _, w in v.wrench]
             doc["wrench"] = met.wrench_comparison(wanted, [a[1] for a in v.applied], aligned=False)
         return doc

@@ -85,17 +85,21 @@ class ControllerNode(CheckedNode):
         convert.odometry_from_cdr(serialize_message(Odometry()))
         refuse_twin(self, created)  # before any endpoint: a second controller never touches the first's topics
 
-        qos = QoSProfile(depth=10)
+        qos = QoSProfile(depth=10)  # the inputs: a late reader takes the newest, not a backlog
+        # The outputs keep 100: a reliable writer keeps only its depth for a
+        # reader that has not acknowledged them, so a recorder or a bag on a
+        # loaded machine 10 messages behind lost wrenches (5 % of a demo's).
+        out_qos = QoSProfile(depth=100)
         # No QoS-event handlers: each one is a waitable that rclpy's executor
         # walks on every wake-up, and this node must answer 1 kHz odometry.
         pub_ev = PublisherEventCallbacks(use_default_callbacks=False)
         sub_ev = SubscriptionEventCallbacks(use_default_callbacks=False)
-        self.pub_wrench = self.create_publisher(Wrench, "desired_wrench", qos, event_callbacks=pub_ev)
-        self.pub_setpoint = self.create_publisher(PoseStamped, "controller/setpoint", qos, event_callbacks=pub_ev)
-        self.pub_error = self.create_publisher(Float64MultiArray, "controller/error", qos, event_callbacks=pub_ev)
-        self.pub_status = self.create_publisher(String, "controller/status", qos, event_callbacks=pub_ev)
-        self.pub_thrust = self.create_publisher(Float64MultiArray, "thrusters/thrust", qos, event_callbacks=pub_ev)
-        self.pub_pwm = self.create_publisher(Float64MultiArray, "thrusters/pwm", qos, event_callbacks=pub_ev)
+        self.pub_wrench = self.create_publisher(Wrench, "desired_wrench", out_qos, event_callbacks=pub_ev)
+        self.pub_setpoint = self.create_publisher(PoseStamped, "controller/setpoint", out_qos, event_callbacks=pub_ev)
+        self.pub_error = self.create_publisher(Float64MultiArray, "controller/error", out_qos, event_callbacks=pub_ev)
+        self.pub_status = self.create_publisher(String, "controller/status", out_qos, event_callbacks=pub_ev)
+        self.pub_thrust = self.create_publisher(Float64MultiArray, "thrusters/thrust", out_qos, event_callbacks=pub_ev)
+        self.pub_pwm = self.create_publisher(Float64MultiArray, "thrusters/pwm", out_qos, event_callbacks=pub_ev)
         self._outputs = (self.pub_wrench, self.pub_setpoint, self.pub_error, self.pub_status,
                          self.pub_thrust, self.pub_pwm)
         self._ask_rclpy()

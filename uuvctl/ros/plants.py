@@ -139,6 +139,10 @@ class SimPlant(ControllerPlant):
                 v.wrench.append((now(), wrench_to_tau(m, "ned")))  # as published, no frame change
                 v.last_wrench_wall = time.monotonic()
 
+            def on_applied(m, v=v):  # stamped with the simulator's time, received on the pilot's
+                v.applied.append((_stamp_s(m.header), wrench_to_tau(m.wrench, "ned")))
+                v.applied_at.append(now())
+
             def on_held(m, v=v):  # stamped with the controller's (simulated) time
                 p, o = m.pose.position, m.pose.orientation
                 v.held.append((_stamp_s(m.header), np.array([p.x, p.y, p.z]), np.array([o.w, o.x, o.y, o.z])))
@@ -155,8 +159,7 @@ class SimPlant(ControllerPlant):
                 ("thrusters/thrust", Float64MultiArray, lambda m, v=v: v.thrust_cmd.append((now(), list(m.data)))),
                 ("thrusters/pwm", Float64MultiArray, lambda m, v=v: v.pwm.append((now(), list(m.data)))),
                 ("simulator/thrust", Float64MultiArray, lambda m, v=v: v.thrust.append((now(), list(m.data)))),
-                ("simulator/wrench", WrenchStamped,
-                 lambda m, v=v: v.applied.append((_stamp_s(m.header), wrench_to_tau(m.wrench, "ned")))),
+                ("simulator/wrench", WrenchStamped, on_applied),
                 ("controller/status", String, on_status),
             ):
                 node.create_subscription(msg_type, f"{v.ns}/{topic}", callback, qos)
