@@ -4,6 +4,7 @@ physics backend (lock step: SITL's clock is the physics' clock). No ROS."""
 from __future__ import annotations
 
 import argparse
+import select
 import socket
 import time
 
@@ -39,6 +40,10 @@ def add_parser(sub) -> None:
                    help="SITL's instance number (its -I): listen on UDP 9002 + 10 I [%(default)s]")
     p.add_argument("--address", default="127.0.0.1", help="address to listen on: SITL's --model JSON:ADDRESS "
                                                           "[%(default)s]")
+    p.add_argument("--pace-port", type=int, default=0, metavar="PORT",
+                   help="also hold SITL's clock to the grants a pacer (the ardusub bridge's pace_port) sends to "
+                        "this UDP port on --address, so that the loop through ROS is in lock step too; 0: off "
+                        "[%(default)s]")
     for name in SHARED:
         default, text = PARAMETERS[name]
         kw: dict = {"dest": name}
@@ -82,27 +87,73 @@ def run(args, parser) -> int:
     except ValueError as exc:
         name = str(exc).split(":")[0]  # the parameter's name: say the option's
         parser.error(flag(name) + str(exc)[len(name):] if name in SHARED else str(exc))
+    if not 0 <= args.pace_port <= 65535:
+        parser.error(f"--pace-port: a UDP port 1..65535, or 0 for none, got {args.pace_port}")
     sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    pace_sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM) if args.pace_port else None
     try:
         sock.bind((args.address, port))
+        if pace_sock is not None:
+            pace_sock.bind((args.address, args.pace_port))
     except OSError as exc:
-        print(f"uuvctl sitl-physics: cannot listen on {args.address}:{port} ({exc}); is another physics there?",
-              flush=True)
+        print(f"uuvctl sitl-physics: cannot listen on {args.address}:{port}"
+              f"{f' and {args.pace_port}' if args.pace_port else ''} ({exc}); is another physics there?", flush=True)
         return 1
     plant = physics.plant
     print(f"sitl-physics: {vehicle.name} on {plant.n} thrusters at {plant.voltage:g} V, listening on "
           f"{args.address}:{port} for ardusub --model JSON:{args.address} -I{args.instance}", flush=True)
+    if pace_sock is not None:
+        print(f"sitl-physics: SITL's clock held to the grants on {args.address}:{args.pace_port}", flush=True)
+    pace = None if pace_sock is None else Pacer(pace_sock)
     try:
-        serve(sock, physics)
+        serve(sock, physics, pace=pace)
     except KeyboardInterrupt:
-        print(f"sitl-physics: stopped after {physics.steps} steps ({physics.t:.1f} s simulated)", flush=True)
+        held = "" if pace is None else (f"; held for grants at {pace.pace.holds_seen} steps, "
+                                        f"{pace.pace.lapses} waits without one")
+        print(f"sitl-physics: stopped after {physics.steps} steps ({physics.t:.1f} s simulated){held}", flush=True)
         raise
     finally:
         sock.close()
+        if pace_sock is not None:
+            pace_sock.close()
     return 0
 
 
-def serve(sock: socket.socket, physics: sitl_json.Physics, say=None) -> None:
+class Pacer:
+    """The grants a pacer sends (:class:`sitl_json.Pace`), read from ``sock``."""
+
+    def __init__(self, sock: socket.socket) -> None:
+        self.sock, self.pace, self.refused = sock, sitl_json.Pace(), 0
+
+    def _read(self, timeout: float | None) -> bool:
+        """Take the grants waiting (waiting up to ``timeout`` s for one); True if any came."""
+        got = False
+        if timeout is not None and not select.select([self.sock], [], [], timeout)[0]:
+            return False
+        while True:
+            try:
+                data = self.sock.recv(64, socket.MSG_DONTWAIT)
+            except BlockingIOError:
+                return got
+            try:
+                self.pace.grant(sitl_json.parse_grant(data))
+                got = True
+            except ValueError:
+                self.refused += 1
+
+    def wait(self, t_next: float, say) -> None:
+        """Until SITL may step to ``t_next`` (s): granted, or a lapse."""
+        self._read(None)
+        if self.pace.holds(t_next):
+            self.pace.holds_seen += 1
+        while self.pace.holds(t_next):
+            if not self._read(sitl_json.PACE_TIMEOUT):
+                self.pace.lapse()
+                say(f"sitl-physics: no grant for {sitl_json.PACE_TIMEOUT:g} s at SITL time {t_next:.3f} s: "
+                    "running free until the next")
+
+
+def serve(sock: socket.socket, physics: sitl_json.Physics, say=None, pace: Pacer | None = None) -> None:
     """Answer SITL's servo frames on ``sock``, forever, one answer per step.
 
     SITL waits for one answer and resends its frame after a second without
@@ -124,6 +175,11 @@ def serve(sock: socket.socket, physics: sitl_json.Physics, say=None) -> None:
             frame = sitl_json.decode(data)
             if physics.is_resend(frame) and time.monotonic() - sent < RESEND_GUARD:
                 continue  # sent before our answer reached SITL
+            if pace is not None and not physics.is_resend(frame):
+                if physics.is_restart(frame):
+                    pace.pace.restart()
+                else:
+                    pace.wait(physics.t + 1.0 / max(frame.frame_rate, 1), say)
             reply = physics.answer(frame)
         except ValueError as exc:
             refused += 1

@@ -39,9 +39,12 @@ from uuvctl.base.validate import InputError
 from uuvctl.core.frames import body_frame_id
 from uuvctl.mavlink import bridge as ardusub
 from uuvctl.ros import convert, runtime
-from uuvctl.ros.ardusub_params import PARAMETERS, build_settings  # PARAMETERS also for `uuvctl ardusub --help`
+
+# PARAMETERS also for `uuvctl ardusub --help`
+from uuvctl.ros.ardusub_params import PARAMETERS, build_settings, pace_port
 
 STATUS_PERIOD = 0.5  # s
+ANSWER_WAIT = 0.2  # wall s a paced SITL waits for the controller's answer to an odometry, then goes on
 
 
 class ArduSubNode(runtime.CheckedNode):
@@ -78,12 +81,17 @@ class ArduSubNode(runtime.CheckedNode):
         # a node on use_sim_time sees its state and its clock agree.
         self.pub_clock = self.create_publisher(ClockMsg, "/clock", qos) if values["publish_clock"] else None
         self._clock_sent = None
+        self._pace = Grants(pace_port(values), self.settings.telemetry_rate, self.count_publishers,
+                            self.resolve_topic_name("desired_wrench"),
+                            lambda: self.bridge.active) if pace_port(values) else None
         self.create_subscription(Wrench, "desired_wrench", self._on_wrench, qos)
         if values["follow_controller"]:
             self.create_subscription(String, "controller/status", self._on_controller_status, qos)
         self.create_service(SetBool, "ardusub/arm", self._on_arm)
         steady = Clock(clock_type=ClockType.STEADY_TIME)  # failsafes and status never follow a clock jump
         self.create_timer(STATUS_PERIOD, self._publish_status, clock=steady)
+        if self._pace is not None:
+            self.create_timer(Grants.TELEMETRY_GAP / 2, lambda: self._pace.tick(time.monotonic()), clock=steady)
         self._stopping = False
         self._instance = runtime.Instance(self, kind="ArduSub bridge")  # a twin a slow discovery hid
         self.bridge.start()
@@ -109,6 +117,8 @@ class ArduSubNode(runtime.CheckedNode):
             if self._clock_sent != t:  # time_boot_ms never repeats a value within a boot
                 self._clock_sent = t
                 self.pub_clock.publish(ClockMsg(clock=stamp))
+        if self._pace is not None and t is not None:
+            self._pace.published(t, time.monotonic())  # before: the answer may come before publish returns
         self.pub_odom.publish(convert.state_to_odometry(
             est.x, est.q, est.nu, self.convention, stamp, self.world_frame,
             self.body_frame, self._odom, est.pose_variance(), est.twist_variance()))
@@ -120,6 +130,8 @@ class ArduSubNode(runtime.CheckedNode):
         except InputError as exc:
             self.bridge.rejected_wrenches += 1
             self._warn("wrench-bad", f"rejected desired_wrench: {exc}; the last good one stays")
+        if self._pace is not None:
+            self._pace.answered(time.monotonic())  # the answer (or the last good wrench) went out: SITL goes on
 
     # -- arming ----------------------------------------------------------------------------
     def _arm(self, want: bool, only_ours: bool = False) -> tuple[bool, str]:
@@ -159,6 +171,80 @@ class ArduSubNode(runtime.CheckedNode):
         self._stopping = True
         self.bridge.stop()  # neutral, disarm, restore the saved parameters
         return super().destroy_node()
+
+
+class Grants:
+    """The bridge as SITL's pacer (``pace_port``). While it drives (active,
+    a controller on desired_wrench), each odometry published at SITL time t
+    lets SITL run to t + 1.5 telemetry periods only once the controller's
+    answer to it went out (answers come in order), or ANSWER_WAIT s (wall)
+    after it. All answered and no new telemetry for TELEMETRY_GAP s (wall:
+    ArduSub's stream skipped one), SITL gets one period more. Not driving,
+    SITL runs free (FREE). Thread-safe: the odometry comes from the link's
+    thread, the wrench and the timer from the executor's."""
+
+    FREE = 10**15  # ms: a grant that never holds
+    TELEMETRY_GAP = 0.02  # wall s
+
+    def __init__(self, port: int, telemetry_rate: float, count_publishers, wrench_topic: str, driving) -> None:
+        import collections
+        import socket
+
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.port, self.period = port, 1.0 / telemetry_rate
+        self._count, self._topic, self._driving = count_publishers, wrench_topic, driving
+        self._lock = threading.Lock()
+        self._pending = collections.deque()  # (SITL time [s], wall time) of the odometry not yet answered
+        self._answering, self._asked = False, -1e9
+        self._granted, self._granted_wall = None, 0.0  # SITL time [s] of the last grant, and when
+
+    def _send(self, ms: int) -> None:
+        try:
+            self.sock.sendto(str(ms).encode(), ("127.0.0.1", self.port))
+        except OSError:
+            pass  # the physics is gone: SITL waits for it anyway
+
+    def _grant(self, t: float, wall: float) -> None:
+        """Let SITL run to ``t`` (s); called with the lock held."""
+        if self._granted is None or t > self._granted:
+            self._granted, self._granted_wall = t, wall
+            self._send(round(t * 1000.0))
+
+    def _paced(self, wall: float) -> bool:
+        if wall - self._asked >= 1.0:  # a graph query, once a second
+            self._asked, self._answering = wall, self._count(self._topic) > 0
+        return self._answering and self._driving()
+
+    def published(self, t: float, wall: float) -> None:
+        paced = self._paced(wall)
+        with self._lock:
+            if paced:
+                self._pending.append((t, wall))
+            else:
+                self._pending.clear()
+                self._granted = None
+        if not paced:
+            self._send(self.FREE)
+
+    def answered(self, wall: float) -> None:
+        with self._lock:
+            if self._pending:
+                self._grant(self._pending.popleft()[0] + 1.5 * self.period, wall)
+
+    def tick(self, wall: float) -> None:
+        """The timer: an answer ANSWER_WAIT late lets SITL go on; a gap in
+        the telemetry gets a period more; not driving, SITL runs free."""
+        with self._lock:
+            if self._pending:
+                if wall - self._pending[0][1] >= ANSWER_WAIT:
+                    self._grant(self._pending.popleft()[0] + 1.5 * self.period, wall)
+                return
+            gap = self._granted is not None and wall - self._granted_wall >= self.TELEMETRY_GAP
+            if gap:
+                self._grant(self._granted + self.period, wall)
+                return
+        if self._granted is None and not self._paced(wall):
+            self._send(self.FREE)
 
 
 def _offline(ros_args: list[str], action) -> int:

@@ -45,6 +45,10 @@ PARAMETERS: dict[str, tuple] = {
                              "for 0.5 s of wall time advances it): for ArduSub SITL in lock step, so that nodes with "
                              "use_sim_time run on SITL's time and a slowed SITL is not a silent one; never on a "
                              "vehicle"),
+    "pace_port": (0, "with publish_clock, on SITL only: the UDP port (localhost) of uuvctl sitl-physics' "
+                     "--pace-port; the bridge grants SITL's time one telemetry period and a half past each "
+                     "odometry once the controller's answer to it went out, so the loop through ROS is in lock "
+                     "step too; 0: off"),
     "allocation.mode": ("direction", "direction (keep the wrench's direction when it is not attainable) or "
                                      "priority (attitude first, then Z, then X, Y, N)"),
     "thrusters.failed": ([0], "thrusters (motor numbers, 1-based) to leave at neutral and allocate "
@@ -64,6 +68,7 @@ def build_settings(values) -> BridgeSettings:
     choice(values, "frame_convention", ("ned", "enu"))
     boolean(values, "follow_controller")
     boolean(values, "publish_clock")
+    pace_port(values)
     sysid, source = (_system_id(values, name) for name in ("target_system", "source_system"))
     rc_time = number(values, "rc_override_time", 0.1, 10.0)
     rate = number(values, "rate", 10.0, 400.0)
@@ -84,6 +89,16 @@ def build_settings(values) -> BridgeSettings:
         mode=values["mode"],
         signing_key=values["signing_key"].strip(),
     )
+
+
+def pace_port(values) -> int:
+    """``pace_port``, checked: 0 (off) or a UDP port, and only on SITL's clock."""
+    v = values["pace_port"]
+    if isinstance(v, bool) or not isinstance(v, int) or not 0 <= v <= 65535:
+        raise ConfigError("pace_port", f"must be a UDP port 1..65535, or 0 for none, got {v!r}")
+    if v and values["publish_clock"] is not True:
+        raise ConfigError("pace_port", "paces SITL's clock: it needs publish_clock true")
+    return v
 
 
 def _system_id(values, name: str) -> int:

@@ -246,7 +246,7 @@ def run(out: Path, speedup: float, binary: str | None, progress=print, physics: 
     out.mkdir(parents=True, exist_ok=True)
     t_wall = time.monotonic()
     try:
-        plant = SitlPlant(out, speedup, binary, progress, physics=physics)
+        plant = SitlPlant(out, speedup, binary, progress, physics=physics, pace=True)
     except FileNotFoundError as exc:
         print(f"uuvctl demo: {exc}. Give the ArduSub SITL binary with --sitl PATH or "
               "$UUVCTL_ARDUSUB_SITL (ArduPilot: ./waf configure --board sitl && ./waf sub).", file=sys.stderr)

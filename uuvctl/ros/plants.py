@@ -195,22 +195,32 @@ class SitlPlant(ControllerPlant):
     arm_timeout = arm_wait = 20.0  # s: the bridge arms ArduSub with the controller
 
     def __init__(self, out: Path, speedup: float, binary: str | None, progress=print,
-                 flight: StepFlight = SITL_FLIGHT, physics: str = "submarine", vehicle: str = "bluerov2_heavy"):
+                 flight: StepFlight = SITL_FLIGHT, physics: str = "submarine", vehicle: str = "bluerov2_heavy",
+                 pace: bool = False):
         """``physics``: SITL's own SIM_Submarine, or ``"uuvctl"``: ``uuvctl
-        sitl-physics --vehicle VEHICLE`` in lock step (:data:`uuvctl.sitl.ardusub.PHYSICS`)."""
-        from uuvctl.sitl.ardusub import Sitl
+        sitl-physics --vehicle VEHICLE`` in lock step (:data:`uuvctl.sitl.ardusub.PHYSICS`).
+        ``pace`` (on uuvctl's physics): the bridge paces the physics (its
+        ``pace_port``), for flights where each odometry gets the
+        controller's answer: then the loop through ROS is in lock step too."""
+        from uuvctl.sitl.ardusub import Sitl, free_udp_port
 
         super().__init__(["/rov1"], out)
         self.out, self.progress, self.flight = out, progress, flight
         self.ns = "/rov1"
         self.nodes = Supervisor(out, ns=self.ns, say=progress)
-        # FileNotFoundError if absent
-        self.sitl = Sitl(out / "sitl", speedup=speedup, binary=binary, guard=True, physics=physics, vehicle=vehicle)
         # In lock step SITL's clock is the only clock: the bridge publishes it
         # as /clock and every node runs on it, so a flight at --speedup, or
         # slowed down by a loaded machine, is the same flight.
         self.sim_time = physics == "uuvctl"
         self.bridge_params: dict = {}  # more parameters of the bridge
+        self.paced = pace and self.sim_time
+        extra = []
+        if self.paced:
+            port = free_udp_port()
+            extra, self.bridge_params["pace_port"] = ["--pace-port", str(port)], port
+        # FileNotFoundError if absent
+        self.sitl = Sitl(out / "sitl", speedup=speedup, binary=binary, guard=True, physics=physics, vehicle=vehicle,
+                         physics_args=extra)
         self.observer = None
         self.odometry = None
         self.track: list = []  # (stamp, x, q) of each odometry

@@ -212,6 +212,10 @@ class Physics:
         """``frame`` is the last one answered, sent again."""
         return frame.frame_count == self._count
 
+    def is_restart(self, frame: ServoFrame) -> bool:
+        """``frame``'s count went back: SITL restarted."""
+        return self._count is not None and frame.frame_count < self._count
+
     def answer(self, frame: ServoFrame) -> bytes:
         """The answer to one servo frame: one step of 1/frame_rate; the same
         answer again for a frame SITL resent (its count unchanged: our
@@ -224,10 +228,55 @@ class Physics:
             self._pwm_key = frame.pwm
         if self.is_resend(frame):
             return self._answer
-        if self._count is not None and frame.frame_count < self._count:
+        if self.is_restart(frame):
             self.reset()
             self.restarts += 1
         self._fly(self._pwm, h)
         self._count = frame.frame_count
         self._answer = self.sensors()
         return self._answer
+
+
+# wall s held without a grant: the pacer is taken to be gone, and SITL runs free. Below the
+# bridge's AutopilotClock.GRACE (0.5 s), after which a silent SITL's clock is taken to run on.
+PACE_TIMEOUT = 0.3
+
+
+def parse_grant(data: bytes) -> int:
+    """A pacer's grant: SITL's time (``time_boot_ms``) up to which it may
+    run, as ASCII digits. FrameError for anything else."""
+    text = data.decode("ascii", "replace").strip()
+    if not text.isdigit() or len(text) > 15:
+        raise FrameError(f"a grant is a whole number of milliseconds, got {text[:20]!r}")
+    return int(text)
+
+
+class Pace:
+    """SITL's clock held to what a pacer granted, so that a closed loop
+    through the ROS side (the bridge, the controller) is in lock step too:
+    its wall-time latency then costs no SITL time. SITL's ``time_boot_ms``
+    is the physics' own time (measured within one telemetry period).
+
+    Free (never holding) until the first grant; a held wait of
+    PACE_TIMEOUT without a new grant (the pacer stopped) frees it until the
+    next grant. A grant replaces the last: the pacer follows SITL's clock,
+    which starts again at a restart (:meth:`restart`)."""
+
+    def __init__(self) -> None:
+        self.granted_ms: int | None = None
+        self.free = True
+        self.holds_seen = 0  # steps that waited for a grant
+        self.lapses = 0  # waits that ended without one
+
+    def grant(self, ms: int) -> None:
+        self.granted_ms, self.free = ms, False
+
+    def holds(self, t_next: float) -> bool:
+        """Whether the step to SITL time ``t_next`` (s) must wait for a grant."""
+        return not self.free and self.granted_ms is not None and t_next * 1000.0 > self.granted_ms
+
+    def lapse(self) -> None:
+        self.free, self.lapses = True, self.lapses + 1
+
+    def restart(self) -> None:
+        self.granted_ms, self.free = None, True
