@@ -166,7 +166,8 @@ def test_battery_voltage():
 @pytest.mark.parametrize("name,value", [
     ("output", "pwm"), ("wrench_timeout", 0.0), ("wrench_timeout", math.nan), ("rc_override_time", 0.0),
     ("target_system", 300), ("target_system", True), ("connection", ""), ("rate", 1e6), ("voltage", -1.0),
-    ("follow_controller", "yes"),
+    ("follow_controller", "yes"), ("pace_port", -1), ("pace_port", 70000), ("pace_port", 1.5),
+    ("pace_port", 9000),  # a pace port needs SITL's clock: publish_clock is false by default
 ])
 def test_bad_node_parameters_are_refused(name, value):
     values = {k: v for k, (v, _) in ardusub_params.PARAMETERS.items()}

@@ -248,3 +248,63 @@ def test_the_verb_answers_a_frame_on_sitls_port_and_stops_on_ctrl_c(tmp_path):
         log.close()
     out = (tmp_path / "out.log").read_text()
     assert code == 130 and "refused a frame" in out and "wrong magic 7" in out, out
+
+
+@pytest.mark.parametrize("data", [b"", b"abc", b"-5", b"1.5", b"1e3", b"9" * 17])
+def test_a_grant_that_is_not_whole_milliseconds_is_refused(data):
+    from uuvctl.sim.sitl_json import parse_grant
+
+    with pytest.raises(FrameError):
+        parse_grant(data)
+
+
+def test_with_a_pace_port_sitl_is_held_to_the_grants_and_runs_free_without_them(tmp_path):
+    """``--pace-port P``: free until the first grant; then a frame whose step
+    would take SITL past the granted time (ms) gets no answer until a grant
+    covers it; with no grant for PACE_TIMEOUT the physics runs free."""
+    from uuvctl.sim.sitl_json import PACE_TIMEOUT, port
+    from uuvctl.sitl.ardusub import free_instance, free_udp_port
+
+    n, pace = free_instance(), free_udp_port()
+    address, pacer = ("127.0.0.1", port(n)), ("127.0.0.1", pace)
+    log = open(tmp_path / "out.log", "w")
+    proc = subprocess.Popen([sys.executable, "-m", "uuvctl.cli", "sitl-physics", "-I", str(n), "--pace-port",
+                             str(pace)], stdout=log, stderr=subprocess.STDOUT)
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    grants = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+
+    def step(count: int, timeout: float):
+        """Frame ``count`` at 400 Hz (its step ends at (count + 1) * 2.5 ms); the answer's time, or None."""
+        sock.settimeout(timeout)
+        sock.sendto(sitl_bytes(rate=400, count=count), address)
+        try:
+            return json.loads(sock.recvfrom(65536)[0])["timestamp"]
+        except socket.timeout:
+            return None
+
+    try:
+        end = time.monotonic() + 60
+        while "held to the grants" not in (tmp_path / "out.log").read_text():
+            assert proc.poll() is None and time.monotonic() < end, (tmp_path / "out.log").read_text()
+            time.sleep(0.1)
+        assert step(0, 2.0) == pytest.approx(0.0025)  # no grant yet: free
+        grants.sendto(b"5", pacer)
+        time.sleep(0.05)
+        assert step(1, 2.0) == pytest.approx(0.005)  # to 5 ms: granted
+        assert step(2, 0.1) is None  # to 7.5 ms: held
+        grants.sendto(b"10", pacer)
+        sock.settimeout(2.0)
+        assert json.loads(sock.recvfrom(65536)[0])["timestamp"] == pytest.approx(0.0075)  # held, then answered
+        assert step(3, 2.0) == pytest.approx(0.010)
+        t0 = time.monotonic()
+        assert step(4, 3.0) == pytest.approx(0.0125)  # no grant comes: answered after the timeout
+        assert time.monotonic() - t0 >= PACE_TIMEOUT * 0.9
+        assert step(5, 2.0) == pytest.approx(0.015)  # and free until the next grant
+    finally:
+        sock.close()
+        grants.close()
+        proc.send_signal(signal.SIGINT)
+        proc.wait(20)
+        log.close()
+    out = (tmp_path / "out.log").read_text()
+    assert "no grant for" in out and "1 waits without one" in out, out
