@@ -170,6 +170,8 @@ class ArduSubNode(runtime.CheckedNode):
     def destroy_node(self):
         self._stopping = True
         self.bridge.stop()  # neutral, disarm, restore the saved parameters
+        if getattr(self, "_pace", None) is not None:  # None too if the parameters were refused
+            self._pace.sock.close()
         return super().destroy_node()
 
 
@@ -218,6 +220,9 @@ class Grants:
     def published(self, t: float, wall: float) -> None:
         paced = self._paced(wall)
         with self._lock:
+            if self._granted is not None and t < self._granted - 1.0:  # SITL restarted: its clock went back
+                self._pending.clear()
+                self._granted = None
             if paced:
                 self._pending.append((t, wall))
             else:
