@@ -315,6 +315,24 @@ class _Wall:
         return self.t
 
 
+def test_a_paced_autopilot_clock_waits_its_longer_grace_before_a_silence_counts():
+    """Paced (the bridge's pace_port), SITL is held for seconds under load:
+    a silence shorter than the grace given stops the clock, a longer one
+    runs it at the wall's pace from the grace on."""
+    from uuvctl.mavlink.bridge import AutopilotClock
+    from uuvctl.ros.ardusub_node import PACED_GRACE
+
+    wall = _Wall()
+    clock = AutopilotClock(wall, grace=PACED_GRACE)
+    clock.feed(1.0)
+    clock.feed(1.5)
+    t = clock()
+    wall.t += PACED_GRACE - 0.5  # held: SITL's time stands still, and so does the bridge's
+    assert clock() == pytest.approx(t)
+    wall.t += 1.5  # 1 s past the grace: an autopilot that stopped
+    assert clock() == pytest.approx(t + 1.0)
+
+
 def test_autopilot_clock_runs_at_the_autopilots_pace_and_still_sees_a_silence():
     from uuvctl.mavlink.bridge import AutopilotClock
 

@@ -140,15 +140,16 @@ class AutopilotClock:
     it advances as the autopilot's time does (the ``time_boot_ms`` that
     :meth:`feed` is given), so a SITL slowed down by a loaded machine, or by
     its physics, does not look like a silent one to the failsafes. A link
-    silent for more than GRACE s of wall time advances it at the wall's
-    rate, so an autopilot that stopped is still seen to stop. It is
+    silent for more than ``grace`` s of wall time (GRACE; longer where the
+    bridge paces SITL and holds it itself) advances it at the wall's rate,
+    so an autopilot that stopped is still seen to stop. It is
     continuous and never goes back: a feed after a silence, or after a
     reboot (time_boot_ms going back), goes on from where it was."""
 
     GRACE = 0.5  # wall s: the telemetry comes every 10-20 ms of SITL's time
 
-    def __init__(self, wall: Callable[[], float] = time.monotonic):
-        self.wall = wall
+    def __init__(self, wall: Callable[[], float] = time.monotonic, grace: float = GRACE):
+        self.wall, self.grace = wall, grace
         self._lock = threading.Lock()
         self._base = 0.0  # our time at the last feed
         self._fed = wall()  # the wall clock then
@@ -156,7 +157,7 @@ class AutopilotClock:
         self._last = 0.0
 
     def _now(self) -> float:
-        self._last = max(self._last, self._base + max(0.0, self.wall() - self._fed - self.GRACE))
+        self._last = max(self._last, self._base + max(0.0, self.wall() - self._fed - self.grace))
         return self._last
 
     def feed(self, t_boot: float) -> None:

@@ -44,6 +44,7 @@ from uuvctl.ros import convert, runtime
 from uuvctl.ros.ardusub_params import PARAMETERS, build_settings, pace_port
 
 STATUS_PERIOD = 0.5  # s
+PACED_GRACE = 3.0  # wall s of a silent link before a paced SITL is taken to have stopped
 ANSWER_WAIT = 0.2  # wall s a paced SITL waits for the controller's answer to an odometry, then goes on
 
 
@@ -66,7 +67,11 @@ class ArduSubNode(runtime.CheckedNode):
         runtime.refuse_twin(self, created, "ArduSub bridge")  # before the link opens
         # On SITL's clock (publish_clock), the failsafes' too: a lock-step SITL
         # slowed by its machine is not a silent autopilot.
-        clock = ardusub.AutopilotClock() if values["publish_clock"] else time.monotonic
+        # Paced (pace_port), the bridge and a loaded machine hold SITL's clock
+        # themselves, for seconds under a CPU hog: a silence is SITL held,
+        # not SITL stopped, until PACED_GRACE.
+        clock = ardusub.AutopilotClock(grace=PACED_GRACE if pace_port(values) else ardusub.AutopilotClock.GRACE) \
+            if values["publish_clock"] else time.monotonic
         self.bridge = ardusub.Bridge(self.settings, output, max_wrench, on_state=self._on_state,
                                      on_event=self._on_event, clock=clock)
         self._warn = runtime.Throttle(self.get_logger())

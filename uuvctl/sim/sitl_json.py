@@ -238,7 +238,7 @@ class Physics:
 
 
 # wall s held without a grant: the pacer is taken to be gone, and SITL runs free. Below the
-# bridge's AutopilotClock.GRACE (0.5 s), after which a silent SITL's clock is taken to run on.
+# paced bridge's grace (3 s), after which a silent SITL's clock is taken to run on.
 PACE_TIMEOUT = 0.3
 
 
