@@ -308,3 +308,14 @@ def test_with_a_pace_port_sitl_is_held_to_the_grants_and_runs_free_without_them(
         log.close()
     out = (tmp_path / "out.log").read_text()
     assert "no grant for" in out and "1 waits without one" in out, out
+
+
+def test_the_bridges_free_grant_is_taken_and_never_holds():
+    """The paced bridge sends Grants.FREE while nothing drives: the physics
+    must take it (not refuse it as malformed) and then never hold."""
+    from uuvctl.ros.ardusub_node import Grants
+    from uuvctl.sim.sitl_json import Pace, parse_grant
+
+    pace = Pace()
+    pace.grant(parse_grant(str(Grants.FREE).encode()))
+    assert not pace.holds(10 * 365 * 24 * 3600.0)  # ten years of SITL time

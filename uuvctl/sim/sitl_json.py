@@ -246,7 +246,7 @@ def parse_grant(data: bytes) -> int:
     """A pacer's grant: SITL's time (``time_boot_ms``) up to which it may
     run, as ASCII digits. FrameError for anything else."""
     text = data.decode("ascii", "replace").strip()
-    if not text.isdigit() or len(text) > 15:
+    if not text.isdigit() or len(text) > 16:
         raise FrameError(f"a grant is a whole number of milliseconds, got {text[:20]!r}")
     return int(text)
 
