@@ -98,5 +98,8 @@ def test_response_times_cover_their_window_and_a_silence_in_it_counts(ros_node, 
     stats = _response_stats(ros_node, tmp_path, {w: 2.0, x: 0.0})
     windowed, to_exit = stats[w], stats[x]
     assert 80 <= windowed["odometry_sent"] <= 110, windowed  # 2 s at 50 Hz, the wall's pacing
-    assert windowed["unanswered"] <= 10 and windowed["answered"] >= windowed["odometry_sent"] - 10, windowed
+    # This test's Python answers within the 20 ms period but on a loaded machine not always (12 of 100
+    # were late in one CI run); the silence after the window would add some 100 more.
+    late = windowed["odometry_sent"] - windowed["answered"]
+    assert windowed["unanswered"] <= 40 and late <= 40, windowed
     assert to_exit["unanswered"] >= 80, to_exit  # 2 s of silence at 50 Hz
