@@ -240,7 +240,7 @@ class DemoReport:
             # compared as wholes, not sample by sample, and the window is
             # taken on their receipt times (one client's clock: a client that
             # fell behind receives both streams late alike).
-            t0, t1 = (v.applied_at[0], v.applied_at[-1]) if v.applied_at else (v.applied[0][0], v.applied[-1][0])
+            t0, t1 = v.applied_at[0], v.applied_at[-1]
             wanted = [w for t, w in v.wrench if t0 <= t <= t1] or [w for _, w in v.wrench]
             doc["wrench"] = met.wrench_comparison(wanted, [a[1] for a in v.applied], aligned=False)
         return doc

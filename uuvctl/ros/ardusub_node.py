@@ -70,7 +70,8 @@ class ArduSubNode(runtime.CheckedNode):
         # Paced (pace_port), the bridge and a loaded machine hold SITL's clock
         # themselves, for seconds under a CPU hog: a silence is SITL held,
         # not SITL stopped, until PACED_GRACE.
-        clock = ardusub.AutopilotClock(grace=PACED_GRACE if pace_port(values) else ardusub.AutopilotClock.GRACE) \
+        paced = pace_port(values)
+        clock = ardusub.AutopilotClock(grace=PACED_GRACE if paced else ardusub.AutopilotClock.GRACE) \
             if values["publish_clock"] else time.monotonic
         self.bridge = ardusub.Bridge(self.settings, output, max_wrench, on_state=self._on_state,
                                      on_event=self._on_event, clock=clock)
@@ -86,9 +87,8 @@ class ArduSubNode(runtime.CheckedNode):
         # a node on use_sim_time sees its state and its clock agree.
         self.pub_clock = self.create_publisher(ClockMsg, "/clock", qos) if values["publish_clock"] else None
         self._clock_sent = None
-        self._pace = Grants(pace_port(values), self.settings.telemetry_rate, self.count_publishers,
-                            self.resolve_topic_name("desired_wrench"),
-                            lambda: self.bridge.active) if pace_port(values) else None
+        self._pace = Grants(paced, self.settings.telemetry_rate, self.count_publishers,
+                            self.resolve_topic_name("desired_wrench"), lambda: self.bridge.active) if paced else None
         self.create_subscription(Wrench, "desired_wrench", self._on_wrench, qos)
         if values["follow_controller"]:
             self.create_subscription(String, "controller/status", self._on_controller_status, qos)
