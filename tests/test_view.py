@@ -241,9 +241,9 @@ def test_live_view_draws_the_guidance_nodes_planned_path(ros_node, tmp_path):
             node.stop()
 
 
-def test_bag_is_played_back(tmp_path):
-    """A bag written here (known poses, 10 Hz for 2 s) comes out of the view
-    with the same poses, in order, at the bag's times."""
+def _odometry_bag(tmp_path):
+    """A bag of known poses on /rov1/odometry, 10 Hz for 2 s; its path and
+    the (time [ns], x [m]) of each message."""
     from rosbags.rosbag2 import StoragePlugin, Writer
     from rosbags.typesys import Stores, get_typestore
 
@@ -271,6 +271,13 @@ def test_bag_is_played_back(tmp_path):
                                      covariance=np.zeros(36)))
             w.write(conn, t, ts.serialize_cdr(msg, "nav_msgs/msg/Odometry"))
             sent.append((t, 0.1 * k))
+    return bag, sent
+
+
+def test_bag_is_played_back(tmp_path):
+    """A bag written here (known poses, 10 Hz for 2 s) comes out of the view
+    with the same poses, in order, at the bag's times."""
+    bag, sent = _odometry_bag(tmp_path)
     view = ViewProcess(tmp_path, [str(bag), "--speed", "4"])
     client = None
     try:
@@ -290,6 +297,46 @@ def test_bag_is_played_back(tmp_path):
         if client is not None:
             client.close()
         view.stop()
+
+
+def test_playback_waits_for_a_client_subscribing_channel_by_channel(tmp_path):
+    """A client subscribes to each channel as it is advertised; on a loaded
+    machine those come apart by more than a message period. The bag's first
+    message goes out only once the subscriptions have settled, so the
+    channel subscribed last still gets the whole bag, in order."""
+    import threading
+
+    from uuvctl.station.view import Playback, bag_namespaces
+
+    bag, sent = _odometry_bag(tmp_path)
+
+    class Bridge:
+        def __init__(self):
+            self.logged = []
+
+        def reset(self):
+            pass
+
+        def log(self, rel, data, t_ns):
+            self.logged.append((time.monotonic(), rel, t_ns))
+
+    bridge = Bridge()
+    play = Playback(bag, {"/rov1": (bridge, bag_namespaces(bag)["/rov1"])}, speed=4)
+    runner = threading.Thread(target=play.run, daemon=True)
+    runner.start()
+    try:
+        play.on_subscribe(None, None)  # the first channel: /tf, say
+        time.sleep(0.3)
+        last = time.monotonic()
+        play.on_subscribe(None, None)  # the odometry, 0.3 s later
+        end = time.monotonic() + 10
+        while len(bridge.logged) < len(sent) and time.monotonic() < end:
+            time.sleep(0.05)
+    finally:
+        play.stop.set()
+        runner.join(5)
+    assert [t for _, _, t in bridge.logged] == [t for t, _ in sent]
+    assert bridge.logged[0][0] >= last + play.SETTLE, "the bag started before the subscriptions settled"
 
 
 def test_the_view_speaks_foxglove_sdk_v1_and_refuses_a_client_offering_only_the_old_name(tmp_path):

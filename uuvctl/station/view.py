@@ -260,7 +260,12 @@ def bag_namespaces(bag: Path) -> dict[str, dict[str, object]]:
 class Playback:
     """Plays a bag's messages through bridges, on the bag's time, under the
     Foxglove app's play / pause / speed / seek (a ServerListener). Playing
-    starts with the first subscription."""
+    starts with the first subscription, once the client's subscriptions have
+    settled: a client subscribes channel by channel as they are advertised,
+    and a loaded machine spreads those over more than a message period."""
+
+    #: s without a new subscription before the bag's first message goes out
+    SETTLE = 0.5
 
     def __init__(self, bag: Path, bridges: dict, speed: float = 1.0):
         from rosbags.rosbag2 import Reader
@@ -271,6 +276,8 @@ class Playback:
         self.speed = speed
         self.playing = False  # until the first subscription: a viewer sees the bag from its start
         self.started = False
+        self.last_subscribe = 0.0  # monotonic time of the latest subscription
+        self.sent_any = False
         self.seek_to: int | None = None
         self.current = self.start
         self.cond = threading.Condition()
@@ -280,6 +287,7 @@ class Playback:
     # ServerListener ----------------------------------------------------------------
     def on_subscribe(self, client, channel):
         with self.cond:
+            self.last_subscribe = time.monotonic()
             if not self.started:
                 self.started = self.playing = True
                 self.cond.notify_all()
@@ -299,6 +307,9 @@ class Playback:
             self.cond.notify_all()
             return PlaybackState(status=self._status(), current_time=int(self.current),
                                  playback_speed=self.speed, did_seek=did_seek, request_id=request.request_id)
+
+    def _settling(self) -> bool:
+        return not self.sent_any and time.monotonic() - self.last_subscribe < self.SETTLE
 
     def _status(self):
         from foxglove.websocket import PlaybackStatus
@@ -331,7 +342,8 @@ class Playback:
                 interrupted = False
                 for conn, t_ns, data in reader.messages(wanted, start=start):
                     with self.cond:
-                        while not self.stop.is_set() and self.seek_to is None and not self.playing:
+                        while not self.stop.is_set() and self.seek_to is None and (not self.playing
+                                                                                    or self._settling()):
                             self.cond.wait(0.1)
                             wall0, bag0 = time.monotonic(), self.current
                         if self.stop.is_set() or self.seek_to is not None:
@@ -347,7 +359,7 @@ class Playback:
                                 break
                     ns, rel = conns[conn.id]
                     self.bridges[ns][0].log(rel, data, t_ns)
-                    self.current = t_ns
+                    self.current, self.sent_any = t_ns, True
                     if self.server is not None:
                         self.server.broadcast_time(int(t_ns))
                 if not interrupted:
