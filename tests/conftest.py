@@ -101,6 +101,42 @@ def ros_node():
     rclpy.shutdown()
 
 
+#: What a test may leave on the shared test node, and how it goes. Every
+#: spin walks all of a node's entities in Python: 300 forgotten
+#: subscriptions made a 10 ms spin loop cost a third of a core.
+_ENTITIES = (("subscriptions", "destroy_subscription"), ("publishers", "destroy_publisher"),
+             ("clients", "destroy_client"), ("services", "destroy_service"), ("timers", "destroy_timer"))
+
+
+def _destroy_what_was_added(node):
+    """Snapshot ``node``'s entities; on resumption, destroy what was added since."""
+    before = {kind: {id(e) for e in getattr(node, kind)} for kind, _ in _ENTITIES}
+    yield
+    for kind, destroy in _ENTITIES:
+        for entity in [e for e in getattr(node, kind) if id(e) not in before[kind]]:
+            getattr(node, destroy)(entity)
+
+
+@pytest.fixture(autouse=True)
+def _ros_node_entities_of_the_test(request):
+    """A test's subscriptions, publishers, clients, services and timers on
+    the shared node are destroyed after it (the module's fixtures' are
+    made before this snapshot and stay)."""
+    if "ros_node" not in request.fixturenames:
+        yield
+        return
+    yield from _destroy_what_was_added(request.getfixturevalue("ros_node"))
+
+
+@pytest.fixture(scope="module", autouse=True)
+def _ros_node_entities_of_the_module(request):
+    """The module fixtures' entities on the shared node, destroyed after the module."""
+    if not any("ros_node" in item.fixturenames for item in request.session.items if item.module is request.module):
+        yield
+        return
+    yield from _destroy_what_was_added(request.getfixturevalue("ros_node"))
+
+
 @pytest.fixture
 def controller(ros_node, tmp_path):
     """Factory: start a controller node process in a fresh namespace and
