@@ -319,3 +319,39 @@ def test_the_bridges_free_grant_is_taken_and_never_holds():
     pace = Pace()
     pace.grant(parse_grant(str(Grants.FREE).encode()))
     assert not pace.holds(10 * 365 * 24 * 3600.0)  # ten years of SITL time
+
+
+def test_the_bridge_holds_sitl_just_past_each_telemetry_until_its_answer_went_out():
+    """Paced at 50 Hz telemetry (ArduSub's stream comes 18-22 ms apart):
+    after the answer to an odometry at SITL time t, SITL may run past the
+    next telemetry (t + 22 ms at the latest) but stops well before the one
+    after it, so it stands there until that answer: the moment an answer
+    reaches ArduSub is SITL's, whatever the wall took. Unanswered, nothing
+    more is granted until ANSWER_WAIT (wall) has passed."""
+    from uuvctl.ros.ardusub_node import ANSWER_WAIT, Grants
+    from uuvctl.sim.sitl_json import parse_grant
+
+    physics = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    physics.bind(("127.0.0.1", 0))
+    physics.settimeout(0.5)
+    grants = Grants(physics.getsockname()[1], 50.0, lambda topic: 1, "desired_wrench", lambda: True)
+
+    def granted() -> float:
+        return parse_grant(physics.recv(64)) / 1000.0  # ms
+
+    try:
+        wall = 100.0
+        grants.published(10.0, wall)
+        grants.answered(wall + 0.004)
+        g = granted()
+        assert 10.0 + 0.022 <= g < 10.0 + 0.02 + 0.01, g  # past the next telemetry, short of half a period more
+        grants.published(10.02, wall + 0.01)  # the next odometry: not answered yet
+        grants.tick(wall + 0.011)
+        physics.settimeout(0.05)
+        with pytest.raises(TimeoutError):
+            granted()  # SITL stands at g
+        grants.tick(wall + 0.01 + ANSWER_WAIT)  # the controller never answered: SITL goes on
+        assert granted() == pytest.approx(g + 0.02)
+    finally:
+        physics.close()
+        grants.sock.close()

@@ -264,16 +264,17 @@ class Bridge:
         """The output streams (the guard checked, or pass-through set)."""
         return machine.streams(self.state)
 
-    def command(self, tau) -> None:
+    def command(self, tau, at_once: bool = False) -> None:
         """A new wrench (body FRD, N and N m). NaN, infinities and absurd
-        values raise InputError and change nothing."""
+        values raise InputError and change nothing. Sent now unless the last
+        send was MIN_SEND_GAP ago (a 1 kHz controller), or ``at_once``."""
         tau = mav.check_wrench(tau)
         now = self.clock()
         with self.out.lock:
             self.tau = tau
             self.out.compute(tau, self._voltage())
             self.wrench.feed(now)
-        if now - self._last_out >= MIN_SEND_GAP:
+        if at_once or now - self._last_out >= MIN_SEND_GAP:
             self._send_output(now)
 
     @property

@@ -131,7 +131,8 @@ class ArduSubNode(runtime.CheckedNode):
     # -- thrust out ---------------------------------------------------------------------
     def _on_wrench(self, msg: Wrench) -> None:
         try:
-            self.bridge.command(convert.wrench_to_tau(msg, self.convention))  # checked there
+            # Paced, every answer goes out at once: SITL goes on when it has.
+            self.bridge.command(convert.wrench_to_tau(msg, self.convention), at_once=self._pace is not None)
         except InputError as exc:
             self.bridge.rejected_wrenches += 1
             self._warn("wrench-bad", f"rejected desired_wrench: {exc}; the last good one stays")
@@ -183,15 +184,20 @@ class ArduSubNode(runtime.CheckedNode):
 class Grants:
     """The bridge as SITL's pacer (``pace_port``). While it drives (active,
     a controller on desired_wrench), each odometry published at SITL time t
-    lets SITL run to t + 1.5 telemetry periods only once the controller's
-    answer to it went out (answers come in order), or ANSWER_WAIT s (wall)
-    after it. All answered and no new telemetry for TELEMETRY_GAP s (wall:
-    ArduSub's stream skipped one), SITL gets one period more. Not driving,
-    SITL runs free (FREE). Thread-safe: the odometry comes from the link's
-    thread, the wrench and the timer from the executor's."""
+    lets SITL run to t + one telemetry period + JITTER only once the
+    controller's answer to it went out (answers come in order), or
+    ANSWER_WAIT s (wall) after it. So SITL stands just past each telemetry
+    until its answer is out, and the answer reaches ArduSub at the same SITL
+    time however long it took on the wall: the loop's latency is SITL's,
+    not the machine's. All answered and no new telemetry for TELEMETRY_GAP
+    s (wall: ArduSub's stream skipped one), SITL gets one period more. Not
+    driving, SITL runs free (FREE). Thread-safe: the odometry comes from
+    the link's thread, the wrench and the timer from the executor's."""
 
     FREE = 10**15  # ms: a grant that never holds
     TELEMETRY_GAP = 0.02  # wall s
+    #: s past the next telemetry's time: ArduSub's 50 Hz stream comes 18-22 ms apart
+    JITTER = 0.003
 
     def __init__(self, port: int, telemetry_rate: float, count_publishers, wrench_topic: str, driving) -> None:
         import collections
@@ -239,7 +245,7 @@ class Grants:
     def answered(self, wall: float) -> None:
         with self._lock:
             if self._pending:
-                self._grant(self._pending.popleft()[0] + 1.5 * self.period, wall)
+                self._grant(self._pending.popleft()[0] + self.period + self.JITTER, wall)
 
     def tick(self, wall: float) -> None:
         """The timer: an answer ANSWER_WAIT late lets SITL go on; a gap in
@@ -247,7 +253,7 @@ class Grants:
         with self._lock:
             if self._pending:
                 if wall - self._pending[0][1] >= ANSWER_WAIT:
-                    self._grant(self._pending.popleft()[0] + 1.5 * self.period, wall)
+                    self._grant(self._pending.popleft()[0] + self.period + self.JITTER, wall)
                 return
             gap = self._granted is not None and wall - self._granted_wall >= self.TELEMETRY_GAP
             if gap:
