@@ -2,9 +2,12 @@
 --sitl-physics uuvctl`` flies the real ArduSub firmware (SITL, ``--model
 JSON``) on ``uuvctl sitl-physics`` in lock step, through the bridge and the
 guard, with every node on SITL's clock (the bridge's ``publish_clock``),
-at SPEEDUP times real time: 1, as the ROS side's latency (wall time) is
-multiplied by the speed-up in SITL's time; at 2, on a machine that holds
-it, the holds wandered and the steps settled in 9-12 s, not 2.2 s.
+at SPEEDUP times real time: 1. Unpaced, the ROS side's latency (wall time)
+was multiplied by the speed-up in SITL's time (at 2 the steps settled in
+9-12 s, not 2.2 s); the demo paces now (SITL stands just past each
+telemetry until the controller's answer is out), and paced x2 gave the
+built-in's settling too, but no faster flight: SITL waits for every round
+trip through ROS.
 
 Judged against an independent run of the built-in simulator with the same
 profile and gains (the demo's own ``builtin`` part, the Fossen model with

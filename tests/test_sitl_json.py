@@ -355,3 +355,4 @@ def test_the_bridge_holds_sitl_just_past_each_telemetry_until_its_answer_went_ou
     finally:
         physics.close()
         grants.sock.close()
+

@@ -190,13 +190,17 @@ class Grants:
     until its answer is out, and the answer reaches ArduSub at the same SITL
     time however long it took on the wall: the loop's latency is SITL's,
     not the machine's. All answered and no new telemetry for TELEMETRY_GAP
-    s (wall: ArduSub's stream skipped one), SITL gets one period more. Not
-    driving, SITL runs free (FREE). Thread-safe: the odometry comes from
-    the link's thread, the wrench and the timer from the executor's."""
+    s (wall: it came late, or ArduSub's stream skipped one), SITL gets one
+    period more. Not driving, SITL runs free (FREE). Thread-safe: the
+    odometry comes from the link's thread, the wrench and the timer from the
+    executor's."""
 
     FREE = 10**15  # ms: a grant that never holds
-    TELEMETRY_GAP = 0.02  # wall s
-    #: s past the next telemetry's time: ArduSub's 50 Hz stream comes 18-22 ms apart
+    TELEMETRY_GAP = 0.02  # wall s: more than SITL takes to run a period up to its hold
+    #: s past the next telemetry's time: ArduSub's 50 Hz stream comes 18-22 ms apart. A
+    #: longer lead is fewer gaps (below) and a faster flight, but SITL then runs further
+    #: past the telemetry before it holds: an x2 demo with 5 ms settled late (2.3 %
+    #: overshoot) where three with 3 ms gave the built-in's figures
     JITTER = 0.003
 
     def __init__(self, port: int, telemetry_rate: float, count_publishers, wrench_topic: str, driving) -> None:
@@ -223,6 +227,10 @@ class Grants:
             self._granted, self._granted_wall = t, wall
             self._send(round(t * 1000.0))
 
+    def _reset(self) -> None:
+        self._pending.clear()
+        self._granted = None
+
     def _paced(self, wall: float) -> bool:
         if wall - self._asked >= 1.0:  # a graph query, once a second
             self._asked, self._answering = wall, self._count(self._topic) > 0
@@ -232,13 +240,11 @@ class Grants:
         paced = self._paced(wall)
         with self._lock:
             if self._granted is not None and t < self._granted - 1.0:  # SITL restarted: its clock went back
-                self._pending.clear()
-                self._granted = None
+                self._reset()
             if paced:
                 self._pending.append((t, wall))
             else:
-                self._pending.clear()
-                self._granted = None
+                self._reset()
         if not paced:
             self._send(self.FREE)
 

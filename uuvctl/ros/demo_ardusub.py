@@ -47,6 +47,9 @@ from uuvctl.sim.experiment import SITL_FLIGHT, StepFlight, step_target
 
 GAINS = SITL_FLIGHT.gains  # table 4.1, plus depth hold
 MISSION_GAINS = {**GAINS, "gains.position": [20.0, 20.0, 40.0]}  # the path's Kx on north and east, depth as held
+#: s of SITL's clock held at the mission's first waypoint, level and facing
+#: north, before it starts: the built-in run starts there at rest
+MISSION_HOLD = 10.0
 Plant = SitlPlant  # its name before it moved to uuvctl.ros.plants
 #: how the nodes keep time, on SITL's clock or not
 PACE = {False: "at real time", True: "on SITL's clock, every node on it"}
@@ -77,8 +80,8 @@ def ready(pilot: Pilot, progress) -> tuple[np.ndarray, float]:
 
 def fly_mission(pilot: Pilot, origin, progress) -> dict:
     """MISSION through the guidance node about ``origin`` (NED; its process
-    started with :meth:`SitlPlant.start_guidance`), from where the vehicle
-    is, at real time (on SIM_Submarine) or on SITL's clock (on uuvctl's
+    started with :meth:`SitlPlant.start_guidance`), from its first waypoint
+    (held MISSION_HOLD s first), at real time (on SIM_Submarine) or on SITL's clock (on uuvctl's
     physics, with every node on it); flown until it is done, then ``uuvctl mission``'s
     SETTLE more. Its metrics (:func:`uuvctl.app.mission.metrics`) from the
     recorded odometry, with the track and the planned path under
@@ -87,6 +90,10 @@ def fly_mission(pilot: Pilot, origin, progress) -> dict:
     mission = moved(load_mission(missions.mission_path(MISSION)), origin)
     plant.wall_paced("the mission")
     plant.set_params({"linear_control_xy": True, **MISSION_GAINS})
+    # From where the built-in run starts: at rest at the first waypoint, facing north. After the
+    # steps (the position not held) the vehicle had drifted 0.3 m off it, facing the other way.
+    progress(f"[demo] to the mission's first waypoint ({MISSION_HOLD:g} s) ...")
+    pilot.hold(mission.waypoints[0].position, np.array([1.0, 0.0, 0.0, 0.0]), MISSION_HOLD)
     progress(f"[demo] mission {MISSION} through the guidance node (Kx = {MISSION_GAINS['gains.position']}, "
              f"{PACE[plant.sim_time]}) ...")
     t0 = pilot.now()  # the odometry's stamps are on the pilot's clock
@@ -231,7 +238,8 @@ def summary_markdown(sitl: dict, sim: dict, speedup: float, flight: StepFlight =
                      f"{fmt(doc['overshoot_pct'], '.1f')} | {fmt(doc['settling_time_s'])} | "
                      f"{fmt(doc['final_error_m'], '+.3f')} m |")
     lines += ["", f"## Mission `{MISSION}` through the guidance node", "",
-              f"From where the steps were flown, at rest at the survey's depth; Kx = "
+              f"From its first waypoint (about where the steps were flown), at rest at the survey's depth and "
+              f"facing north, as on the built-in simulator; Kx = "
               f"{MISSION_GAINS['gains.position']} N/m, {PACE[physics == 'uuvctl']} on ArduSub SITL. "
               "Errors against the planned path (cross-track: horizontal distance from the segment being "
               "flown), from the estimate the guidance flies on, as `uuvctl mission` computes them.", ""]
