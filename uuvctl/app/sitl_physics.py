@@ -110,7 +110,9 @@ def run(args, parser) -> int:
     except KeyboardInterrupt:
         held = "" if pace is None else (f"; held for grants at {pace.pace.holds_seen} steps, "
                                         f"{pace.pace.lapses} waits without one")
-        print(f"sitl-physics: stopped after {physics.steps} steps ({physics.t:.1f} s simulated){held}", flush=True)
+        rate = f", 1/{physics.steps / physics.t:.0f} s a step on average" if physics.t > 0 else ""
+        print(f"sitl-physics: stopped after {physics.steps} steps ({physics.t:.1f} s simulated{rate}){held}",
+              flush=True)
         raise
     finally:
         sock.close()
@@ -190,7 +192,8 @@ def serve(sock: socket.socket, physics: sitl_json.Physics, say=None, pace: Pacer
             continue
         if addr != peer:
             peer = addr
-            say(f"sitl-physics: SITL at {addr[0]}:{addr[1]}, steps of 1/{frame.frame_rate} s")
+            # SITL's first frames ask for its default rate (1200 Hz), then for its SIM_RATE_HZ.
+            say(f"sitl-physics: SITL at {addr[0]}:{addr[1]}, steps of 1/{frame.frame_rate} s in its first frame")
         if physics.restarts != restarts:
             restarts = physics.restarts
             say("sitl-physics: SITL restarted (frame_count went back): the vehicle starts again from the start "
