@@ -313,7 +313,7 @@ def test_with_a_pace_port_sitl_is_held_to_the_grants_and_runs_free_without_them(
 def test_the_bridges_free_grant_is_taken_and_never_holds():
     """The paced bridge sends Grants.FREE while nothing drives: the physics
     must take it (not refuse it as malformed) and then never hold."""
-    from uuvctl.ros.ardusub_node import Grants
+    from uuvctl.mavlink.pacing import Grants
     from uuvctl.sim.sitl_json import Pace, parse_grant
 
     pace = Pace()
@@ -328,7 +328,7 @@ def test_the_bridge_holds_sitl_just_past_each_telemetry_until_its_answer_went_ou
     after it, so it stands there until that answer: the moment an answer
     reaches ArduSub is SITL's, whatever the wall took. Unanswered, nothing
     more is granted until ANSWER_WAIT (wall) has passed."""
-    from uuvctl.ros.ardusub_node import ANSWER_WAIT, Grants
+    from uuvctl.mavlink.pacing import ANSWER_WAIT, Grants
     from uuvctl.sim.sitl_json import parse_grant
 
     physics = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)

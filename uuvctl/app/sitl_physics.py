@@ -109,7 +109,7 @@ def run(args, parser) -> int:
         serve(sock, physics, pace=pace)
     except KeyboardInterrupt:
         held = "" if pace is None else (f"; held for grants at {pace.pace.holds_seen} steps, "
-                                        f"{pace.pace.lapses} waits without one")
+                                        f"{pace.pace.lapses} waits without one, {pace.refused} grants refused")
         rate = f", 1/{physics.steps / physics.t:.0f} s a step on average" if physics.t > 0 else ""
         print(f"sitl-physics: stopped after {physics.steps} steps ({physics.t:.1f} s simulated{rate}){held}",
               flush=True)

@@ -46,9 +46,8 @@ PARAMETERS: dict[str, tuple] = {
                              "use_sim_time run on SITL's time and a slowed SITL is not a silent one; never on a "
                              "vehicle"),
     "pace_port": (0, "with publish_clock, on SITL only: the UDP port (localhost) of uuvctl sitl-physics' "
-                     "--pace-port; the bridge grants SITL's time one telemetry period and a half past each "
-                     "odometry once the controller's answer to it went out, so the loop through ROS is in lock "
-                     "step too; 0: off"),
+                     "--pace-port; SITL stands just past each telemetry until the controller's answer to its "
+                     "odometry went out, so the loop through ROS is in lock step too; 0: off"),
     "allocation.mode": ("direction", "direction (keep the wrench's direction when it is not attainable) or "
                                      "priority (attitude first, then Z, then X, Y, N)"),
     "thrusters.failed": ([0], "thrusters (motor numbers, 1-based) to leave at neutral and allocate "
