@@ -634,6 +634,8 @@ def test_ardusub_launch_waits_for_its_autopilot_and_stops_on_ctrl_c(workspace, s
         last = status[-1]
         assert last["connected"] is False and last["system_id"] is None and last["heartbeat_age"] is None, last
         assert not last["active"] and not last["armed"] and last["sent"] is None and last["neutral"], last
+        # A node's name reaches the graph after its endpoints do (ros_discovery_info): wait for it.
+        spin_until(ros_node, lambda: "/rov1/ardusub" in subscribers(ros_node, "/rov1/desired_wrench"), 10)
         assert "/rov1/ardusub" in subscribers(ros_node, "/rov1/desired_wrench")
         assert f"ardusub bridge on udpin:127.0.0.1:{port}: output thrusters, vehicle bluerov2_heavy" in launch.output()
         assert launch.interrupt() == 0, launch.output()
